@@ -1,0 +1,109 @@
+"""gcsplan: risk-optimal UAV paths through threat fields, exported as MAVLink missions.
+
+Units, stated once: planar coordinates are metres in a local frame centred on the
+scenario's origin (``x`` east, ``y`` north); heights are metres AMSL unless a name
+says otherwise (``clearance_m`` is above terrain); latitudes and longitudes are
+WGS84 degrees; times are seconds, speeds metres per second, hazard rates per
+second.  Point arrays are component-major, ``(2, n)`` or ``(3, n)``.
+
+The public API is what this module exports (``gcsplan.__all__``); the modules
+behind it are implementation detail.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata as _metadata
+
+from .errors import (
+    GcsplanError,
+    InfeasibleError,
+    InputError,
+    LinkError,
+    LinkTimeoutError,
+    MissionFormatError,
+    NotAvailableError,
+    OutOfTerrainError,
+    PlanningError,
+    ScenarioError,
+    TerrainDataError,
+)
+from .geo import LocalFrame, geodesic_distance_m
+from .scenario import (
+    AltitudeFrame,
+    AltitudePolicy,
+    Autopilot,
+    EndAction,
+    MissionOptions,
+    Scenario,
+    Vehicle,
+    load_scenario,
+    parse_scenario,
+)
+from .terrain import (
+    DelaunayTerrain,
+    FlatTerrain,
+    FunctionTerrain,
+    GeographicGridTerrain,
+    GridTerrain,
+    Terrain,
+    seed_terrain,
+)
+from .threats import (
+    GaussianThreat,
+    ModifiedRationalThreat,
+    RationalSmoothThreat,
+    RationalThreat,
+    Threat,
+    ThreatField,
+    ThreatModel,
+)
+
+try:
+    __version__ = _metadata.version("gcsplan")
+except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
+
+__all__ = [
+    "__version__",
+    # errors
+    "GcsplanError",
+    "InputError",
+    "ScenarioError",
+    "TerrainDataError",
+    "OutOfTerrainError",
+    "MissionFormatError",
+    "PlanningError",
+    "InfeasibleError",
+    "LinkError",
+    "LinkTimeoutError",
+    "NotAvailableError",
+    # geodesy
+    "LocalFrame",
+    "geodesic_distance_m",
+    # threats
+    "ThreatModel",
+    "GaussianThreat",
+    "RationalThreat",
+    "ModifiedRationalThreat",
+    "RationalSmoothThreat",
+    "Threat",
+    "ThreatField",
+    # terrain
+    "Terrain",
+    "FunctionTerrain",
+    "FlatTerrain",
+    "GridTerrain",
+    "GeographicGridTerrain",
+    "DelaunayTerrain",
+    "seed_terrain",
+    # scenario
+    "AltitudeFrame",
+    "Autopilot",
+    "EndAction",
+    "Vehicle",
+    "AltitudePolicy",
+    "MissionOptions",
+    "Scenario",
+    "load_scenario",
+    "parse_scenario",
+]

@@ -1,0 +1,145 @@
+"""The ``gcsplan`` command line: a thin shell over the public API.
+
+``main(argv) -> int`` is the whole program.  Every error reaches one funnel
+that prints ``gcsplan: error: <message>`` on stderr and returns 2 for bad input
+(:class:`~gcsplan.errors.InputError`, bad arguments) or 1 for any other failure
+(planning, link, a command not available yet).  Set ``GCSPLAN_DEBUG=1`` to get
+the traceback of an unexpected error instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from typing import Sequence
+
+from . import __version__
+from .errors import GcsplanError, InputError, NotAvailableError
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_BAD_INPUT = 2
+
+
+class _UsageError(Exception):
+    """A command-line usage error raised by the argument parser."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # noqa: D401 - argparse hook
+        raise _UsageError(f"{self.prog}: {message}")
+
+
+def _not_available(command: str, issue: str) -> None:
+    raise NotAvailableError(f"{command}: not available in gcsplan {__version__} yet ({issue})")
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    load_scenario(args.scenario)
+    _not_available("plan", "the 2D planner lands with the planner work")
+    return EXIT_FAILURE
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    _not_available("demo", "the demo lands with the first-hour work")
+    return EXIT_FAILURE
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    _not_available("validate", "mission validation lands with the mission work")
+    return EXIT_FAILURE
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    _not_available("export", "mission file conversion lands with the mission work")
+    return EXIT_FAILURE
+
+
+def _cmd_upload(args: argparse.Namespace) -> int:
+    _not_available("upload", "the MAVLink link lands with the link work")
+    return EXIT_FAILURE
+
+
+def _cmd_download(args: argparse.Namespace) -> int:
+    _not_available("download", "the MAVLink link lands with the link work")
+    return EXIT_FAILURE
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``gcsplan`` and its subcommands."""
+    parser = _Parser(
+        prog="gcsplan",
+        description="Plan a risk-optimal UAV path through a threat field and export it as a MAVLink mission.",
+    )
+    parser.add_argument("--version", action="version", version=f"gcsplan {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser("plan", help="plan a scenario and write the results to a directory")
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    p.add_argument("--out", metavar="DIR", default="gcsplan-out", help="output directory (default: gcsplan-out)")
+    p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table")
+    p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("demo", help="run the whole pipeline on the embedded default scenario")
+    p.add_argument("--out", metavar="DIR", default="gcsplan-demo", help="output directory (default: gcsplan-demo)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("validate", help="check a mission file and list every violation")
+    p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan)")
+    p.add_argument("--scenario", metavar="S", help="scenario for terrain, speed and ceiling checks")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("export", help="convert a mission file to another format")
+    p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan)")
+    p.add_argument("--to", metavar="FILE", required=True, help="output file; its extension picks the format")
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("upload", help="upload a mission to a vehicle over MAVLink")
+    p.add_argument("mission", metavar="MISSION", nargs="?", help="mission file (.waypoints or .plan)")
+    p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--verify", action="store_true", help="read the mission back and compare it item by item")
+    p.add_argument("--clear", action="store_true", help="clear the vehicle's mission instead of uploading")
+    p.set_defaults(func=_cmd_upload)
+
+    p = sub.add_parser("download", help="download the vehicle's mission over MAVLink")
+    p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string")
+    p.add_argument("--out", metavar="FILE", required=True, help="mission file to write")
+    p.set_defaults(func=_cmd_download)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``gcsplan`` with ``argv`` (default: ``sys.argv[1:]``) and return the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            return EXIT_BAD_INPUT
+        return int(args.func(args))
+    except _UsageError as exc:
+        print(f"gcsplan: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except InputError as exc:
+        print(f"gcsplan: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except GcsplanError as exc:
+        print(f"gcsplan: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print("gcsplan: error: interrupted", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as exc:  # the funnel: no traceback for the user unless asked
+        if os.environ.get("GCSPLAN_DEBUG"):
+            raise
+        print(f"gcsplan: error: internal error: {type(exc).__name__}: {exc} (set GCSPLAN_DEBUG=1 for the traceback)", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

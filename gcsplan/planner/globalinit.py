@@ -1,0 +1,283 @@
+"""Global initialisation of the BVP: grid geodesics of the metric ``(f + λ)|dx|`` and homotopy classes.
+
+The BVP (20)-(23) finds local optima only.  The line integral ``∫ f dl`` is the length of the path
+in the metric ``f |dx|``; a fixed-length optimum is a geodesic of ``(f + λ)|dx|`` where
+``λ = H`` is the length multiplier of (19) (see :mod:`gcsplan.planner.bvp`).  A shortest path on
+a 16-connected grid graph (scipy's Dijkstra) with edge weights ``∫ (f + λ) dl`` therefore gives the
+global basin, and bisection on ``λ >= 0`` gives the length-constrained variant (the bound
+``Ṽ <= V2 T2`` is typically active).  Candidates in other homotopy classes (passing on the
+other side of a strong threat) come from the same graph with the edges that cross a cut (a ray
+from the threat centre, perpendicular to AB, to the box edge) removed.
+
+Points are ``(2, n)`` arrays in metres; boxes are ``(x_min, x_max, y_min, y_max)`` in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ..threats import ThreatField
+
+__all__ = [
+    "GridGraph",
+    "GridPath",
+    "reachable_box",
+    "build_grid_graph",
+    "grid_shortest_path",
+    "length_constrained_grid_path",
+    "winding_signature",
+    "strong_threat_centres",
+    "cut_edges",
+    "homotopy_grid_paths",
+]
+
+Box = tuple[float, float, float, float]
+
+# 16-connected neighbourhood (one direction of each undirected edge).
+_OFFSETS = ((1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2))
+
+
+def reachable_box(start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float) -> Box:
+    """Bounding box of the ellipse ``{P : |PA| + |PB| <= L}`` holding every path of length ``<= L``."""
+    a, b = np.asarray(start_m, float), np.asarray(goal_m, float)
+    c = 0.5 * (a + b)
+    d = float(np.hypot(*(b - a)))
+    semi_major = 0.5 * max_length_m
+    semi_minor = math.sqrt(max(semi_major**2 - (0.5 * d) ** 2, 0.0))
+    cos, sin = (b - a) / d
+    ex = math.hypot(semi_major * cos, semi_minor * sin)
+    ey = math.hypot(semi_major * sin, semi_minor * cos)
+    return (c[0] - ex, c[0] + ex, c[1] - ey, c[1] + ey)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class GridGraph:
+    """A 16-connected grid graph over ``box`` with per-edge length and mean hazard rate.
+
+    ``x`` ``(nx,)``, ``y`` ``(ny,)`` node coordinates (metres); node ``k = i * ny + j`` is
+    ``(x[i], y[j])``; ``tails``, ``heads`` ``(E,)`` node indices; ``lengths_m`` ``(E,)``;
+    ``mean_rate`` ``(E,)`` the Simpson mean of f along the edge (per second).  Read-only arrays.
+    """
+
+    box: Box
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    tails: NDArray[np.int64]
+    heads: NDArray[np.int64]
+    lengths_m: NDArray[np.float64]
+    mean_rate: NDArray[np.float64]
+
+    @property
+    def node_count(self) -> int:
+        return self.x.size * self.y.size
+
+    def node_xy(self, k: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Coordinates ``(2, n)`` of nodes ``k`` ``(n,)``."""
+        k = np.asarray(k)
+        return np.vstack((self.x[k // self.y.size], self.y[k % self.y.size]))
+
+    def nearest_node(self, p_m: NDArray[np.float64]) -> int:
+        i = int(np.clip(np.rint((p_m[0] - self.x[0]) / (self.x[1] - self.x[0])), 0, self.x.size - 1))
+        j = int(np.clip(np.rint((p_m[1] - self.y[0]) / (self.y[1] - self.y[0])), 0, self.y.size - 1))
+        return i * self.y.size + j
+
+
+def build_grid_graph(field: ThreatField, box: Box, cells: int) -> GridGraph:
+    """The grid graph over ``box`` with about ``cells`` square cells along its longer side."""
+    x0, x1, y0, y1 = box
+    h = max(x1 - x0, y1 - y0) / cells
+    nx = max(3, int(math.ceil((x1 - x0) / h)) + 1)
+    ny = max(3, int(math.ceil((y1 - y0) / h)) + 1)
+    x = np.linspace(x0, x1, nx)
+    y = np.linspace(y0, y1, ny)
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    tails, heads = [], []
+    for di, dj in _OFFSETS:
+        ok = (ii + di < nx) & (jj + dj >= 0) & (jj + dj < ny)
+        tails.append((ii * ny + jj)[ok])
+        heads.append(((ii + di) * ny + jj + dj)[ok])
+    t = np.concatenate(tails)
+    hd = np.concatenate(heads)
+    node_f = field.value(np.vstack((np.repeat(x, ny), np.tile(y, nx))))
+    pt = np.vstack((x[t // ny], y[t % ny]))
+    ph = np.vstack((x[hd // ny], y[hd % ny]))
+    mid_f = field.value(0.5 * (pt + ph))
+    mean_rate = (node_f[t] + 4.0 * mid_f + node_f[hd]) / 6.0
+    lengths = np.hypot(*(ph - pt))
+    for a in (x, y, t, hd, lengths, mean_rate):
+        a.setflags(write=False)
+    return GridGraph(box=box, x=x, y=y, tails=t, heads=hd, lengths_m=lengths, mean_rate=mean_rate)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class GridPath:
+    """A grid shortest path from A to B: ``path_m`` ``(2, m)`` metres, its length (m), its line
+    integral ``∫ f dl`` on the grid (hazard·m) and the multiplier ``λ`` (per second) it was found with."""
+
+    path_m: NDArray[np.float64]
+    length_m: float
+    line_integral: float
+    multiplier_per_s: float
+
+
+def grid_shortest_path(
+    graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], multiplier: float,
+    blocked: Optional[NDArray[np.bool_]] = None,
+) -> Optional[GridPath]:
+    """Dijkstra shortest path for weights ``∫ (f + multiplier) dl``; ``None`` if B is unreachable.
+
+    The end nodes are the grid nodes nearest to A and B, replaced by A and B themselves.
+    ``blocked`` ``(E,)`` removes edges (homotopy cuts).
+    """
+    keep = slice(None) if blocked is None else ~blocked
+    t, h = graph.tails[keep], graph.heads[keep]
+    w = graph.lengths_m[keep] * (graph.mean_rate[keep] + multiplier)
+    n = graph.node_count
+    g = csr_matrix((np.concatenate((w, w)), (np.concatenate((t, h)), np.concatenate((h, t)))), shape=(n, n))
+    src, dst = graph.nearest_node(start_m), graph.nearest_node(goal_m)
+    dist, pred = dijkstra(g, indices=src, return_predecessors=True)
+    if not math.isfinite(dist[dst]):
+        return None
+    nodes = [dst]
+    while nodes[-1] != src:
+        nodes.append(int(pred[nodes[-1]]))
+    xy = graph.node_xy(np.array(nodes[::-1]))
+    xy[:, 0] = start_m
+    xy[:, -1] = goal_m
+    seg = np.hypot(*np.diff(xy, axis=1))
+    length = float(seg.sum())
+    integral = float(dist[dst] - multiplier * graph.lengths_m[keep].dtype.type(0)) - multiplier * length
+    xy.setflags(write=False)
+    return GridPath(path_m=xy, length_m=length, line_integral=max(integral, 0.0), multiplier_per_s=multiplier)
+
+
+def length_constrained_grid_path(
+    graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
+    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 12,
+) -> Optional[GridPath]:
+    """The grid geodesic of ``(f + λ)|dx|`` with the least ``λ >= 0`` whose length is ``<= max_length_m``.
+
+    Lagrangian relaxation of the length-constrained problem (Zabarankin, Uryasev, Pardalos 2002):
+    ``λ = 0`` if the free optimum is short enough, else bisection (geometric) on ``λ``.
+    Returns the shortest path found if no ``λ`` meets the bound (grid too coarse for it).
+    """
+    free = grid_shortest_path(graph, start_m, goal_m, 0.0, blocked)
+    if free is None or free.length_m <= max_length_m:
+        return free
+    scale = max(float(np.max(graph.mean_rate)), 1e-300)
+    lo, hi = 0.0, 1e-3 * scale
+    best = grid_shortest_path(graph, start_m, goal_m, hi, blocked)
+    for _ in range(60):
+        if best.length_m <= max_length_m:
+            break
+        lo, hi = hi, hi * 4.0
+        best = grid_shortest_path(graph, start_m, goal_m, hi, blocked)
+    else:
+        return best
+    for _ in range(iterations):
+        mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+        p = grid_shortest_path(graph, start_m, goal_m, mid, blocked)
+        if p.length_m <= max_length_m:
+            hi, best = mid, p
+        else:
+            lo = mid
+    return best
+
+
+def winding_signature(path_m: NDArray[np.float64], points_m: NDArray[np.float64]) -> tuple[int, ...]:
+    """Homotopy signature of a path A -> B relative to ``points_m`` ``(2, K)``: one int per point.
+
+    The path is closed by a detour far to the left of AB (B, B + R n, A + R n, A with ``n`` the
+    left normal and R large); entry k is the winding number of that loop about point k
+    (1: the point lies to the left of the path, 0: to its right, other values: loops).
+    """
+    a, b = path_m[:, 0], path_m[:, -1]
+    d = b - a
+    n = np.array([-d[1], d[0]]) / float(np.hypot(*d))
+    span = np.ptp(np.hstack((path_m, points_m)), axis=1).max() + float(np.hypot(*d))
+    r = 100.0 * span
+    loop = np.hstack((path_m, (b + r * n)[:, None], (a + r * n)[:, None], a[:, None]))
+    rel = loop[:, None, :] - points_m[:, :, None]  # (2, K, m)
+    ang = np.arctan2(rel[1], rel[0])
+    turn = np.diff(ang, axis=1)
+    turn = (turn + np.pi) % (2.0 * np.pi) - np.pi
+    return tuple(int(v) for v in np.rint(turn.sum(axis=1) / (2.0 * np.pi)))
+
+
+def strong_threat_centres(field: ThreatField, box: Box, max_count: int, merge_distance_m: float) -> NDArray[np.float64]:
+    """Centres ``(2, K)`` of the strongest sources inside ``box``, ranked by their own peak rate.
+
+    Sources closer than ``merge_distance_m`` to a stronger one are merged into it (one cut per
+    cluster), and sources weaker than 5 % of the strongest are ignored.
+    """
+    if len(field) == 0 or max_count <= 0:
+        return np.zeros((2, 0))
+    c = field.centres_m
+    peak = np.array([ThreatField((s,)).value(c[:, k : k + 1])[0] for k, s in enumerate(field.sources)])
+    inside = (c[0] >= box[0]) & (c[0] <= box[1]) & (c[1] >= box[2]) & (c[1] <= box[3])
+    order = [k for k in np.argsort(-peak) if inside[k]]
+    chosen: list[int] = []
+    for k in order:
+        if peak[k] < 0.05 * peak[order[0]]:
+            break
+        if all(np.hypot(*(c[:, k] - c[:, j])) > merge_distance_m for j in chosen):
+            chosen.append(k)
+        if len(chosen) == max_count:
+            break
+    return c[:, chosen].reshape(2, -1)
+
+
+def cut_edges(graph: GridGraph, origin_m: NDArray[np.float64], direction: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Edges ``(E,)`` that cross the ray from ``origin_m`` along ``direction`` to the box edge."""
+    span = max(graph.box[1] - graph.box[0], graph.box[3] - graph.box[2])
+    p = np.asarray(origin_m, float)
+    q = p + 4.0 * span * np.asarray(direction, float) / float(np.hypot(*direction))
+    a = graph.node_xy(graph.tails)
+    b = graph.node_xy(graph.heads)
+
+    def orient(u, v, w):
+        return (v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0])
+
+    o1 = orient(p[:, None], q[:, None], a)
+    o2 = orient(p[:, None], q[:, None], b)
+    o3 = orient(a, b, p[:, None])
+    o4 = orient(a, b, q[:, None])
+    return (o1 * o2 <= 0.0) & (o3 * o4 <= 0.0)
+
+
+def homotopy_grid_paths(
+    graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
+    centres_m: NDArray[np.float64],
+) -> tuple[tuple[GridPath, tuple[int, ...]], ...]:
+    """Length-constrained grid paths, one per distinct homotopy class, best (grid cost) first.
+
+    The unconstrained-class path, then for each centre in ``centres_m`` ``(2, K)`` the paths forced
+    to each side of it by a cut; each with its :func:`winding_signature` about ``centres_m``.
+    """
+    d = np.asarray(goal_m, float) - np.asarray(start_m, float)
+    normal = np.array([-d[1], d[0]])
+    found: dict[tuple[int, ...], GridPath] = {}
+    first = length_constrained_grid_path(graph, start_m, goal_m, max_length_m)
+    trials = [first]
+    for k in range(centres_m.shape[1]):
+        for sign in (1.0, -1.0):
+            blocked = cut_edges(graph, centres_m[:, k], sign * normal)
+            # A start or goal sitting on the cut would disconnect them: leave those classes out.
+            trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked))
+    for p in trials:
+        if p is None:
+            continue
+        sig = winding_signature(p.path_m, centres_m)
+        cost = p.line_integral + p.multiplier_per_s * p.length_m
+        old = found.get(sig)
+        if old is None or cost < old.line_integral + old.multiplier_per_s * old.length_m:
+            found[sig] = p
+    ranked = sorted(found.items(), key=lambda kv: kv[1].line_integral)
+    return tuple((p, sig) for sig, p in ranked)

@@ -1,0 +1,150 @@
+"""The 2D planning problem of the seed's section III.A and its admissible path lengths.
+
+Lengths are metres, speeds m/s, times s; points are ``(2,)`` arrays (east, north) in the
+local frame.
+
+Derivation of the admissible specified speed (Step 1 of the seed's algorithm)
+-----------------------------------------------------------------------------
+The seed's printed inequalities before eq. (11) are garbled (both read ``L <= ...``).  With the
+change of variable ``s = t / T`` of eq. (11) the specified speed ``Ṽ = V T`` of eq. (13) is the
+length of the path.  A path of length ``Ṽ`` is admissible when it can be flown at a constant
+speed ``V ∈ [V1, V2]`` in a time ``T = Ṽ / V ∈ [T1, T2]`` (eq. (14)).  The set of products
+``{V T : V ∈ [V1, V2], T ∈ [T1, T2]}`` of two intervals of non-negative numbers is the interval
+``[V1 T1, V2 T2]``.  A path from A to B is at least as long as the chord, so::
+
+    Ṽ ∈ [max(|AB|, V1 T1), V2 T2]                                   (Ṽ-range)
+
+and the problem is infeasible when ``|AB| > V2 T2`` (the goal cannot be reached in time even
+flying straight at full speed) or ``V1 T1 > V2 T2`` (empty limits; impossible once the ranges
+are validated).  For a given admissible ``Ṽ`` the admissible speeds are
+``V ∈ [max(V1, Ṽ / T2), min(V2, Ṽ / T1)]``, never empty inside (Ṽ-range); by Proposition 1
+the risk ``J = Ṽ J_aux / V`` is least at the largest of them, :func:`fastest_speed`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InfeasibleError
+from ..threats import ThreatField
+
+__all__ = [
+    "PlanningProblem",
+    "admissible_length_range",
+    "admissible_speed_range",
+    "fastest_speed",
+]
+
+
+def _point(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    p = np.array(value, dtype=float)
+    if p.shape != (2,):
+        raise ValueError(f"planner: {name}: expected shape (2,), got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"planner: {name}: must be finite, got {p.tolist()}")
+    p.setflags(write=False)
+    return p
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class PlanningProblem:
+    """The 2D problem (8)-(10): fly from ``start_m`` to ``goal_m`` minimising ``∫ f dt``.
+
+    ``threats``
+        the hazard-rate field f (per second) in metres.
+    ``start_m``, ``goal_m``
+        A and B, shape ``(2,)``, metres (read-only arrays).
+    ``speed_range_m_s``
+        ``(V1, V2)``, ``0 < V1 <= V2 < inf``.
+    ``time_range_s``
+        ``(T1, T2)``, ``0 <= T1 <= T2``; ``T2`` may be ``inf``.
+    ``area_m``
+        optional planning area ``(x_min, x_max, y_min, y_max)`` in metres that must contain
+        the path (for instance the terrain extent); it must contain A and B.
+    """
+
+    threats: ThreatField
+    start_m: NDArray[np.float64]
+    goal_m: NDArray[np.float64]
+    speed_range_m_s: tuple[float, float]
+    time_range_s: tuple[float, float]
+    area_m: Optional[tuple[float, float, float, float]] = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.threats, ThreatField):
+            raise TypeError(f"planner: threats: expected a ThreatField, got {type(self.threats).__name__}")
+        a = _point("start_m", self.start_m)
+        b = _point("goal_m", self.goal_m)
+        object.__setattr__(self, "start_m", a)
+        object.__setattr__(self, "goal_m", b)
+        if float(np.hypot(*(b - a))) == 0.0:
+            raise ValueError(f"planner: goal_m: must differ from start_m, both are {a.tolist()}")
+        v1, v2 = (float(v) for v in self.speed_range_m_s)
+        if not (math.isfinite(v1) and math.isfinite(v2) and 0.0 < v1 <= v2):
+            raise ValueError(f"planner: speed_range_m_s: expected finite 0 < V1 <= V2, got ({v1!r}, {v2!r})")
+        t1, t2 = (float(t) for t in self.time_range_s)
+        if not (math.isfinite(t1) and not math.isnan(t2) and 0.0 <= t1 <= t2):
+            raise ValueError(f"planner: time_range_s: expected 0 <= T1 <= T2 with T1 finite, got ({t1!r}, {t2!r})")
+        object.__setattr__(self, "speed_range_m_s", (v1, v2))
+        object.__setattr__(self, "time_range_s", (t1, t2))
+        if self.area_m is not None:
+            box = tuple(float(v) for v in self.area_m)
+            if len(box) != 4 or not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
+                raise ValueError(f"planner: area_m: expected finite (x_min, x_max, y_min, y_max) with x_min < x_max, y_min < y_max, got {self.area_m!r}")
+            for name, p in (("start_m", a), ("goal_m", b)):
+                if not (box[0] <= p[0] <= box[1] and box[2] <= p[1] <= box[3]):
+                    raise ValueError(f"planner: {name}: {p.tolist()} lies outside area_m {box}")
+            object.__setattr__(self, "area_m", box)
+
+    @property
+    def chord_m(self) -> float:
+        """``|AB|``, metres."""
+        return float(np.hypot(*(self.goal_m - self.start_m)))
+
+
+def admissible_length_range(problem: PlanningProblem) -> tuple[float, float]:
+    """``(Ṽ_min, Ṽ_max) = (max(|AB|, V1 T1), V2 T2)`` in metres (module docstring; eq. (14)).
+
+    ``Ṽ_max`` is ``inf`` when ``T2`` is.  Raises :class:`InfeasibleError` naming the numbers when
+    the straight distance exceeds ``V2 T2`` or the range is empty.
+    """
+    (v1, v2), (t1, t2) = problem.speed_range_m_s, problem.time_range_s
+    chord = problem.chord_m
+    hi = v2 * t2
+    if chord > hi:
+        raise InfeasibleError(
+            f"planner: limits: straight distance |AB| = {chord:.6g} m exceeds V2*T2 = {v2:.6g} m/s * {t2:.6g} s = {hi:.6g} m"
+        )
+    lo = max(chord, v1 * t1)
+    if lo > hi:
+        raise InfeasibleError(
+            f"planner: limits: V1*T1 = {v1:.6g} m/s * {t1:.6g} s = {v1 * t1:.6g} m exceeds V2*T2 = {v2:.6g} m/s * {t2:.6g} s = {hi:.6g} m"
+        )
+    return lo, hi
+
+
+def admissible_speed_range(problem: PlanningProblem, length_m: float) -> tuple[float, float]:
+    """Speeds ``[max(V1, Ṽ/T2), min(V2, Ṽ/T1)]`` (m/s) that fly ``length_m`` within ``[T1, T2]``.
+
+    Returns ``(lo, hi)``; ``lo > hi`` means no admissible speed for this length.
+    """
+    (v1, v2), (t1, t2) = problem.speed_range_m_s, problem.time_range_s
+    lo = max(v1, length_m / t2) if t2 > 0.0 else math.inf
+    hi = min(v2, length_m / t1) if t1 > 0.0 else v2
+    return lo, hi
+
+
+def fastest_speed(problem: PlanningProblem, length_m: float) -> float:
+    """The largest admissible speed for a path of ``length_m`` metres (Proposition 1), m/s.
+
+    Raises :class:`InfeasibleError` if no speed is admissible for that length.
+    """
+    lo, hi = admissible_speed_range(problem, length_m)
+    if lo > hi * (1.0 + 1e-12):
+        raise InfeasibleError(f"planner: length_m: no admissible speed flies {length_m:.6g} m; needs V in [{lo:.6g}, {hi:.6g}] m/s")
+    return hi

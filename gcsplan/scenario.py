@@ -1,0 +1,516 @@
+"""Scenario files: the TOML description of a planning problem, validated key by key.
+
+A scenario names the local frame, the route, the threats, the vehicle, the
+terrain, the altitude policy and the mission options (the README documents every
+key).  :func:`load_scenario` reads a file and :func:`parse_scenario` a TOML text;
+both return a :class:`Scenario` whose lengths are all metres in the local frame
+(x east, y north), whatever the file's ``units``.  Every problem is reported as
+one :class:`~gcsplan.errors.ScenarioError` line ``FILE: KEY: reason``, unknown
+keys included, so that typos are caught.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import demfiles
+from .errors import GcsplanError, ScenarioError
+from .geo import LocalFrame
+from .terrain import (
+    DelaunayTerrain,
+    FlatTerrain,
+    GeographicGridTerrain,
+    GridTerrain,
+    Terrain,
+    seed_terrain,
+)
+from .threats import (
+    GaussianThreat,
+    ModifiedRationalThreat,
+    RationalSmoothThreat,
+    RationalThreat,
+    Threat,
+    ThreatField,
+    ThreatModel,
+)
+
+__all__ = [
+    "AltitudeFrame",
+    "Autopilot",
+    "EndAction",
+    "Vehicle",
+    "AltitudePolicy",
+    "MissionOptions",
+    "Scenario",
+    "load_scenario",
+    "parse_scenario",
+]
+
+
+class AltitudeFrame(StrEnum):
+    """The altitude reference of mission items: AMSL, relative to home, or above terrain."""
+
+    AMSL = "amsl"
+    RELATIVE = "relative"
+    TERRAIN = "terrain"
+
+
+class Autopilot(StrEnum):
+    """The autopilot flavour a mission is written for."""
+
+    ARDUPILOT = "ardupilot"
+    PX4 = "px4"
+
+
+class EndAction(StrEnum):
+    """What the vehicle does after the last waypoint."""
+
+    LAND = "land"
+    RTL = "rtl"
+    LOITER = "loiter"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Vehicle:
+    """Admissible cruise speeds (m/s), flight times (s) and vertical rates (m/s)."""
+
+    speed_min_m_s: float
+    speed_max_m_s: float
+    flight_time_min_s: float = 0.0
+    flight_time_max_s: float = math.inf
+    max_climb_m_s: float = 5.0
+    max_descent_m_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.speed_min_m_s <= self.speed_max_m_s < math.inf:
+            raise ValueError(f"speed_m_s: need 0 < V1 <= V2 < inf, got [{self.speed_min_m_s}, {self.speed_max_m_s}]")
+        if not 0.0 <= self.flight_time_min_s <= self.flight_time_max_s:
+            raise ValueError(
+                f"flight_time_s: need 0 <= T1 <= T2, got [{self.flight_time_min_s}, {self.flight_time_max_s}]"
+            )
+        for name in ("max_climb_m_s", "max_descent_m_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}: must be > 0, got {value}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AltitudePolicy:
+    """Heights above terrain (metres) the trajectory keeps, and the mission's altitude frame.
+
+    ``home_amsl_m`` is the home altitude (metres AMSL) used by the relative frame;
+    ``None`` means the terrain height at the start.
+    """
+
+    clearance_m: float = 50.0
+    ceiling_m: float = 300.0
+    frame: AltitudeFrame = AltitudeFrame.RELATIVE
+    home_amsl_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.clearance_m) and self.clearance_m >= 0.0):
+            raise ValueError(f"clearance_m: must be >= 0, got {self.clearance_m}")
+        if not (math.isfinite(self.ceiling_m) and self.ceiling_m > self.clearance_m):
+            raise ValueError(f"ceiling_m: must be > clearance_m ({self.clearance_m}), got {self.ceiling_m}")
+        object.__setattr__(self, "frame", AltitudeFrame(self.frame))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MissionOptions:
+    """How the trajectory becomes mission items: flavour, tolerance (m), capacity, takeoff (m), end."""
+
+    autopilot: Autopilot = Autopilot.ARDUPILOT
+    tolerance_m: float = 10.0
+    max_items: int = 700
+    takeoff_alt_m: float = 30.0
+    end: EndAction = EndAction.RTL
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
+        object.__setattr__(self, "end", EndAction(self.end))
+        if not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0.0):
+            raise ValueError(f"tolerance_m: must be > 0, got {self.tolerance_m}")
+        if self.max_items < 2:
+            raise ValueError(f"max_items: must be >= 2, got {self.max_items}")
+        if not (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0.0):
+            raise ValueError(f"takeoff_alt_m: must be > 0, got {self.takeoff_alt_m}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Scenario:
+    """A validated planning problem, every length in metres of the local frame.
+
+    ``unit_m`` is the file's length unit in metres (kept for reports);
+    ``area_m`` is the optional planning area ``(x_min, x_max, y_min, y_max)``;
+    ``max_length_m`` an optional upper bound on the path length (range, fuel).
+    """
+
+    name: str
+    source: str
+    frame: LocalFrame
+    unit_m: float
+    start_xy_m: tuple[float, float]
+    goal_xy_m: tuple[float, float]
+    threats: ThreatField
+    terrain: Terrain
+    vehicle: Vehicle
+    altitude: AltitudePolicy
+    mission: MissionOptions
+    area_m: tuple[float, float, float, float] | None = None
+    max_length_m: float | None = None
+
+    @property
+    def straight_distance_m(self) -> float:
+        """Distance |AB| between start and goal, metres."""
+        return math.hypot(self.goal_xy_m[0] - self.start_xy_m[0], self.goal_xy_m[1] - self.start_xy_m[1])
+
+
+# --------------------------------------------------------------------------- parsing helpers
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+class _Table:
+    """One TOML table being read: tracks its key path and which keys were used."""
+
+    def __init__(self, source: str, path: str, data: Any):
+        self.source = source
+        self.path = path
+        if not isinstance(data, dict):
+            raise self.error_at(path, f"must be a table, got {type(data).__name__}")
+        self.data = data
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def error_at(self, key: str, reason: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {key}: {reason}")
+
+    def error(self, name: str, reason: str) -> ScenarioError:
+        return self.error_at(self.key(name), reason)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def raw(self, name: str, default: Any = ..., required: bool = False) -> Any:
+        if name not in self.data:
+            if required or default is ...:
+                raise self.error(name, "missing")
+            return default
+        self.used.add(name)
+        return self.data[name]
+
+    def table(self, name: str, required: bool = False) -> _Table | None:
+        if name not in self.data:
+            if required:
+                raise self.error(name, "missing")
+            return None
+        return _Table(self.source, self.key(name), self.raw(name))
+
+    def number(self, name: str, default: Any = ..., *, check: Callable[[float], str | None] | None = None) -> float:
+        value = self.raw(name, default)
+        return self._number(self.key(name), value, check)
+
+    def _number(self, key: str, value: Any, check: Callable[[float], str | None] | None) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error_at(key, f"must be a number, got {_fmt(value)}")
+        value = float(value)
+        if math.isnan(value):
+            raise self.error_at(key, "must be a number, got nan")
+        if check is not None:
+            reason = check(value)
+            if reason:
+                raise self.error_at(key, f"{reason}, got {_fmt(value)}")
+        return value
+
+    def integer(self, name: str, default: Any = ..., *, minimum: int | None = None) -> int:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"must be an integer, got {_fmt(value)}")
+        if minimum is not None and value < minimum:
+            raise self.error(name, f"must be >= {minimum}, got {value}")
+        return value
+
+    def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            raise self.error(name, f"must be a string, got {_fmt(value)}")
+        if choices is not None and value not in choices:
+            raise self.error(name, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        return value
+
+    def pair(self, name: str, default: Any = ..., *, check: Callable[[float], str | None] | None = None) -> tuple[float, float]:
+        value = self.raw(name, default)
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise self.error(name, f"must be a list of two numbers, got {_fmt(value)}")
+        lo = self._number(f"{self.key(name)}[0]", value[0], check)
+        hi = self._number(f"{self.key(name)}[1]", value[1], check)
+        if lo > hi:
+            raise self.error(name, f"first value must not exceed the second, got [{_fmt(lo)}, {_fmt(hi)}]")
+        return lo, hi
+
+    def finish(self) -> None:
+        unknown = [k for k in self.data if k not in self.used]
+        if unknown:
+            raise self.error(unknown[0], "unknown key")
+
+
+def _positive(v: float) -> str | None:
+    return None if math.isfinite(v) and v > 0.0 else "must be > 0"
+
+
+def _non_negative(v: float) -> str | None:
+    return None if math.isfinite(v) and v >= 0.0 else "must be >= 0"
+
+
+def _finite(v: float) -> str | None:
+    return None if math.isfinite(v) else "must be finite"
+
+
+def _non_negative_or_inf(v: float) -> str | None:
+    return None if v >= 0.0 else "must be >= 0"
+
+
+_UNITS = {"m": 1.0, "km": 1000.0}
+
+
+def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float, required: bool = True) -> tuple[float, float] | None:
+    """A point ``{x, y}`` in frame units or ``{lat, lon}`` in degrees, returned in metres."""
+    t = parent.table(name, required=required)
+    if t is None:
+        return None
+    if t.has("lat") or t.has("lon"):
+        lat = t.number("lat", check=lambda v: None if -90.0 <= v <= 90.0 else "must be within [-90, 90] degrees")
+        lon = t.number("lon", check=lambda v: None if -180.0 <= v <= 180.0 else "must be within [-180, 180] degrees")
+        t.finish()
+        x, y = frame.geodetic_to_enu(lat, lon)
+        return float(x), float(y)
+    if not (t.has("x") or t.has("y")):
+        raise parent.error(name, "must be { x = ..., y = ... } or { lat = ..., lon = ... }")
+    x = t.number("x", check=_finite)
+    y = t.number("y", check=_finite)
+    t.finish()
+    return x * unit_m, y * unit_m
+
+
+_THREAT_PARAMS = {
+    ThreatModel.GAUSSIAN: ("alpha", "beta", "gamma"),
+    ThreatModel.RATIONAL: ("alpha", "v", "m"),
+    ThreatModel.MODIFIED_RATIONAL: ("alpha", "v", "m", "n"),
+    ThreatModel.RATIONAL_SMOOTH: ("a", "b", "c", "d", "n"),
+}
+
+
+def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: float) -> Threat:
+    model_name = t.string("model", choices=tuple(m.value for m in ThreatModel))
+    model = ThreatModel(model_name)
+    x_m, y_m = _point(t, "at", frame, unit_m)
+    # Parameters are in frame units: build the source in units, then scale it to metres.
+    p = {name: t.number(name, check=_positive) for name in _THREAT_PARAMS[model]}
+    x_u, y_u = x_m / unit_m, y_m / unit_m
+    if model is ThreatModel.GAUSSIAN:
+        threat: Threat = GaussianThreat(x_m=x_u, y_m=y_u, **p)
+    elif model is ThreatModel.RATIONAL_SMOOTH:
+        threat = RationalSmoothThreat(x_m=x_u, y_m=y_u, **p)
+    else:
+        rho0 = t.number("min_distance", default_min_distance, check=_positive)
+        cls = RationalThreat if model is ThreatModel.RATIONAL else ModifiedRationalThreat
+        threat = cls(x_m=x_u, y_m=y_u, min_distance_m=rho0, **p)
+    t.finish()
+    return threat.scaled(unit_m)
+
+
+def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float) -> Terrain:
+    if t is None:
+        return FlatTerrain(elevation_m=0.0)
+    source = t.string("source", "flat")
+    method = t.string("method", "bilinear", choices=("bilinear", "triangles"))
+    if source == "flat":
+        elevation = t.number("elevation_m", 0.0, check=_finite)
+        t.finish()
+        return FlatTerrain(elevation_m=elevation)
+    path = Path(source)
+    if not path.is_absolute():
+        path = base_dir / path
+    suffix = path.suffix.lower()
+    if source != "seed" and suffix not in (".hgt", ".asc", ".csv", ".tif", ".tiff"):
+        raise t.error("source", f"must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got {source!r}")
+    if t.has("elevation_m"):
+        raise t.error("elevation_m", f"only for source = 'flat', not {source!r}")
+    if source == "seed":
+        t.finish()
+        return seed_terrain(unit_m)
+    if suffix in (".tif", ".tiff"):
+        raise t.error("source", "GeoTIFF terrain is not supported by this version; convert it to .asc or .hgt")
+    crs = t.string("crs", "geographic", choices=("geographic", "local")) if suffix == ".asc" else "geographic"
+    t.finish()
+    if not path.is_file():
+        raise t.error("source", f"no such file: {source!r}")
+    try:
+        if suffix == ".hgt":
+            grid = demfiles.read_hgt(path)
+            return GeographicGridTerrain(lat_deg=grid.lat_deg, lon_deg=grid.lon_deg, heights_m=grid.heights_m, frame=frame, method=method)
+        if suffix == ".asc":
+            grid = demfiles.read_asc(path, geographic=(crs == "geographic"))
+            if crs == "geographic":
+                return GeographicGridTerrain(lat_deg=grid.lat_deg, lon_deg=grid.lon_deg, heights_m=grid.heights_m, frame=frame, method=method)
+            return GridTerrain(x_m=grid.x_m * unit_m, y_m=grid.y_m * unit_m, heights_m=grid.heights_m, method=method)
+        pts = demfiles.read_height_csv(path)
+        if pts.kind is demfiles.HeightsKind.LATLON:
+            x, y = frame.geodetic_to_enu(pts.a, pts.b)
+        else:
+            x, y = pts.a * unit_m, pts.b * unit_m
+        return DelaunayTerrain(xy_m=np.vstack([x, y]), heights_m=pts.heights_m)
+    except GcsplanError:
+        raise
+    except ValueError as exc:
+        raise t.error("source", f"{path.name}: {exc}") from None
+
+
+def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
+    """Validate a scenario TOML ``text``; ``source`` names it in errors, ``base_dir`` resolves terrain paths."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: toml: {exc}") from None
+    top = _Table(source, "", data)
+    name = top.string("name")
+
+    ft = top.table("frame", required=True)
+    origin = ft.table("origin", required=True)
+    lat0 = origin.number("lat", check=lambda v: None if -89.0 <= v <= 89.0 else "must be within [-89, 89] degrees")
+    lon0 = origin.number("lon", check=lambda v: None if -180.0 <= v <= 180.0 else "must be within [-180, 180] degrees")
+    origin.finish()
+    units = ft.raw("units", "m")
+    if isinstance(units, str):
+        if units not in _UNITS:
+            raise ft.error("units", f"must be 'm', 'km' or metres per unit as a number, got {units!r}")
+        unit_m = _UNITS[units]
+    else:
+        unit_m = ft._number(ft.key("units"), units, _positive)
+    ft.finish()
+    frame = LocalFrame(origin_lat_deg=lat0, origin_lon_deg=lon0)
+
+    rt = top.table("route", required=True)
+    start = _point(rt, "start", frame, unit_m)
+    goal = _point(rt, "goal", frame, unit_m)
+    max_length_m = rt.number("max_length", math.inf, check=_positive) * unit_m if rt.has("max_length") else None
+    area = None
+    at = rt.table("area")
+    if at is not None:
+        x_min, x_max = at.number("x_min", check=_finite), at.number("x_max", check=_finite)
+        y_min, y_max = at.number("y_min", check=_finite), at.number("y_max", check=_finite)
+        at.finish()
+        if not (x_min < x_max and y_min < y_max):
+            raise rt.error("area", "needs x_min < x_max and y_min < y_max")
+        area = (x_min * unit_m, x_max * unit_m, y_min * unit_m, y_max * unit_m)
+        for label, (px, py) in (("start", start), ("goal", goal)):
+            if not (area[0] <= px <= area[1] and area[2] <= py <= area[3]):
+                raise rt.error(label, "lies outside route.area")
+    rt.finish()
+    distance = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    if distance == 0.0:
+        raise rt.error("goal", "coincides with route.start")
+    if max_length_m is not None and max_length_m < distance:
+        raise rt.error(
+            "max_length", f"{max_length_m / unit_m:g} is shorter than the straight distance {distance / unit_m:g} from start to goal"
+        )
+
+    raw_threats = top.raw("threats", [])
+    if not isinstance(raw_threats, list):
+        raise top.error("threats", "must be an array of tables ([[threats]])")
+    threats = ThreatField(
+        tuple(_threat(_Table(source, f"threats[{i}]", item), frame, unit_m, 0.01 * distance / unit_m) for i, item in enumerate(raw_threats))
+    )
+
+    vt = top.table("vehicle", required=True)
+    v1, v2 = vt.pair("speed_m_s", check=_positive)
+    t1, t2 = vt.pair("flight_time_s", (0.0, math.inf), check=_non_negative_or_inf)
+    vehicle = Vehicle(
+        speed_min_m_s=v1,
+        speed_max_m_s=v2,
+        flight_time_min_s=t1,
+        flight_time_max_s=t2,
+        max_climb_m_s=vt.number("max_climb_m_s", 5.0, check=_positive),
+        max_descent_m_s=vt.number("max_descent_m_s", 3.0, check=_positive),
+    )
+    vt.finish()
+
+    base = Path(base_dir)
+    terrain = _terrain(top.table("terrain"), base, frame, unit_m)
+    ends = np.array([[start[0], goal[0]], [start[1], goal[1]]])
+    inside = terrain.contains(ends)
+    for label, (px, py), ok in zip(("start", "goal"), (start, goal), inside):
+        if not ok:
+            raise rt.error(label, f"({px:.1f}, {py:.1f}) m lies outside the terrain data")
+
+    alt = top.table("altitude")
+    if alt is None:
+        altitude = AltitudePolicy()
+    else:
+        clearance = alt.number("clearance_m", 50.0, check=_non_negative)
+        ceiling = alt.number("ceiling_m", 300.0, check=_positive)
+        if ceiling <= clearance:
+            raise alt.error("ceiling_m", f"must be > clearance_m ({_fmt(clearance)}), got {_fmt(ceiling)}")
+        altitude = AltitudePolicy(
+            clearance_m=clearance,
+            ceiling_m=ceiling,
+            frame=AltitudeFrame(alt.string("frame", "relative", choices=tuple(f.value for f in AltitudeFrame))),
+            home_amsl_m=alt.number("home_amsl_m", None, check=_finite) if alt.has("home_amsl_m") else None,
+        )
+        alt.finish()
+
+    mt = top.table("mission")
+    if mt is None:
+        mission = MissionOptions()
+    else:
+        mission = MissionOptions(
+            autopilot=Autopilot(mt.string("autopilot", "ardupilot", choices=tuple(a.value for a in Autopilot))),
+            tolerance_m=mt.number("tolerance_m", 10.0, check=_positive),
+            max_items=mt.integer("max_items", 700, minimum=2),
+            takeoff_alt_m=mt.number("takeoff_alt_m", 30.0, check=_positive),
+            end=EndAction(mt.string("end", "rtl", choices=tuple(e.value for e in EndAction))),
+        )
+        mt.finish()
+    top.finish()
+
+    return Scenario(
+        name=name,
+        source=source,
+        frame=frame,
+        unit_m=unit_m,
+        start_xy_m=start,
+        goal_xy_m=goal,
+        threats=threats,
+        terrain=terrain,
+        vehicle=vehicle,
+        altitude=altitude,
+        mission=mission,
+        area_m=area,
+        max_length_m=max_length_m,
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate the scenario file at ``path`` (terrain paths are relative to it)."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: encoding: not UTF-8 text (byte {exc.start})") from None
+    return parse_scenario(text, source=str(path), base_dir=p.parent)

@@ -1,0 +1,310 @@
+"""Stationary threat fields: hazard rates f(x, y) per second, their gradients and Hessians.
+
+The field is the sum of independent sources, the seed's eq. (1),
+``f(x, y) = sum_i f_i(x, y)``.  Each source is one of the models of the seed's
+section II.A, written here with ``dx = x - x_i``, ``dy = y - y_i`` and
+``rho = hypot(dx, dy)``; every length is in metres and every rate per second:
+
+``gaussian``
+    ``alpha * exp(-(beta dx^2 + gamma dy^2))`` (the seed prints ``dx^2`` twice;
+    its second term is ``gamma dy^2``).  ``beta``, ``gamma`` in 1/m^2.
+``rational``
+    ``alpha * v^m / rho``.
+``modified_rational``
+    ``alpha * v^m / rho^n``.
+``rational_smooth``
+    ``a / (b + c dx^2 + d dy^2)^n``.  ``c``, ``d`` in 1/m^2, ``b`` dimensionless.
+
+The two rational models are singular at their centre.  gcsplan regularises them
+with a minimum distance ``rho_0 > 0`` (``min_distance_m``): ``rho`` is replaced by
+``sqrt(rho^2 + rho_0^2)``, so the rate is finite (``alpha v^m / rho_0^n`` at the
+centre), smooth, and within a relative ``n rho_0^2 / (2 rho^2)`` of the printed
+model at distance ``rho``.  No model returns inf or NaN for finite input.
+
+Point arrays are component-major: ``xy`` has shape ``(2, n)`` (row 0 east ``x``,
+row 1 north ``y``, metres); values are ``(n,)``, gradients ``(2, n)`` and
+Hessians ``(2, 2, n)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import ClassVar, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "ThreatModel",
+    "GaussianThreat",
+    "RationalThreat",
+    "ModifiedRationalThreat",
+    "RationalSmoothThreat",
+    "Threat",
+    "ThreatField",
+]
+
+
+class ThreatModel(StrEnum):
+    """The threat models of the seed's section II.A, by their scenario-file names."""
+
+    GAUSSIAN = "gaussian"
+    RATIONAL = "rational"
+    MODIFIED_RATIONAL = "modified_rational"
+    RATIONAL_SMOOTH = "rational_smooth"
+
+
+def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+    if positive:
+        if allow_zero and value < 0.0:
+            raise ValueError(f"{name}: must be >= 0, got {value!r}")
+        if not allow_zero and value <= 0.0:
+            raise ValueError(f"{name}: must be > 0, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class GaussianThreat:
+    """``alpha * exp(-(beta (x-x_m)^2 + gamma (y-y_m)^2))``; ``beta``, ``gamma`` in 1/m^2."""
+
+    model: ClassVar[ThreatModel] = ThreatModel.GAUSSIAN
+    x_m: float
+    y_m: float
+    alpha: float
+    beta: float
+    gamma: float
+
+    def __post_init__(self) -> None:
+        for name in ("x_m", "y_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name), positive=False))
+        for name in ("alpha", "beta", "gamma"):
+            object.__setattr__(self, name, _check(name, getattr(self, name)))
+
+    def scaled(self, factor: float) -> GaussianThreat:
+        """The same source with every length multiplied by ``factor``: ``f'(factor p) = f(p)``."""
+        k = _check("factor", factor)
+        return GaussianThreat(x_m=self.x_m * k, y_m=self.y_m * k, alpha=self.alpha, beta=self.beta / k**2, gamma=self.gamma / k**2)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RationalThreat:
+    """``alpha * v^m / rho``, regularised as ``rho -> sqrt(rho^2 + min_distance_m^2)``."""
+
+    model: ClassVar[ThreatModel] = ThreatModel.RATIONAL
+    x_m: float
+    y_m: float
+    alpha: float
+    v: float
+    m: float
+    min_distance_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("x_m", "y_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name), positive=False))
+        for name in ("alpha", "v", "m", "min_distance_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name)))
+
+    def scaled(self, factor: float) -> RationalThreat:
+        """The same source with every length multiplied by ``factor``: ``f'(factor p) = f(p)``."""
+        k = _check("factor", factor)
+        return RationalThreat(x_m=self.x_m * k, y_m=self.y_m * k, alpha=self.alpha * k, v=self.v, m=self.m, min_distance_m=self.min_distance_m * k)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ModifiedRationalThreat:
+    """``alpha * v^m / rho^n`` (n = 2 passive sensor, n = 4 radar), regularised as :class:`RationalThreat`."""
+
+    model: ClassVar[ThreatModel] = ThreatModel.MODIFIED_RATIONAL
+    x_m: float
+    y_m: float
+    alpha: float
+    v: float
+    m: float
+    n: float
+    min_distance_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("x_m", "y_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name), positive=False))
+        for name in ("alpha", "v", "m", "n", "min_distance_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name)))
+
+    def scaled(self, factor: float) -> ModifiedRationalThreat:
+        """The same source with every length multiplied by ``factor``: ``f'(factor p) = f(p)``."""
+        k = _check("factor", factor)
+        return ModifiedRationalThreat(
+            x_m=self.x_m * k, y_m=self.y_m * k, alpha=self.alpha * k**self.n, v=self.v, m=self.m, n=self.n,
+            min_distance_m=self.min_distance_m * k,
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RationalSmoothThreat:
+    """``a / (b + c (x-x_m)^2 + d (y-y_m)^2)^n``, the seed's smoothed model; ``c``, ``d`` in 1/m^2."""
+
+    model: ClassVar[ThreatModel] = ThreatModel.RATIONAL_SMOOTH
+    x_m: float
+    y_m: float
+    a: float
+    b: float
+    c: float
+    d: float
+    n: float
+
+    def __post_init__(self) -> None:
+        for name in ("x_m", "y_m"):
+            object.__setattr__(self, name, _check(name, getattr(self, name), positive=False))
+        for name in ("a", "b", "c", "d", "n"):
+            object.__setattr__(self, name, _check(name, getattr(self, name)))
+
+    def scaled(self, factor: float) -> RationalSmoothThreat:
+        """The same source with every length multiplied by ``factor``: ``f'(factor p) = f(p)``."""
+        k = _check("factor", factor)
+        return RationalSmoothThreat(x_m=self.x_m * k, y_m=self.y_m * k, a=self.a, b=self.b, c=self.c / k**2, d=self.d / k**2, n=self.n)
+
+
+Threat = Union[GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat]
+
+
+def _rational_form(t: Threat) -> tuple[float, float, float, float, float]:
+    """``(A, B, C, D, N)`` with ``f = A / (B + C dx^2 + D dy^2)^N`` for the rational-type models."""
+    if isinstance(t, RationalSmoothThreat):
+        return t.a, t.b, t.c, t.d, t.n
+    n = 1.0 if isinstance(t, RationalThreat) else t.n
+    return t.alpha * t.v**t.m, t.min_distance_m**2, 1.0, 1.0, n / 2.0
+
+
+# Points are processed in chunks so that the (sources, points) temporaries stay below this size.
+_CHUNK_ELEMENTS = 1 << 21
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ThreatField:
+    """The threat field ``f = sum_i f_i`` of the seed's eq. (1), vectorised over points and sources.
+
+    ``sources`` is a tuple of threats in metres; an empty tuple is the zero field.
+    """
+
+    sources: tuple[Threat, ...] = ()
+    _gauss: NDArray[np.float64] = field(init=False, repr=False)
+    _rational: NDArray[np.float64] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        sources = tuple(self.sources)
+        for i, s in enumerate(sources):
+            if not isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)):
+                raise TypeError(f"sources[{i}]: expected a threat, got {type(s).__name__}")
+        object.__setattr__(self, "sources", sources)
+        gauss = [(s.x_m, s.y_m, s.alpha, s.beta, s.gamma) for s in sources if isinstance(s, GaussianThreat)]
+        rational = [(s.x_m, s.y_m, *_rational_form(s)) for s in sources if not isinstance(s, GaussianThreat)]
+        # Parameter tables, one row per parameter and one column per source: (5, Mg) and (7, Mr).
+        g = np.array(gauss, dtype=float).reshape(-1, 5).T.copy()
+        r = np.array(rational, dtype=float).reshape(-1, 7).T.copy()
+        g.setflags(write=False)
+        r.setflags(write=False)
+        object.__setattr__(self, "_gauss", g)
+        object.__setattr__(self, "_rational", r)
+
+    def __len__(self) -> int:
+        return len(self.sources)
+
+    @property
+    def centres_m(self) -> NDArray[np.float64]:
+        """Source centres, shape ``(2, M)``, metres."""
+        return np.array([[s.x_m for s in self.sources], [s.y_m for s in self.sources]], dtype=float).reshape(2, -1)
+
+    def scaled(self, factor: float) -> ThreatField:
+        """The field with every length multiplied by ``factor`` (see each threat's ``scaled``)."""
+        return ThreatField(tuple(s.scaled(factor) for s in self.sources))
+
+    def value(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Hazard rate f (per second) at points ``xy_m`` of shape ``(2, n)``; returns ``(n,)``."""
+        return self._evaluate(xy_m, order=0)[0]
+
+    def gradient(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Gradient of f (per second per metre) at ``xy_m`` ``(2, n)``; returns ``(2, n)``."""
+        return self._evaluate(xy_m, order=1)[1]
+
+    def value_and_gradient(self, xy_m: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(f, grad f)`` with shapes ``(n,)`` and ``(2, n)`` in one pass."""
+        f, g, _ = self._evaluate(xy_m, order=1)
+        return f, g
+
+    def hessian(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Hessian of f (per second per square metre) at ``xy_m`` ``(2, n)``; returns ``(2, 2, n)``."""
+        return self._evaluate(xy_m, order=2)[2]
+
+    def derivatives(self, xy_m: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(f, grad f, Hessian f)`` with shapes ``(n,)``, ``(2, n)``, ``(2, 2, n)`` in one pass."""
+        return self._evaluate(xy_m, order=2)
+
+    def _evaluate(self, xy_m: ArrayLike, order: int):
+        xy = np.asarray(xy_m, dtype=float)
+        if xy.ndim != 2 or xy.shape[0] != 2:
+            raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
+        n = xy.shape[1]
+        f = np.zeros(n)
+        grad = np.zeros((2, n)) if order >= 1 else None
+        hess = np.zeros((2, 2, n)) if order >= 2 else None
+        m = max(1, self._gauss.shape[1] + self._rational.shape[1])
+        step = max(1, _CHUNK_ELEMENTS // m)
+        for lo in range(0, n, step):
+            sl = slice(lo, min(n, lo + step))
+            x = xy[0, sl]
+            y = xy[1, sl]
+            self._add_gaussian(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
+            self._add_rational(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
+        return f, grad, hess
+
+    def _add_gaussian(self, x, y, order, f, grad, hess) -> None:
+        if self._gauss.shape[1] == 0:
+            return
+        xi, yi, a, c, d = (row[:, None] for row in self._gauss)
+        dx = x[None, :] - xi
+        dy = y[None, :] - yi
+        g = a * np.exp(-(c * dx * dx + d * dy * dy))
+        f += g.sum(axis=0)
+        if order >= 1:
+            gx = -2.0 * c * dx
+            gy = -2.0 * d * dy
+            grad[0] += (gx * g).sum(axis=0)
+            grad[1] += (gy * g).sum(axis=0)
+            if order >= 2:
+                hxx = ((gx * gx - 2.0 * c) * g).sum(axis=0)
+                hxy = (gx * gy * g).sum(axis=0)
+                hyy = ((gy * gy - 2.0 * d) * g).sum(axis=0)
+                hess[0, 0] += hxx
+                hess[0, 1] += hxy
+                hess[1, 0] += hxy
+                hess[1, 1] += hyy
+
+    def _add_rational(self, x, y, order, f, grad, hess) -> None:
+        if self._rational.shape[1] == 0:
+            return
+        xi, yi, a, b, c, d, p = (row[:, None] for row in self._rational)
+        dx = x[None, :] - xi
+        dy = y[None, :] - yi
+        q = b + c * dx * dx + d * dy * dy
+        v = a * q**-p
+        f += v.sum(axis=0)
+        if order >= 1:
+            # d f / d q = -p f / q; q_x = 2 c dx, q_y = 2 d dy.
+            fq = -p * v / q
+            qx = 2.0 * c * dx
+            qy = 2.0 * d * dy
+            grad[0] += (fq * qx).sum(axis=0)
+            grad[1] += (fq * qy).sum(axis=0)
+            if order >= 2:
+                fqq = p * (p + 1.0) * v / (q * q)
+                hxx = (fqq * qx * qx + fq * 2.0 * c).sum(axis=0)
+                hxy = (fqq * qx * qy).sum(axis=0)
+                hyy = (fqq * qy * qy + fq * 2.0 * d).sum(axis=0)
+                hess[0, 0] += hxx
+                hess[0, 1] += hxy
+                hess[1, 0] += hxy
+                hess[1, 1] += hyy

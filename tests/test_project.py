@@ -1,0 +1,67 @@
+"""The project's own promises: the public API, the README's commands, CI."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import types
+from importlib.metadata import version
+from pathlib import Path
+
+import gcsplan
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _public_names(module) -> set[str]:
+    return {n for n in dir(module) if not n.startswith("_")} - {"annotations"}
+
+
+def test_all_lists_exactly_the_public_members():
+    exported = set(gcsplan.__all__) - {"__version__"}
+    modules = {n for n in _public_names(gcsplan) if type(getattr(gcsplan, n)).__name__ == "module"}
+    assert exported == _public_names(gcsplan) - modules
+    for name in gcsplan.__all__:
+        assert hasattr(gcsplan, name), name
+
+
+def test_every_public_member_has_a_docstring():
+    for name in gcsplan.__all__:
+        obj = getattr(gcsplan, name)
+        if isinstance(obj, (type, types.FunctionType)):
+            assert (obj.__doc__ or "").strip(), f"{name} has no docstring"
+
+
+def test_errors_form_one_tree():
+    for name in gcsplan.__all__:
+        obj = getattr(gcsplan, name)
+        if isinstance(obj, type) and issubclass(obj, Exception):
+            assert issubclass(obj, gcsplan.GcsplanError), name
+    assert issubclass(gcsplan.InputError, ValueError)
+    assert issubclass(gcsplan.LinkTimeoutError, TimeoutError)
+
+
+def test_version_is_the_installed_distribution():
+    assert gcsplan.__version__ == version("gcsplan")
+
+
+def _readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    setup = text.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```sh\n(.+?)\n```", setup)
+
+
+def test_readme_has_the_two_setup_commands_and_ci_runs_the_second():
+    commands = _readme_commands()
+    assert len(commands) == 2
+    install_and_run, run_tests = commands
+    assert install_and_run.startswith("pip install . && gcsplan ")
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert run_tests in ci, "the README's test command must be the last step of .ci/run, verbatim"
+    assert ci[-1] == run_tests
+
+
+def test_python_dash_m_runs_the_cli():
+    out = subprocess.run([sys.executable, "-m", "gcsplan", "--version"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == f"gcsplan {gcsplan.__version__}"
