@@ -10,8 +10,10 @@ the traceback of an unexpected error instead.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
+from pathlib import Path
 from typing import Sequence
 
 from . import __version__
@@ -37,12 +39,53 @@ def _not_available(command: str, issue: str) -> None:
     raise NotAvailableError(f"{command}: not available in gcsplan {__version__} yet ({issue})")
 
 
-def _cmd_plan(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
+class _Progress:
+    """A one-line progress indicator on stderr, silent unless stderr is a terminal."""
 
-    load_scenario(args.scenario)
-    _not_available("plan", "the 2D planner lands with the planner work")
-    return EXIT_FAILURE
+    def __init__(self, label: str, enabled: bool):
+        self.label = label
+        self.enabled = enabled and sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        width = 30
+        filled = int(width * done / total)
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .atomicio import write_text_atomic
+    from .planner import plan_path, problem_from_scenario
+    from .scenario import load_scenario
+    from .summary import human_summary, plan_summary, sweep_table
+
+    scenario = load_scenario(args.scenario)
+    progress = _Progress("sweep", not args.quiet)
+    try:
+        plan = plan_path(problem_from_scenario(scenario), progress=progress)
+    finally:
+        progress.close()
+    summary = plan_summary(plan, scenario_name=scenario.name, version=__version__)
+    if args.sweep_only:
+        print(json.dumps(summary["sweep"], indent=2) if args.json else sweep_table(plan))
+        return EXIT_OK
+    out = Path(args.out)
+    path = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps({k: v for k, v in summary.items() if k != "path_xy_m"}, indent=2))
+    elif not args.quiet:
+        print(f"{scenario.name}: wrote {path}")
+        print(human_summary(plan))
+    return EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -82,7 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan a scenario and write the results to a directory")
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
     p.add_argument("--out", metavar="DIR", default="gcsplan-out", help="output directory (default: gcsplan-out)")
-    p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table")
+    p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table, write nothing")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors, no progress")
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("demo", help="run the whole pipeline on the embedded default scenario")
@@ -130,6 +175,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except GcsplanError as exc:
         print(f"gcsplan: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"gcsplan: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILURE
     except KeyboardInterrupt:
         print("gcsplan: error: interrupted", file=sys.stderr)

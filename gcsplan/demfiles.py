@@ -299,7 +299,8 @@ def parse_asc(text: str, name: str, *, geographic: bool) -> GeoGrid | PlanarGrid
         raise TerrainDataError(f"{name}:{ln}: cellsize: must be > 0, got {cellsize!r}")
     nodata = header.get("nodata_value", (None, 0))[0]
 
-    heights = np.empty((nrows, ncols))
+    # Rows are collected as they are read, so a wrong header cannot allocate more than the data.
+    collected: list[NDArray[np.float64]] = []
     row = 0
     for lineno in range(first_data + 1, len(lines) + 1):
         tokens = lines[lineno - 1].split()
@@ -310,7 +311,7 @@ def parse_asc(text: str, name: str, *, geographic: bool) -> GeoGrid | PlanarGrid
         if len(tokens) != ncols:
             raise TerrainDataError(f"{name}:{lineno}: row {row + 1}: expected {ncols} values, got {len(tokens)}")
         try:
-            heights[row] = np.array(tokens, dtype=float)
+            collected.append(np.array(tokens, dtype=float))
         except ValueError:
             for col, token in enumerate(tokens, start=1):
                 if not _is_number(token):
@@ -321,14 +322,16 @@ def parse_asc(text: str, name: str, *, geographic: bool) -> GeoGrid | PlanarGrid
         row += 1
     if row < nrows:
         raise TerrainDataError(f"{name}:{len(lines)}: rows: expected {nrows} rows, got {row}")
+    heights = np.vstack(collected)
 
-    if nodata is not None:
-        heights[np.abs(heights - nodata) <= 1e-7 * max(1.0, abs(nodata))] = np.nan
-    if np.isinf(heights).any():
-        r, c = (int(v) for v in np.argwhere(np.isinf(heights))[0])
+    # Only NODATA_value marks a void: a literal nan or inf in the data is an error.
+    if not np.isfinite(heights).all():
+        r, c = (int(v) for v in np.argwhere(~np.isfinite(heights))[0])
         raise TerrainDataError(
             f"{name}:{_data_line(lines, first_data, r)}: row {r + 1}, column {c + 1}: must be finite, got {float(heights[r, c])!r}"
         )
+    if nodata is not None:
+        heights[np.abs(heights - nodata) <= 1e-7 * max(1.0, abs(nodata))] = np.nan
     heights = heights[::-1]  # file order is north first
 
     xs = header.get("xllcenter", (None, 0))[0]

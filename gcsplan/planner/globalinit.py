@@ -127,6 +127,42 @@ class GridPath:
     multiplier_per_s: float
 
 
+class _Search:
+    """Dijkstra over ``graph`` minus ``blocked`` edges, the sparse pattern built once for every ``λ``."""
+
+    def __init__(self, graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64],
+                 blocked: Optional[NDArray[np.bool_]]):
+        keep = np.ones(graph.tails.size, bool) if blocked is None else ~blocked
+        self.graph = graph
+        self.start_m, self.goal_m = np.asarray(start_m, float), np.asarray(goal_m, float)
+        t, h = graph.tails[keep], graph.heads[keep]
+        n = graph.node_count
+        # Stored entry k of the CSR matrix is doubled edge ``order[k]`` (the data are 1-based ids).
+        ids = np.arange(1, 2 * t.size + 1, dtype=float)
+        self.matrix = csr_matrix((ids, (np.concatenate((t, h)), np.concatenate((h, t)))), shape=(n, n))
+        self.order = self.matrix.data.astype(np.int64) - 1
+        self.lengths = np.tile(graph.lengths_m[keep], 2)
+        self.rate_lengths = np.tile(graph.lengths_m[keep] * graph.mean_rate[keep], 2)
+        self.src, self.dst = graph.nearest_node(self.start_m), graph.nearest_node(self.goal_m)
+
+    def path(self, multiplier: float) -> Optional[GridPath]:
+        self.matrix.data = (self.rate_lengths + multiplier * self.lengths)[self.order]
+        dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)
+        if not math.isfinite(dist[self.dst]):
+            return None
+        nodes = [self.dst]
+        while nodes[-1] != self.src:
+            nodes.append(int(pred[nodes[-1]]))
+        xy = self.graph.node_xy(np.array(nodes[::-1]))
+        graph_length = float(np.hypot(*np.diff(xy, axis=1)).sum())
+        integral = float(dist[self.dst]) - multiplier * graph_length
+        xy[:, 0] = self.start_m
+        xy[:, -1] = self.goal_m
+        xy.setflags(write=False)
+        length = float(np.hypot(*np.diff(xy, axis=1)).sum())
+        return GridPath(path_m=xy, length_m=length, line_integral=max(integral, 0.0), multiplier_per_s=multiplier)
+
+
 def grid_shortest_path(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], multiplier: float,
     blocked: Optional[NDArray[np.bool_]] = None,
@@ -136,54 +172,36 @@ def grid_shortest_path(
     The end nodes are the grid nodes nearest to A and B, replaced by A and B themselves.
     ``blocked`` ``(E,)`` removes edges (homotopy cuts).
     """
-    keep = slice(None) if blocked is None else ~blocked
-    t, h = graph.tails[keep], graph.heads[keep]
-    w = graph.lengths_m[keep] * (graph.mean_rate[keep] + multiplier)
-    n = graph.node_count
-    g = csr_matrix((np.concatenate((w, w)), (np.concatenate((t, h)), np.concatenate((h, t)))), shape=(n, n))
-    src, dst = graph.nearest_node(start_m), graph.nearest_node(goal_m)
-    dist, pred = dijkstra(g, indices=src, return_predecessors=True)
-    if not math.isfinite(dist[dst]):
-        return None
-    nodes = [dst]
-    while nodes[-1] != src:
-        nodes.append(int(pred[nodes[-1]]))
-    xy = graph.node_xy(np.array(nodes[::-1]))
-    xy[:, 0] = start_m
-    xy[:, -1] = goal_m
-    seg = np.hypot(*np.diff(xy, axis=1))
-    length = float(seg.sum())
-    integral = float(dist[dst] - multiplier * graph.lengths_m[keep].dtype.type(0)) - multiplier * length
-    xy.setflags(write=False)
-    return GridPath(path_m=xy, length_m=length, line_integral=max(integral, 0.0), multiplier_per_s=multiplier)
+    return _Search(graph, start_m, goal_m, blocked).path(multiplier)
 
 
 def length_constrained_grid_path(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 12,
+    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 8,
 ) -> Optional[GridPath]:
     """The grid geodesic of ``(f + λ)|dx|`` with the least ``λ >= 0`` whose length is ``<= max_length_m``.
 
-    Lagrangian relaxation of the length-constrained problem (Zabarankin, Uryasev, Pardalos 2002):
-    ``λ = 0`` if the free optimum is short enough, else bisection (geometric) on ``λ``.
+    Lagrangian relaxation of the length-constrained problem: ``λ = 0`` if the free optimum is
+    short enough, else a geometric bracket and bisection on ``λ`` (``iterations`` steps).
     Returns the shortest path found if no ``λ`` meets the bound (grid too coarse for it).
     """
-    free = grid_shortest_path(graph, start_m, goal_m, 0.0, blocked)
+    search = _Search(graph, start_m, goal_m, blocked)
+    free = search.path(0.0)
     if free is None or free.length_m <= max_length_m:
         return free
     scale = max(float(np.max(graph.mean_rate)), 1e-300)
-    lo, hi = 0.0, 1e-3 * scale
-    best = grid_shortest_path(graph, start_m, goal_m, hi, blocked)
-    for _ in range(60):
+    lo, hi = 0.0, 1e-2 * scale
+    best = search.path(hi)
+    for _ in range(40):
         if best.length_m <= max_length_m:
             break
         lo, hi = hi, hi * 4.0
-        best = grid_shortest_path(graph, start_m, goal_m, hi, blocked)
+        best = search.path(hi)
     else:
         return best
     for _ in range(iterations):
         mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
-        p = grid_shortest_path(graph, start_m, goal_m, mid, blocked)
+        p = search.path(mid)
         if p.length_m <= max_length_m:
             hi, best = mid, p
         else:

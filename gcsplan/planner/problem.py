@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,9 +33,14 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InfeasibleError
 from ..threats import ThreatField
 
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+
 __all__ = [
     "PlanningProblem",
+    "problem_from_scenario",
     "admissible_length_range",
+    "length_bounds",
     "admissible_speed_range",
     "fastest_speed",
 ]
@@ -66,6 +71,8 @@ class PlanningProblem:
     ``area_m``
         optional planning area ``(x_min, x_max, y_min, y_max)`` in metres that must contain
         the path (for instance the terrain extent); it must contain A and B.
+    ``max_length_m``
+        optional upper bound on the path length in metres (range, fuel), besides ``V2 T2``.
     """
 
     threats: ThreatField
@@ -74,6 +81,7 @@ class PlanningProblem:
     speed_range_m_s: tuple[float, float]
     time_range_s: tuple[float, float]
     area_m: Optional[tuple[float, float, float, float]] = None
+    max_length_m: Optional[float] = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.threats, ThreatField):
@@ -100,6 +108,11 @@ class PlanningProblem:
                 if not (box[0] <= p[0] <= box[1] and box[2] <= p[1] <= box[3]):
                     raise ValueError(f"planner: {name}: {p.tolist()} lies outside area_m {box}")
             object.__setattr__(self, "area_m", box)
+        if self.max_length_m is not None:
+            m = float(self.max_length_m)
+            if not (m > 0.0) or math.isnan(m):
+                raise ValueError(f"planner: max_length_m: must be > 0, got {self.max_length_m!r}")
+            object.__setattr__(self, "max_length_m", m)
 
     @property
     def chord_m(self) -> float:
@@ -108,24 +121,41 @@ class PlanningProblem:
 
 
 def admissible_length_range(problem: PlanningProblem) -> tuple[float, float]:
-    """``(Ṽ_min, Ṽ_max) = (max(|AB|, V1 T1), V2 T2)`` in metres (module docstring; eq. (14)).
+    """``(Ṽ_min, Ṽ_max) = (max(|AB|, V1 T1), min(V2 T2, max_length_m))`` in metres (module docstring).
 
-    ``Ṽ_max`` is ``inf`` when ``T2`` is.  Raises :class:`InfeasibleError` naming the numbers when
-    the straight distance exceeds ``V2 T2`` or the range is empty.
+    ``Ṽ_max`` is ``inf`` when ``T2`` is and no ``max_length_m`` is given.  Raises
+    :class:`InfeasibleError` naming the numbers when the straight distance exceeds the upper
+    bound or the range is empty.
+    """
+    lo, hi, _ = length_bounds(problem)
+    return lo, hi
+
+
+def length_bounds(problem: PlanningProblem) -> tuple[float, float, str]:
+    """:func:`admissible_length_range` plus the name of the binding upper bound.
+
+    The name is ``"speed_time"`` (``V2 T2``) or ``"max_length"`` (``problem.max_length_m``).
     """
     (v1, v2), (t1, t2) = problem.speed_range_m_s, problem.time_range_s
     chord = problem.chord_m
-    hi = v2 * t2
+    hi, which = v2 * t2, "speed_time"
     if chord > hi:
         raise InfeasibleError(
             f"planner: limits: straight distance |AB| = {chord:.6g} m exceeds V2*T2 = {v2:.6g} m/s * {t2:.6g} s = {hi:.6g} m"
         )
+    if problem.max_length_m is not None and problem.max_length_m < hi:
+        hi, which = problem.max_length_m, "max_length"
+        if chord > hi:
+            raise InfeasibleError(
+                f"planner: limits: straight distance |AB| = {chord:.6g} m exceeds the maximum length {hi:.6g} m"
+            )
     lo = max(chord, v1 * t1)
     if lo > hi:
         raise InfeasibleError(
-            f"planner: limits: V1*T1 = {v1:.6g} m/s * {t1:.6g} s = {v1 * t1:.6g} m exceeds V2*T2 = {v2:.6g} m/s * {t2:.6g} s = {hi:.6g} m"
+            f"planner: limits: the shortest admissible length V1*T1 = {v1:.6g} m/s * {t1:.6g} s = {v1 * t1:.6g} m"
+            f" exceeds the longest, {hi:.6g} m"
         )
-    return lo, hi
+    return lo, hi, which
 
 
 def admissible_speed_range(problem: PlanningProblem, length_m: float) -> tuple[float, float]:
@@ -148,3 +178,24 @@ def fastest_speed(problem: PlanningProblem, length_m: float) -> float:
     if lo > hi * (1.0 + 1e-12):
         raise InfeasibleError(f"planner: length_m: no admissible speed flies {length_m:.6g} m; needs V in [{lo:.6g}, {hi:.6g}] m/s")
     return hi
+
+
+def _intersect(a: Optional[tuple[float, float, float, float]], b: Optional[tuple[float, float, float, float]]):
+    if a is None or b is None:
+        return a if b is None else b
+    return (max(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), min(a[3], b[3]))
+
+
+def problem_from_scenario(scenario: "Scenario") -> PlanningProblem:
+    """The 2D problem of a loaded scenario: its threats, route, vehicle limits and length bound.
+
+    The planning area is the scenario's ``route.area`` intersected with the terrain's extent
+    (a path must stay where the terrain is known), or None when neither bounds it.
+    """
+    v = scenario.vehicle
+    area = _intersect(scenario.area_m, scenario.terrain.extent_m)
+    return PlanningProblem(
+        threats=scenario.threats, start_m=np.array(scenario.start_xy_m), goal_m=np.array(scenario.goal_xy_m),
+        speed_range_m_s=(v.speed_min_m_s, v.speed_max_m_s), time_range_s=(v.flight_time_min_s, v.flight_time_max_s),
+        area_m=area, max_length_m=scenario.max_length_m,
+    )

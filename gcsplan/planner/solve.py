@@ -1,0 +1,568 @@
+"""The 2D risk-optimal path: Proposition 1's sweep over specified speeds, globally initialised.
+
+The seed's algorithm (section III.D): for a series of admissible specified speeds ``Ṽ`` (path
+lengths, metres) solve the maximum-principle BVP (20)-(23) of the auxiliary problem, form
+``Ṽ J_aux`` (the line integral ``∫ f dl`` of the path, hazard·m), take the minimum; then for
+each admissible speed ``V`` the flight time is ``T = Ṽ / V`` and the risk ``J = T J_aux``, with
+success probability ``P = exp(-J)``.
+
+What gcsplan adds (:mod:`gcsplan.planner.globalinit`): the BVP is started from grid geodesics
+of ``(f + λ)|dx|``, one per homotopy class of paths around the strongest threats, so every
+local optimum the sweep follows is the best of its class and the chosen one is the global
+optimum up to the grid's resolution of the classes.  For each class the exact optimum over
+the admissible lengths ``[Ṽ_min, Ṽ_max]`` (:func:`~gcsplan.planner.problem.length_bounds`) is
+solved directly: at ``Ṽ_max`` when the length multiplier ``H`` of (19) is positive there (a
+longer path would still be cheaper: the upper bound is active), else as the free-length BVP
+with ``H = 0`` (the stationary point of ``Ṽ ↦ Ṽ J_aux``), clamped to ``Ṽ_min``.  The sweep
+over ``Ṽ`` (the seed's Fig. 2) is then traced by continuation from each class's optimum.
+
+Every BVP solve is kept as a :class:`SweepSample`; a sample is converged only when
+``solve_bvp`` converged, the terminal miss ``|x(1) - B|`` is within the tolerance, the
+Hamiltonian is constant along the path and the path stays inside the planning area.  Only
+converged samples are ever chosen.  Points are ``(2, n)`` arrays in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import simpson
+
+from ..errors import PlanningError
+from .bvp import BvpSolution, Scaling, initial_state, solve_fixed_length, solve_free_length
+from .globalinit import (
+    GridPath,
+    build_grid_graph,
+    homotopy_grid_paths,
+    reachable_box,
+    strong_threat_centres,
+    winding_signature,
+)
+from .problem import PlanningProblem, admissible_speed_range, fastest_speed, length_bounds
+
+__all__ = [
+    "PlannerOptions",
+    "SweepSample",
+    "Candidate",
+    "SpeedRisk",
+    "PathPlan",
+    "ActiveBound",
+    "plan_path",
+    "line_integral_of_polyline",
+]
+
+# Relative spread of the Hamiltonian (19) along a solution above which it is not an extremal.
+_SPREAD_LIMIT = 1e-3
+
+
+class ActiveBound:
+    """Names of the constraint that decides the chosen path's length (``PathPlan.active_bound``).
+
+    ``max_length``: the scenario's ``route.max_length``; ``speed_time``: ``V2 T2``;
+    ``min_length``: ``V1 T1``; ``none``: the free optimum (``H = 0``) lies inside the range.
+    """
+
+    MAX_LENGTH = "max_length"
+    SPEED_TIME = "speed_time"
+    MIN_LENGTH = "min_length"
+    NONE = "none"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlannerOptions:
+    """Numerical settings of :func:`plan_path` (defaults suit the seed's example and km scenarios).
+
+    ``grid_cells``: cells along the longer side of the global-initialisation grid;
+    ``homotopy_threats``: how many of the strongest threats get their own homotopy classes;
+    ``sweep_points``: specified speeds sampled for the sweep table (0: no sweep);
+    ``tol``: ``solve_bvp`` tolerance; ``max_nodes``: its mesh limit;
+    ``terminal_weight``: the seed's ``k`` of (18)/(21) in 1/(s m²), or ``None`` for the hard
+    terminal condition ``x(1) = B`` (the limit ``k -> ∞``);
+    ``terminal_tolerance_m``: largest terminal miss ``|x(1) - B|`` of a converged sample, metres;
+    ``search_margin``: when the length is unbounded, the grid covers the box around A and B
+    widened by this many times ``|AB|`` on each side.
+    """
+
+    grid_cells: int = 80
+    homotopy_threats: int = 3
+    sweep_points: int = 8
+    tol: float = 1e-6
+    max_nodes: int = 5000
+    terminal_weight: Optional[float] = None
+    terminal_tolerance_m: float = 1e-3
+    search_margin: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name, low in (("grid_cells", 8), ("homotopy_threats", 0), ("sweep_points", 0), ("max_nodes", 100)):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < low:
+                raise ValueError(f"planner: {name}: must be an integer >= {low}, got {v!r}")
+        for name in ("tol", "terminal_tolerance_m", "search_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"planner: {name}: must be a finite number > 0, got {v!r}")
+        if self.terminal_weight is not None and not (math.isfinite(self.terminal_weight) and self.terminal_weight > 0):
+            raise ValueError(f"planner: terminal_weight: must be > 0 or None, got {self.terminal_weight!r}")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepSample:
+    """One BVP solve of the sweep (the seed's Fig. 2), kept whether it converged or not.
+
+    ``specified_speed_m`` is ``Ṽ`` (the path length, metres); ``j_aux`` the auxiliary cost
+    ``∫_0^1 f ds`` of (13) (per second); ``product`` is ``Ṽ J_aux``, the line integral
+    (hazard·m); ``candidate`` the index of the homotopy class in ``PathPlan.candidates``;
+    ``multiplier_per_s`` the constant ``H`` of (19) (``-d(Ṽ J_aux)/dṼ``); ``residual``
+    ``solve_bvp``'s largest relative residual; ``reason`` why it did not converge (``""`` if it did).
+    """
+
+    specified_speed_m: float
+    j_aux: float
+    product: float
+    terminal_miss_m: float
+    multiplier_per_s: float
+    residual: float
+    candidate: int
+    converged: bool
+    reason: str
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Candidate:
+    """The best path of one homotopy class (a local optimum of the seed's Fig. 1).
+
+    ``signature``: winding numbers about the strong threats (see
+    :func:`~gcsplan.planner.globalinit.winding_signature`); ``path_m`` ``(2, n)`` metres,
+    read-only; ``grid_line_integral`` the grid estimate the class was seeded with.
+    """
+
+    index: int
+    signature: tuple[int, ...]
+    path_m: NDArray[np.float64]
+    path_length_m: float
+    line_integral: float
+    terminal_miss_m: float
+    multiplier_per_s: float
+    grid_line_integral: float
+    converged: bool
+    reason: str
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SpeedRisk:
+    """The chosen path flown at one admissible speed: ``T = Ṽ / V`` s, ``J = T J_aux``, ``P = exp(-J)``."""
+
+    speed_m_s: float
+    flight_time_s: float
+    risk: float
+    success_probability: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class PathPlan:
+    """The chosen 2D path and everything that led to it.
+
+    ``path_m`` ``(2, n)`` metres (read-only), dense enough that its polyline has the reported
+    ``line_integral`` (hazard·m) to 1e-4 relative; ``path_length_m`` its length (the seed's
+    ``Ṽ``); ``speed_m_s`` the chosen ``V`` (the fastest admissible, Proposition 1);
+    ``flight_time_s`` ``T``; ``risk`` ``J``; ``success_probability`` ``exp(-J)``;
+    ``length_range_m`` the admissible ``(Ṽ_min, Ṽ_max)``; ``active_bound`` an :class:`ActiveBound`
+    name; ``speed_risks`` the chosen path at admissible speeds (the seed's V = 2 / V = 4
+    comparison); ``sweep`` every BVP solve; ``candidates`` the best path of each homotopy class,
+    ``chosen`` the index of the chosen one.
+    """
+
+    problem: PlanningProblem
+    options: PlannerOptions
+    path_m: NDArray[np.float64]
+    path_length_m: float
+    line_integral: float
+    terminal_miss_m: float
+    multiplier_per_s: float
+    speed_m_s: float
+    flight_time_s: float
+    risk: float
+    success_probability: float
+    length_range_m: tuple[float, float]
+    active_bound: str
+    speed_risks: tuple[SpeedRisk, ...]
+    sweep: tuple[SweepSample, ...]
+    candidates: tuple[Candidate, ...]
+    chosen: int
+
+    @property
+    def j_aux(self) -> float:
+        """``J_aux`` of the chosen path, ``line_integral / path_length_m`` (per second)."""
+        return self.line_integral / self.path_length_m
+
+
+def line_integral_of_polyline(field, path_m: NDArray[np.float64], samples_per_segment: int = 8) -> float:
+    """``∫ f dl`` along the polyline ``path_m`` ``(2, n)`` (metres), Simpson on each segment."""
+    p = np.asarray(path_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
+        raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
+    k = 2 * max(1, samples_per_segment // 2)
+    t = np.linspace(0.0, 1.0, k + 1)
+    a, d = p[:, :-1], np.diff(p, axis=1)
+    pts = a[:, :, None] + d[:, :, None] * t[None, None, :]
+    f = field.value(pts.reshape(2, -1)).reshape(d.shape[1], k + 1)
+    w = np.ones(k + 1)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return float(np.sum((f @ w) / (3.0 * k) * np.hypot(d[0], d[1])))
+
+
+# --------------------------------------------------------------------------- one BVP state
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _State:
+    """A BVP solution with its figures (internal)."""
+
+    sol: BvpSolution
+    length_m: float
+    product: float
+    miss_m: float
+    converged: bool
+    reason: str
+
+    def sample(self, candidate: int) -> SweepSample:
+        return SweepSample(
+            specified_speed_m=self.length_m, j_aux=self.product / self.length_m, product=self.product,
+            terminal_miss_m=self.miss_m, multiplier_per_s=self.sol.multiplier_per_s, residual=self.sol.residual,
+            candidate=candidate, converged=self.converged, reason=self.reason,
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _Context:
+    problem: PlanningProblem
+    options: PlannerOptions
+    scaling: Scaling
+    lo: float
+    hi: float
+
+
+def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
+    """Figures and convergence verdict of one ``solve_bvp`` outcome."""
+    problem, opts = ctx.problem, ctx.options
+    length = sol.length_m
+    if sol.sol is None or not np.all(np.isfinite(sol.y)):
+        return _State(sol=sol, length_m=length, product=math.nan, miss_m=math.nan, converged=False,
+                      reason=f"solve_bvp: {sol.message}")
+    n = 2 * max(2000, 4 * sol.s.size) + 1
+    s = np.linspace(0.0, 1.0, n)
+    xy = sol.path_m(s)
+    product = float(length * simpson(problem.threats.value(xy), x=s))
+    miss = float(np.hypot(*(xy[:, -1] - problem.goal_m)))
+    reasons = []
+    if sol.status != 0:
+        reasons.append(f"solve_bvp: {sol.message}")
+    if not miss <= opts.terminal_tolerance_m:
+        reasons.append(f"terminal miss {miss:.3g} m exceeds {opts.terminal_tolerance_m:.3g} m")
+    if not sol.multiplier_spread <= _SPREAD_LIMIT:
+        reasons.append(f"Hamiltonian varies by {sol.multiplier_spread:.2g} (not an extremal)")
+    if problem.area_m is not None:
+        x0, x1, y0, y1 = problem.area_m
+        slack = 1e-9 * max(x1 - x0, y1 - y0)
+        if np.any((xy[0] < x0 - slack) | (xy[0] > x1 + slack) | (xy[1] < y0 - slack) | (xy[1] > y1 + slack)):
+            reasons.append("leaves the planning area")
+    return _State(sol=sol, length_m=length, product=product, miss_m=miss, converged=not reasons,
+                  reason="; ".join(reasons))
+
+
+def _fixed(ctx: _Context, s: NDArray, y: NDArray, length_m: float, max_nodes: Optional[int] = None) -> _State:
+    opts = ctx.options
+    sol = solve_fixed_length(ctx.problem.threats, ctx.problem.goal_m, length_m, s, y, ctx.scaling,
+                             terminal_weight=opts.terminal_weight, tol=opts.tol,
+                             max_nodes=opts.max_nodes if max_nodes is None else max_nodes)
+    return _evaluate(ctx, sol)
+
+
+def _free(ctx: _Context, s: NDArray, y: NDArray, length_m: float) -> _State:
+    opts = ctx.options
+    sol = solve_free_length(ctx.problem.threats, ctx.problem.goal_m, length_m, s, y, ctx.scaling,
+                            tol=opts.tol, max_nodes=opts.max_nodes)
+    return _evaluate(ctx, sol)
+
+
+def _restart(state: _State, length_m: float) -> tuple[NDArray, NDArray]:
+    """The mesh and state of ``state`` as a guess for ``length_m``: ``|φ| ∝ 1/v̂`` by (19)."""
+    y = np.array(state.sol.y)
+    y[2:] *= state.length_m / length_m
+    return np.array(state.sol.s), y
+
+
+def _smooth(path_m: NDArray[np.float64], points: int = 201, width: int = 7) -> NDArray[np.float64]:
+    """A grid path resampled at uniform arc length and smoothed by a moving average (ends fixed)."""
+    seg = np.hypot(*np.diff(path_m, axis=1))
+    keep = np.concatenate(([True], seg > 0.0))
+    p = path_m[:, keep]
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=1)))))
+    t = np.linspace(0.0, arc[-1], points)
+    q = np.vstack((np.interp(t, arc, p[0]), np.interp(t, arc, p[1])))
+    kernel = np.ones(width) / width
+    for _ in range(3):
+        padded = np.pad(q, ((0, 0), (width // 2, width // 2)), mode="edge")
+        r = np.vstack([np.convolve(padded[d], kernel, mode="valid") for d in range(2)])
+        r[:, 0], r[:, -1] = q[:, 0], q[:, -1]
+        q = r
+    return q
+
+
+def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
+    """The class's optimum over ``[lo, hi]`` from a grid geodesic; every solve goes to ``tried``."""
+    lo, hi, scaling = ctx.lo, ctx.hi, ctx.scaling
+    smooth = _smooth(guess.path_m)
+    start_len = min(max(float(np.hypot(*np.diff(smooth, axis=1)).sum()), lo * (1 + 1e-3)), hi)
+    mult_hat = guess.multiplier_per_s / scaling.rate_per_s
+
+    def run(kind: str, s: NDArray, y: NDArray, length: float) -> _State:
+        st = _fixed(ctx, s, y, length) if kind == "fixed" else _free(ctx, s, y, length)
+        tried.append(st)
+        return st
+
+    s0, y0 = initial_state(smooth, mult_hat, start_len / scaling.length_m, ctx.problem.threats, scaling, 61)
+    bound_active = guess.multiplier_per_s > 0.0 and math.isfinite(hi)
+    if bound_active:
+        s0, y0 = initial_state(smooth, mult_hat, hi / scaling.length_m, ctx.problem.threats, scaling, 61)
+        st = run("fixed", s0, y0, hi)
+        if not st.converged or st.sol.multiplier_per_s >= 0.0:
+            return st if st.converged else None
+        # The grid thought the bound active, the exact solution says a shorter path is better.
+        free = run("free", *_restart(st, hi), hi)
+        return free if free.converged and lo <= free.length_m <= hi else st
+    free = run("free", s0, y0, start_len)
+    if free.converged and lo <= free.length_m <= hi:
+        return free
+    if free.converged:
+        target = hi if free.length_m > hi else lo
+        st = run("fixed", *_restart(free, target), target)
+    else:
+        st = run("fixed", s0, y0, start_len)
+        if st.converged and st.sol.multiplier_per_s > 0.0 and math.isfinite(hi) and st.length_m < hi:
+            st = run("fixed", *_restart(st, hi), hi)
+    return st if st.converged else None
+
+
+def _sweep_lengths(ctx: _Context, optima: list[float]) -> NDArray[np.float64]:
+    """The specified speeds of the sweep table: evenly spaced over the admissible range."""
+    n = ctx.options.sweep_points
+    if n == 0:
+        return np.zeros(0)
+    lo = ctx.lo
+    hi = ctx.hi if math.isfinite(ctx.hi) and ctx.hi <= 4.0 * max(optima + [lo]) else 1.25 * max(optima + [lo])
+    if hi <= lo:
+        return np.array([lo])
+    if lo <= ctx.problem.chord_m:
+        # Only the straight segment has the length |AB|: start one step above it.
+        return np.linspace(lo, hi, n + 1)[1:]
+    return np.linspace(lo, hi, n)
+
+
+def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: list[_State],
+           progress: Optional[Callable[[int], None]] = None) -> list[_State]:
+    """Continuation of one class from its optimum ``start`` outward to each of ``lengths``.
+
+    A failed step is retried from intermediate lengths (up to three halvings of the step);
+    the intermediate solves are not part of the table.  The sweep's solves get a smaller mesh
+    limit than the optima: a table entry may fail, the chosen path may not.
+    """
+    nodes = min(ctx.options.max_nodes, 1500)
+    out: list[_State] = []
+    tol = 1e-9 * start.length_m
+    above = [v for v in lengths if v > start.length_m + tol]
+    below = [v for v in lengths[::-1] if v < start.length_m - tol]
+    for branch in (above, below):
+        prev = start
+        for v in branch:
+            st = _fixed(ctx, *_restart(prev, v), v, nodes)
+            step = prev
+            for _ in range(3):
+                if st.converged:
+                    break
+                mid = 0.5 * (step.length_m + v)
+                inter = _fixed(ctx, *_restart(step, mid), mid, nodes)
+                if not inter.converged:
+                    break
+                step = inter
+                st = _fixed(ctx, *_restart(step, v), v, nodes)
+            out.append(st)
+            if progress is not None:
+                progress(1)
+            if st.converged:
+                prev = st
+    tried.extend(out)
+    return out
+
+
+def _dense_path(ctx: _Context, st: _State) -> NDArray[np.float64]:
+    """The chosen path sampled so that its polyline's line integral matches ``st.product`` to 2e-5."""
+    n = 501
+    while True:
+        xy = st.sol.path_m(np.linspace(0.0, 1.0, n))
+        xy[:, 0] = ctx.problem.start_m
+        value = line_integral_of_polyline(ctx.problem.threats, xy)
+        if abs(value - st.product) <= 2e-5 * max(abs(st.product), 1e-300) or n > 64000:
+            xy.setflags(write=False)
+            return xy
+        n = 2 * n - 1
+
+
+def _straight(problem: PlanningProblem, options: PlannerOptions, lo: float, hi: float) -> PathPlan:
+    """The zero field: every path is free of risk, the straight segment is the shortest."""
+    if lo > problem.chord_m:
+        raise PlanningError(
+            f"planner: zero threat field with V1*T1 = {lo:.6g} m above |AB| = {problem.chord_m:.6g} m:"
+            " the path would have to loiter, which gcsplan does not plan"
+        )
+    path = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
+                      np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
+    path.setflags(write=False)
+    chord = problem.chord_m
+    cand = Candidate(index=0, signature=(), path_m=path, path_length_m=chord, line_integral=0.0, terminal_miss_m=0.0,
+                     multiplier_per_s=0.0, grid_line_integral=0.0, converged=True, reason="")
+    return _assemble(problem, options, path, chord, 0.0, 0.0, 0.0, lo, hi, ActiveBound.NONE, (), (cand,), 0)
+
+
+def _speed_risks(problem: PlanningProblem, length: float, integral: float) -> tuple[SpeedRisk, ...]:
+    v_lo, v_hi = admissible_speed_range(problem, length)
+    speeds = sorted({v_lo, v_hi} | ({*problem.speed_range_m_s} & {v for v in problem.speed_range_m_s if v_lo <= v <= v_hi}))
+    out = []
+    for v in speeds:
+        risk = integral / v
+        out.append(SpeedRisk(speed_m_s=v, flight_time_s=length / v, risk=risk, success_probability=math.exp(-risk)))
+    return tuple(out)
+
+
+def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi, bound, sweep, candidates, chosen) -> PathPlan:
+    v = fastest_speed(problem, length)
+    risk = integral / v
+    return PathPlan(
+        problem=problem, options=options, path_m=path, path_length_m=length, line_integral=integral,
+        terminal_miss_m=miss, multiplier_per_s=multiplier, speed_m_s=v, flight_time_s=length / v, risk=risk,
+        success_probability=math.exp(-risk), length_range_m=(lo, hi), active_bound=bound,
+        speed_risks=_speed_risks(problem, length, integral), sweep=tuple(sweep), candidates=tuple(candidates),
+        chosen=chosen,
+    )
+
+
+def _search_box(problem: PlanningProblem, options: PlannerOptions, hi: float) -> tuple[float, float, float, float]:
+    a, b = problem.start_m, problem.goal_m
+    margin = options.search_margin * problem.chord_m
+    box = (min(a[0], b[0]) - margin, max(a[0], b[0]) + margin, min(a[1], b[1]) - margin, max(a[1], b[1]) + margin)
+    if math.isfinite(hi):
+        r = reachable_box(a, b, hi)
+        box = (max(box[0], r[0]), min(box[1], r[1]), max(box[2], r[2]), min(box[3], r[3]))
+    if problem.area_m is not None:
+        ar = problem.area_m
+        box = (max(box[0], ar[0]), min(box[1], ar[1]), max(box[2], ar[2]), min(box[3], ar[3]))
+    # A straight route leaves a degenerate box: give it a width.
+    w = 0.05 * problem.chord_m
+    if box[1] - box[0] < w:
+        box = (box[0] - w, box[1] + w, box[2], box[3])
+    if box[3] - box[2] < w:
+        box = (box[0], box[1], box[2] - w, box[3] + w)
+    return box
+
+
+def plan_path(
+    problem: PlanningProblem, options: PlannerOptions = PlannerOptions(),
+    progress: Optional[Callable[[int, int], None]] = None,
+) -> PathPlan:
+    """The risk-optimal 2D path of ``problem`` (module docstring), with the sweep and candidates.
+
+    ``progress(done, total)``, if given, is called as the sweep's solves complete.
+
+    Raises :class:`~gcsplan.errors.InfeasibleError` when no path length is admissible (naming
+    the numbers) and :class:`~gcsplan.errors.PlanningError` when no candidate converged (saying
+    how many solves were tried and why they failed).
+    """
+    if not isinstance(options, PlannerOptions):
+        raise TypeError(f"planner: options: expected PlannerOptions, got {type(options).__name__}")
+    lo, hi, upper_name = length_bounds(problem)
+    box = _search_box(problem, options, hi)
+    graph = build_grid_graph(problem.threats, box, options.grid_cells)
+    peak = float(np.max(graph.mean_rate)) if graph.mean_rate.size else 0.0
+    if len(problem.threats) == 0 or not peak > 0.0:
+        return _straight(problem, options, lo, hi)
+    scaling = Scaling(origin_m=problem.start_m, length_m=problem.chord_m, rate_per_s=peak)
+    ctx = _Context(problem=problem, options=options, scaling=scaling, lo=lo, hi=hi)
+
+    cell = (box[1] - box[0]) / options.grid_cells
+    centres = strong_threat_centres(problem.threats, box, options.homotopy_threats, 2.0 * cell)
+    if centres.shape[1]:
+        # A threat on top of A or B has no sides to pass it on.
+        da = np.hypot(*(centres - problem.start_m[:, None]))
+        db = np.hypot(*(centres - problem.goal_m[:, None]))
+        centres = centres[:, (da > 3.0 * cell) & (db > 3.0 * cell)]
+    grid_hi = hi if math.isfinite(hi) else math.inf
+    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, grid_hi, centres)
+
+    tried: list[_State] = []
+    optima: list[tuple[_State, GridPath, tuple[int, ...]]] = []
+    failed: list[tuple[GridPath, tuple[int, ...]]] = []
+    for guess, _sig in classes:
+        st = _optimum_of_class(ctx, guess, tried)
+        if st is None:
+            failed.append((guess, _sig))
+            continue
+        sig = winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)
+        if any(sig == o[2] for o in optima):
+            # Two seeds fell into the same class: keep the better.
+            k = next(i for i, o in enumerate(optima) if o[2] == sig)
+            if st.product < optima[k][0].product:
+                optima[k] = (st, guess, sig)
+            continue
+        optima.append((st, guess, sig))
+    if not optima:
+        reasons = sorted({t.reason for t in tried if t.reason}) or ["no solve was attempted"]
+        raise PlanningError(
+            f"planner: no candidate converged: {len(tried)} BVP solves from {len(classes)} grid paths; "
+            + "; ".join(reasons[:4])
+        )
+    optima.sort(key=lambda o: o[0].product)
+
+    candidates = []
+    for i, (st, guess, sig) in enumerate(optima):
+        path = st.sol.path_m(np.linspace(0.0, 1.0, 401))
+        path.setflags(write=False)
+        candidates.append(Candidate(
+            index=i, signature=sig, path_m=path, path_length_m=st.length_m, line_integral=st.product,
+            terminal_miss_m=st.miss_m, multiplier_per_s=st.sol.multiplier_per_s,
+            grid_line_integral=guess.line_integral, converged=True, reason="",
+        ))
+
+    sweep: list[SweepSample] = []
+    lengths = _sweep_lengths(ctx, [o[0].length_m for o in optima])
+    total = len(optima) * lengths.size
+    done = 0
+
+    def step(k: int) -> None:
+        nonlocal done
+        done += k
+        if progress is not None:
+            progress(min(done, total), total)
+
+    for i, (st, _g, _s) in enumerate(optima):
+        sweep.append(st.sample(i))
+        sweep.extend(t.sample(i) for t in _trace(ctx, st, lengths, tried, step))
+    if progress is not None:
+        progress(total, total)
+    sweep.sort(key=lambda smp: (smp.specified_speed_m, smp.candidate))
+
+    best, _g, _s = optima[0]
+    rel = 1e-6 * best.length_m
+    mult = best.sol.multiplier_per_s
+    if abs(best.length_m - hi) <= rel and mult > 0.0:
+        bound = ActiveBound.MAX_LENGTH if upper_name == "max_length" else ActiveBound.SPEED_TIME
+    elif abs(best.length_m - lo) <= rel and lo > problem.chord_m and mult < 0.0:
+        bound = ActiveBound.MIN_LENGTH
+    else:
+        bound = ActiveBound.NONE
+    path = _dense_path(ctx, best)
+    return _assemble(problem, options, path, best.length_m, best.product, best.miss_m, mult, lo, hi, bound,
+                     sweep, candidates, 0)
