@@ -1,0 +1,2 @@
+"""Missions: MAVLink items (:mod:`.items`), building them from a trajectory, validating them,
+and their file formats (:mod:`.formats`)."""

@@ -1,0 +1,212 @@
+"""Mission items as MAVLink defines them, and a mission as gcsplan plans it.
+
+A :class:`MissionItem` is one ``MISSION_ITEM_INT`` (common.xml): positions in WGS84 degrees
+(kept as floats, exact to the message's 1e-7 degree resolution), altitude ``z_m`` in metres
+in the item's frame, the seven parameters in the command's units.  A :class:`Mission` is the
+ordered items of one mission type for one autopilot flavour, with the home position and, for
+planned missions, each item's planned time and distance along the trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Optional
+
+from ..scenario import AltitudeFrame, Autopilot
+
+__all__ = [
+    "MavFrame",
+    "MavCmd",
+    "MissionType",
+    "MavAutopilot",
+    "MissionItem",
+    "Mission",
+    "FRAME_SYNONYMS",
+    "canonical_frame",
+    "frame_for_altitude",
+    "is_position_command",
+    "degrees_to_int",
+    "int_to_degrees",
+]
+
+
+class MavFrame(IntEnum):
+    """MAV_FRAME values gcsplan reads and writes."""
+
+    GLOBAL = 0                  # altitude AMSL
+    MISSION = 2                 # no position (DO_ commands)
+    GLOBAL_RELATIVE_ALT = 3     # altitude relative to home
+    GLOBAL_INT = 5              # superseded synonym of GLOBAL
+    GLOBAL_RELATIVE_ALT_INT = 6  # superseded synonym of GLOBAL_RELATIVE_ALT
+    GLOBAL_TERRAIN_ALT = 10     # altitude above terrain
+    GLOBAL_TERRAIN_ALT_INT = 11  # superseded synonym of GLOBAL_TERRAIN_ALT
+
+
+# The _INT frame numbers are read as their plain equivalents (mavlink PR 2092).
+FRAME_SYNONYMS: dict[int, MavFrame] = {
+    MavFrame.GLOBAL_INT: MavFrame.GLOBAL,
+    MavFrame.GLOBAL_RELATIVE_ALT_INT: MavFrame.GLOBAL_RELATIVE_ALT,
+    MavFrame.GLOBAL_TERRAIN_ALT_INT: MavFrame.GLOBAL_TERRAIN_ALT,
+}
+
+
+class MavCmd(IntEnum):
+    """MAV_CMD values gcsplan generates (others are carried through as plain ints)."""
+
+    NAV_WAYPOINT = 16
+    NAV_LOITER_UNLIM = 17
+    NAV_RETURN_TO_LAUNCH = 20
+    NAV_LAND = 21
+    NAV_TAKEOFF = 22
+    DO_CHANGE_SPEED = 178
+
+
+class MissionType(IntEnum):
+    """MAV_MISSION_TYPE: missions, fences and rally points are stored independently."""
+
+    MISSION = 0
+    FENCE = 1
+    RALLY = 2
+    ALL = 255
+
+
+class MavAutopilot(IntEnum):
+    """MAV_AUTOPILOT values of the flavours gcsplan knows (QGC ``firmwareType``)."""
+
+    GENERIC = 0
+    ARDUPILOTMEGA = 3
+    PX4 = 12
+
+
+_POSITION_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 82, 84, 85})
+_RETURN_COMMANDS = frozenset({20})
+
+
+def canonical_frame(frame: int) -> int:
+    """The frame number to use for ``frame``: 5/6/11 become 0/3/10, others are unchanged."""
+    return int(FRAME_SYNONYMS.get(frame, frame))
+
+
+def frame_for_altitude(altitude: AltitudeFrame) -> MavFrame:
+    """The MAV_FRAME of a scenario altitude frame: amsl 0, relative 3, terrain 10."""
+    return {
+        AltitudeFrame.AMSL: MavFrame.GLOBAL,
+        AltitudeFrame.RELATIVE: MavFrame.GLOBAL_RELATIVE_ALT,
+        AltitudeFrame.TERRAIN: MavFrame.GLOBAL_TERRAIN_ALT,
+    }[AltitudeFrame(altitude)]
+
+
+def is_position_command(command: int) -> bool:
+    """True for commands whose x/y/z are a position (NAV_WAYPOINT, TAKEOFF, LAND, LOITER_*...)."""
+    return int(command) in _POSITION_COMMANDS
+
+
+def degrees_to_int(deg: float) -> int:
+    """Degrees as MISSION_ITEM_INT's int32 ``x``/``y``: ``round(deg * 1e7)``."""
+    return int(round(deg * 1e7))
+
+
+def int_to_degrees(value: int) -> float:
+    """MISSION_ITEM_INT's int32 ``x``/``y`` as degrees."""
+    return value / 1e7
+
+
+def _num(name: str, value: object, seq: int) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"mission item {seq}: {name}: expected a number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class MissionItem:
+    """One mission item (``MISSION_ITEM_INT``).
+
+    ``seq`` its index; ``frame`` a MAV_FRAME number; ``command`` a MAV_CMD number;
+    ``current`` 1 for the item to start at; ``autocontinue`` 1 to go on to the next;
+    ``param1``..``param4`` the command's parameters (NaN where unused is allowed);
+    ``lat_deg``, ``lon_deg`` WGS84 degrees (params 5/6; 0 for items without a position);
+    ``z_m`` altitude in metres in ``frame`` (param 7); ``mission_type`` a MAV_MISSION_TYPE.
+
+    Construction checks only types; :func:`gcsplan.mission.validate` checks values, so a
+    mission read from a file can hold (and report) bad items.
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    z_m: float = 0.0
+    mission_type: int = int(MissionType.MISSION)
+
+    def __post_init__(self) -> None:
+        for name in ("seq", "frame", "command", "current", "autocontinue", "mission_type"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ValueError(f"mission item: {name}: expected an integer, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        for name in ("param1", "param2", "param3", "param4", "lat_deg", "lon_deg", "z_m"):
+            object.__setattr__(self, name, _num(name, getattr(self, name), self.seq))
+
+    @property
+    def params(self) -> tuple[float, float, float, float, float, float, float]:
+        """``(param1, param2, param3, param4, lat_deg, lon_deg, z_m)``, the seven MAVLink params."""
+        return (self.param1, self.param2, self.param3, self.param4, self.lat_deg, self.lon_deg, self.z_m)
+
+    @property
+    def has_position(self) -> bool:
+        """True if ``lat_deg``/``lon_deg``/``z_m`` are a position for this command."""
+        return is_position_command(self.command)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Mission:
+    """The items of one mission type, as an autopilot of ``autopilot``'s flavour receives them.
+
+    ``items``: in ``seq`` order; for ArduPilot ``items[0]`` is the home item (seq 0, which the
+    autopilot overwrites), for PX4 there is no home item.  ``home_lat_deg``, ``home_lon_deg``,
+    ``home_amsl_m``: the planned home position (metres AMSL), the reference of frame 3.
+    ``planned_time_s``, ``planned_distance_m``: for planned missions, one entry per item
+    (NaN where an item has no place on the trajectory), else empty.  ``cruise_speed_m_s``:
+    the planned speed (NaN if unknown).  ``notes``: warnings made while building (for reports).
+    """
+
+    items: tuple[MissionItem, ...]
+    autopilot: Autopilot = Autopilot.ARDUPILOT
+    home_lat_deg: float = math.nan
+    home_lon_deg: float = math.nan
+    home_amsl_m: float = math.nan
+    cruise_speed_m_s: float = math.nan
+    planned_time_s: tuple[float, ...] = ()
+    planned_distance_m: tuple[float, ...] = ()
+    notes: tuple[str, ...] = ()
+    mission_type: int = int(MissionType.MISSION)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "items", tuple(self.items))
+        object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
+        for name in ("planned_time_s", "planned_distance_m", "notes"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name in ("planned_time_s", "planned_distance_m"):
+            v = getattr(self, name)
+            if v and len(v) != len(self.items):
+                raise ValueError(f"mission: {name}: expected {len(self.items)} entries (one per item), got {len(v)}")
+        for item in self.items:
+            if not isinstance(item, MissionItem):
+                raise TypeError(f"mission: items: expected MissionItem, got {type(item).__name__}")
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    @property
+    def has_home_item(self) -> bool:
+        """True for ArduPilot missions, whose seq 0 is the home position."""
+        return self.autopilot is Autopilot.ARDUPILOT
