@@ -29,7 +29,7 @@ def plan_summary(plan: PathPlan, *, scenario_name: str = "", version: str = "") 
         "j_aux": plan.j_aux,
         "path_length_m": plan.path_length_m,
         "terminal_miss_m": plan.terminal_miss_m,
-        "length_multiplier_per_s": plan.multiplier_per_s,
+        "length_multiplier_per_s": _num(plan.multiplier_per_s),
         "speed_m_s": plan.speed_m_s,
         "flight_time_s": plan.flight_time_s,
         "risk": plan.risk,

@@ -59,7 +59,8 @@ _PHI_FLOOR = 1e-12
 class Scaling:
     """Dimensionless variables: ``x = origin_m + length_m u``, ``f = rate_per_s f̂``.
 
-    ``origin_m`` ``(2,)`` metres (read-only), ``length_m > 0`` metres, ``rate_per_s > 0``.
+    ``origin_m`` ``(2,)`` metres (read-only) must be the start A: the boundary conditions
+    state ``u(0) = 0``; ``length_m > 0`` metres; ``rate_per_s > 0``.
     """
 
     origin_m: NDArray[np.float64]
@@ -268,14 +269,15 @@ def solve_fixed_length(
     goal_u = scaling.to_unit(np.asarray(goal_m, dtype=float)[:, None])[:, 0]
     w_hat = None if terminal_weight is None else terminal_weight * scaling.length_m**2 / scaling.rate_per_s
     dya, dyb = boundary_jacobian(w_hat)
-    res = solve_bvp(
-        lambda _s, yy: costate_rhs(yy, v_hat, field, scaling),
-        lambda ya, yb: boundary_residual(ya, yb, goal_u, w_hat),
-        s, y,
-        fun_jac=lambda _s, yy: costate_jacobian(yy, v_hat, field, scaling)[0],
-        bc_jac=lambda ya, yb: (dya, dyb),
-        tol=tol, max_nodes=max_nodes,
-    )
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverging Newton step is data
+        res = solve_bvp(
+            lambda _s, yy: costate_rhs(yy, v_hat, field, scaling),
+            lambda ya, yb: boundary_residual(ya, yb, goal_u, w_hat),
+            s, y,
+            fun_jac=lambda _s, yy: costate_jacobian(yy, v_hat, field, scaling)[0],
+            bc_jac=lambda ya, yb: (dya, dyb),
+            tol=tol, max_nodes=max_nodes,
+        )
     return _finish(res, v_hat, field, scaling)
 
 
@@ -295,11 +297,12 @@ def solve_free_length(
     def fun_jac(_s, yy, p):
         return costate_jacobian(yy, float(p[0]), field, scaling)
 
-    res = solve_bvp(
-        fun, lambda ya, yb, p: free_length_boundary_residual(ya, yb, p, goal_u, field, scaling), s, y,
-        p=np.array([length_m / scaling.length_m]), fun_jac=fun_jac,
-        bc_jac=lambda ya, yb, p: free_length_boundary_jacobian(ya, yb, p, field, scaling),
-        tol=tol, max_nodes=max_nodes,
-    )
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverging Newton step is data
+        res = solve_bvp(
+            fun, lambda ya, yb, p: free_length_boundary_residual(ya, yb, p, goal_u, field, scaling), s, y,
+            p=np.array([length_m / scaling.length_m]), fun_jac=fun_jac,
+            bc_jac=lambda ya, yb, p: free_length_boundary_jacobian(ya, yb, p, field, scaling),
+            tol=tol, max_nodes=max_nodes,
+        )
     v_hat = float(res.p[0])
     return _finish(res, v_hat, field, scaling)

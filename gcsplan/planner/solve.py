@@ -63,12 +63,18 @@ class ActiveBound:
     """Names of the constraint that decides the chosen path's length (``PathPlan.active_bound``).
 
     ``max_length``: the scenario's ``route.max_length``; ``speed_time``: ``V2 T2``;
-    ``min_length``: ``V1 T1``; ``none``: the free optimum (``H = 0``) lies inside the range.
+    ``search_limit``: neither bounds the length below ``PlannerOptions.length_limit_factor``
+    times ``|AB|``, and that limit binds (a slowly decaying field, such as the seed's 1/r²
+    threats, rewards paths that wander far away); ``min_length``: ``V1 T1``; ``straight``: the
+    straight segment, the shortest path there is, is the best (``H = +inf``); ``none``: the
+    free optimum (``H = 0``) lies inside the range.
     """
 
     MAX_LENGTH = "max_length"
     SPEED_TIME = "speed_time"
+    SEARCH_LIMIT = "search_limit"
     MIN_LENGTH = "min_length"
+    STRAIGHT = "straight"
     NONE = "none"
 
 
@@ -83,25 +89,29 @@ class PlannerOptions:
     ``terminal_weight``: the seed's ``k`` of (18)/(21) in 1/(s m²), or ``None`` for the hard
     terminal condition ``x(1) = B`` (the limit ``k -> ∞``);
     ``terminal_tolerance_m``: largest terminal miss ``|x(1) - B|`` of a converged sample, metres;
-    ``search_margin``: when the length is unbounded, the grid covers the box around A and B
-    widened by this many times ``|AB|`` on each side.
+    ``length_limit_factor``: the longest path considered, in multiples of ``Ṽ_min`` (``|AB|``
+    or ``V1 T1``), when the
+    problem's own bounds allow longer ones (:class:`ActiveBound` ``search_limit``).
     """
 
     grid_cells: int = 80
     homotopy_threats: int = 3
     sweep_points: int = 8
     tol: float = 1e-6
-    max_nodes: int = 5000
+    max_nodes: int = 2000
     terminal_weight: Optional[float] = None
     terminal_tolerance_m: float = 1e-3
-    search_margin: float = 1.5
+    length_limit_factor: float = 3.0
 
     def __post_init__(self) -> None:
         for name, low in (("grid_cells", 8), ("homotopy_threats", 0), ("sweep_points", 0), ("max_nodes", 100)):
             v = getattr(self, name)
             if not isinstance(v, int) or v < low:
                 raise ValueError(f"planner: {name}: must be an integer >= {low}, got {v!r}")
-        for name in ("tol", "terminal_tolerance_m", "search_margin"):
+        if not (isinstance(self.length_limit_factor, (int, float)) and self.length_limit_factor > 1.0
+                and math.isfinite(self.length_limit_factor)):
+            raise ValueError(f"planner: length_limit_factor: must be a finite number > 1, got {self.length_limit_factor!r}")
+        for name in ("tol", "terminal_tolerance_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"planner: {name}: must be a finite number > 0, got {v!r}")
@@ -313,38 +323,74 @@ def _smooth(path_m: NDArray[np.float64], points: int = 201, width: int = 7) -> N
     return q
 
 
+def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
+              max_nodes: Optional[int] = None, halvings: int = 4) -> _State:
+    """Continuation from the converged ``start`` to the length ``target``.
+
+    A failed step is retried from intermediate lengths (up to ``halvings`` halvings); the
+    result is the solve at ``target`` (converged or not).  Every solve goes to ``tried``.
+    """
+    st = _fixed(ctx, *_restart(start, target), target, max_nodes)
+    tried.append(st)
+    step = start
+    for _ in range(halvings):
+        if st.converged:
+            break
+        mid = 0.5 * (step.length_m + target)
+        inter = _fixed(ctx, *_restart(step, mid), mid, max_nodes)
+        tried.append(inter)
+        if not inter.converged:
+            break
+        step = inter
+        st = _fixed(ctx, *_restart(step, target), target, max_nodes)
+        tried.append(st)
+    return st
+
+
 def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
-    """The class's optimum over ``[lo, hi]`` from a grid geodesic; every solve goes to ``tried``."""
+    """The class's optimum over ``[lo, hi]`` from a grid geodesic; every solve goes to ``tried``.
+
+    The BVP is first solved at the guess's own length (a consistent start), then continued to
+    ``hi`` while ``H > 0`` (the bound is active), or released to the free-length BVP when
+    ``H < 0`` (the optimum is shorter), clamped to ``lo``.
+    """
     lo, hi, scaling = ctx.lo, ctx.hi, ctx.scaling
     smooth = _smooth(guess.path_m)
-    start_len = min(max(float(np.hypot(*np.diff(smooth, axis=1)).sum()), lo * (1 + 1e-3)), hi)
+    length0 = min(max(float(np.hypot(*np.diff(smooth, axis=1)).sum()), lo * (1 + 1e-3)), hi)
     mult_hat = guess.multiplier_per_s / scaling.rate_per_s
+    s0, y0 = initial_state(smooth, mult_hat, length0 / scaling.length_m, ctx.problem.threats, scaling, 61)
 
-    def run(kind: str, s: NDArray, y: NDArray, length: float) -> _State:
-        st = _fixed(ctx, s, y, length) if kind == "fixed" else _free(ctx, s, y, length)
-        tried.append(st)
+    def in_range(st: _State) -> bool:
+        return st.converged and lo * (1 - 1e-9) <= st.length_m <= hi * (1 + 1e-9)
+
+    st = _fixed(ctx, s0, y0, length0)
+    tried.append(st)
+    if not st.converged:
+        free = _free(ctx, s0, y0, length0)
+        tried.append(free)
+        if not free.converged:
+            return None
+        if in_range(free):
+            return free
+        return _finish_at(ctx, free, hi if free.length_m > hi else lo, tried)
+    if st.sol.multiplier_per_s > 0.0 and length0 >= hi * (1 - 1e-12):
         return st
-
-    s0, y0 = initial_state(smooth, mult_hat, start_len / scaling.length_m, ctx.problem.threats, scaling, 61)
-    bound_active = guess.multiplier_per_s > 0.0 and math.isfinite(hi)
-    if bound_active:
-        s0, y0 = initial_state(smooth, mult_hat, hi / scaling.length_m, ctx.problem.threats, scaling, 61)
-        st = run("fixed", s0, y0, hi)
-        if not st.converged or st.sol.multiplier_per_s >= 0.0:
-            return st if st.converged else None
-        # The grid thought the bound active, the exact solution says a shorter path is better.
-        free = run("free", *_restart(st, hi), hi)
-        return free if free.converged and lo <= free.length_m <= hi else st
-    free = run("free", s0, y0, start_len)
-    if free.converged and lo <= free.length_m <= hi:
+    free = _free(ctx, *_restart(st, length0), length0)
+    tried.append(free)
+    if in_range(free):
         return free
     if free.converged:
-        target = hi if free.length_m > hi else lo
-        st = run("fixed", *_restart(free, target), target)
-    else:
-        st = run("fixed", s0, y0, start_len)
-        if st.converged and st.sol.multiplier_per_s > 0.0 and math.isfinite(hi) and st.length_m < hi:
-            st = run("fixed", *_restart(st, hi), hi)
+        return _finish_at(ctx, st, hi if free.length_m > hi else lo, tried)
+    # No free optimum found: follow the sign of H to the bound it points at.
+    if st.sol.multiplier_per_s > 0.0:
+        return _finish_at(ctx, st, hi, tried)
+    if length0 <= lo * (1 + 1e-3) + 1e-12:
+        return st
+    return _finish_at(ctx, st, lo * (1 + 1e-3) if lo <= ctx.problem.chord_m else lo, tried)
+
+
+def _finish_at(ctx: _Context, start: _State, target: float, tried: list[_State]) -> Optional[_State]:
+    st = _continue(ctx, start, target, tried)
     return st if st.converged else None
 
 
@@ -367,11 +413,10 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
            progress: Optional[Callable[[int], None]] = None) -> list[_State]:
     """Continuation of one class from its optimum ``start`` outward to each of ``lengths``.
 
-    A failed step is retried from intermediate lengths (up to three halvings of the step);
-    the intermediate solves are not part of the table.  The sweep's solves get a smaller mesh
-    limit than the optima: a table entry may fail, the chosen path may not.
+    The sweep's solves get a smaller mesh limit and fewer step halvings than the optima: a
+    table entry may fail (and says why), the chosen path may not.
     """
-    nodes = min(ctx.options.max_nodes, 1500)
+    nodes = min(ctx.options.max_nodes, 1000)
     out: list[_State] = []
     tol = 1e-9 * start.length_m
     above = [v for v in lengths if v > start.length_m + tol]
@@ -379,23 +424,14 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
     for branch in (above, below):
         prev = start
         for v in branch:
-            st = _fixed(ctx, *_restart(prev, v), v, nodes)
-            step = prev
-            for _ in range(3):
-                if st.converged:
-                    break
-                mid = 0.5 * (step.length_m + v)
-                inter = _fixed(ctx, *_restart(step, mid), mid, nodes)
-                if not inter.converged:
-                    break
-                step = inter
-                st = _fixed(ctx, *_restart(step, v), v, nodes)
+            scratch: list[_State] = []
+            st = _continue(ctx, prev, v, scratch, nodes, halvings=3)
+            tried.extend(scratch)
             out.append(st)
             if progress is not None:
                 progress(1)
             if st.converged:
                 prev = st
-    tried.extend(out)
     return out
 
 
@@ -450,13 +486,9 @@ def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi
     )
 
 
-def _search_box(problem: PlanningProblem, options: PlannerOptions, hi: float) -> tuple[float, float, float, float]:
-    a, b = problem.start_m, problem.goal_m
-    margin = options.search_margin * problem.chord_m
-    box = (min(a[0], b[0]) - margin, max(a[0], b[0]) + margin, min(a[1], b[1]) - margin, max(a[1], b[1]) + margin)
-    if math.isfinite(hi):
-        r = reachable_box(a, b, hi)
-        box = (max(box[0], r[0]), min(box[1], r[1]), max(box[2], r[2]), min(box[3], r[3]))
+def _search_box(problem: PlanningProblem, hi: float) -> tuple[float, float, float, float]:
+    """The grid's box: every point a path of length ``hi`` can reach, inside the planning area."""
+    box = reachable_box(problem.start_m, problem.goal_m, hi)
     if problem.area_m is not None:
         ar = problem.area_m
         box = (max(box[0], ar[0]), min(box[1], ar[1]), max(box[2], ar[2]), min(box[3], ar[3]))
@@ -484,7 +516,10 @@ def plan_path(
     if not isinstance(options, PlannerOptions):
         raise TypeError(f"planner: options: expected PlannerOptions, got {type(options).__name__}")
     lo, hi, upper_name = length_bounds(problem)
-    box = _search_box(problem, options, hi)
+    limit = options.length_limit_factor * lo
+    if hi > limit:
+        hi, upper_name = limit, ActiveBound.SEARCH_LIMIT
+    box = _search_box(problem, hi)
     graph = build_grid_graph(problem.threats, box, options.grid_cells)
     peak = float(np.max(graph.mean_rate)) if graph.mean_rate.size else 0.0
     if len(problem.threats) == 0 or not peak > 0.0:
@@ -499,16 +534,13 @@ def plan_path(
         da = np.hypot(*(centres - problem.start_m[:, None]))
         db = np.hypot(*(centres - problem.goal_m[:, None]))
         centres = centres[:, (da > 3.0 * cell) & (db > 3.0 * cell)]
-    grid_hi = hi if math.isfinite(hi) else math.inf
-    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, grid_hi, centres)
+    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi, centres)
 
     tried: list[_State] = []
     optima: list[tuple[_State, GridPath, tuple[int, ...]]] = []
-    failed: list[tuple[GridPath, tuple[int, ...]]] = []
     for guess, _sig in classes:
         st = _optimum_of_class(ctx, guess, tried)
         if st is None:
-            failed.append((guess, _sig))
             continue
         sig = winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)
         if any(sig == o[2] for o in optima):
@@ -518,7 +550,14 @@ def plan_path(
                 optima[k] = (st, guess, sig)
             continue
         optima.append((st, guess, sig))
-    if not optima:
+    # Only the straight segment has the length |AB|; the BVP cannot reach it (H -> inf), so it is
+    # evaluated directly: it wins when even the shortest detour costs more (a threat behind A).
+    straight = None
+    if lo <= problem.chord_m * (1.0 + 1e-12):
+        seg = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
+                         np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
+        straight = (seg, line_integral_of_polyline(problem.threats, seg, samples_per_segment=4096))
+    if not optima and straight is None:
         reasons = sorted({t.reason for t in tried if t.reason}) or ["no solve was attempted"]
         raise PlanningError(
             f"planner: no candidate converged: {len(tried)} BVP solves from {len(classes)} grid paths; "
@@ -535,6 +574,17 @@ def plan_path(
             terminal_miss_m=st.miss_m, multiplier_per_s=st.sol.multiplier_per_s,
             grid_line_integral=guess.line_integral, converged=True, reason="",
         ))
+    straight_wins = straight is not None and (not optima or straight[1] < optima[0][0].product)
+    if straight_wins:
+        seg, value = straight
+        seg.setflags(write=False)
+        candidates.insert(0, Candidate(
+            index=0, signature=winding_signature(seg, centres), path_m=seg, path_length_m=problem.chord_m,
+            line_integral=value, terminal_miss_m=0.0, multiplier_per_s=math.inf, grid_line_integral=value,
+            converged=True, reason="",
+        ))
+        candidates = [Candidate(**{**{f: getattr(c, f) for f in Candidate.__slots__}, "index": i})
+                      for i, c in enumerate(candidates)]
 
     sweep: list[SweepSample] = []
     lengths = _sweep_lengths(ctx, [o[0].length_m for o in optima])
@@ -547,18 +597,23 @@ def plan_path(
         if progress is not None:
             progress(min(done, total), total)
 
+    shift = 1 if straight_wins else 0
     for i, (st, _g, _s) in enumerate(optima):
-        sweep.append(st.sample(i))
-        sweep.extend(t.sample(i) for t in _trace(ctx, st, lengths, tried, step))
+        sweep.append(st.sample(i + shift))
+        sweep.extend(t.sample(i + shift) for t in _trace(ctx, st, lengths, tried, step))
     if progress is not None:
         progress(total, total)
     sweep.sort(key=lambda smp: (smp.specified_speed_m, smp.candidate))
 
+    if straight_wins:
+        c = candidates[0]
+        return _assemble(problem, options, c.path_m, c.path_length_m, c.line_integral, 0.0, math.inf, lo, hi,
+                         ActiveBound.STRAIGHT, sweep, candidates, 0)
     best, _g, _s = optima[0]
     rel = 1e-6 * best.length_m
     mult = best.sol.multiplier_per_s
     if abs(best.length_m - hi) <= rel and mult > 0.0:
-        bound = ActiveBound.MAX_LENGTH if upper_name == "max_length" else ActiveBound.SPEED_TIME
+        bound = {"max_length": ActiveBound.MAX_LENGTH, "speed_time": ActiveBound.SPEED_TIME}.get(upper_name, upper_name)
     elif abs(best.length_m - lo) <= rel and lo > problem.chord_m and mult < 0.0:
         bound = ActiveBound.MIN_LENGTH
     else:
