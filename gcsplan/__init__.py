@@ -28,6 +28,17 @@ from .errors import (
     TerrainDataError,
 )
 from .geo import LocalFrame, geodesic_distance_m
+from .planner import (
+    ActiveBound,
+    Candidate,
+    PathPlan,
+    PlannerOptions,
+    PlanningProblem,
+    SpeedRisk,
+    SweepSample,
+    plan_path,
+    problem_from_scenario,
+)
 from .scenario import (
     AltitudeFrame,
     AltitudePolicy,
@@ -106,4 +117,14 @@ __all__ = [
     "Scenario",
     "load_scenario",
     "parse_scenario",
+    # planner
+    "PlanningProblem",
+    "PlannerOptions",
+    "PathPlan",
+    "SweepSample",
+    "Candidate",
+    "SpeedRisk",
+    "ActiveBound",
+    "plan_path",
+    "problem_from_scenario",
 ]

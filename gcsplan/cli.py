@@ -2,7 +2,7 @@
 
 ``main(argv) -> int`` is the whole program.  Every error reaches one funnel
 that prints ``gcsplan: error: <message>`` on stderr and returns 2 for bad input
-(:class:`~gcsplan.errors.InputError`, bad arguments) or 1 for any other failure
+(:class:`~gcsplan.errors.InputError`, infeasible limits, bad arguments) or 1 for any other failure
 (planning, link, a command not available yet).  Set ``GCSPLAN_DEBUG=1`` to get
 the traceback of an unexpected error instead.
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Sequence
 
 from . import __version__
-from .errors import GcsplanError, InputError, NotAvailableError
+from .errors import GcsplanError, InfeasibleError, InputError, NotAvailableError
 
 __all__ = ["main"]
 
@@ -72,6 +72,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     progress = _Progress("sweep", not args.quiet)
     try:
         plan = plan_path(problem_from_scenario(scenario), progress=progress)
+    except InfeasibleError as exc:
+        raise InfeasibleError(f"{scenario.source}: {exc}") from None
     finally:
         progress.close()
     summary = plan_summary(plan, scenario_name=scenario.name, version=__version__)
@@ -170,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _UsageError as exc:
         print(f"gcsplan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except InputError as exc:
+    except (InputError, InfeasibleError) as exc:  # infeasible limits are a scenario's fault
         print(f"gcsplan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except GcsplanError as exc:

@@ -93,3 +93,45 @@ def test_unexpected_errors_have_no_traceback(monkeypatch, capsys):
     monkeypatch.setenv("GCSPLAN_DEBUG", "1")
     with pytest.raises(RuntimeError, match="kaboom"):
         main(["demo"])
+
+
+def test_plan_writes_the_summary_with_every_documented_field(tmp_path, capsys):
+    import json
+    import math
+
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("line_integral", "path_length_m", "terminal_miss_m", "speed_m_s", "flight_time_s", "risk",
+                "success_probability", "sweep", "candidates", "path_xy_m", "active_bound", "risk_by_speed"):
+        assert key in summary, key
+    assert summary["path_length_m"] == pytest.approx(14.561)
+    assert summary["line_integral"] < 5.865
+    assert summary["risk"] == pytest.approx(summary["line_integral"] / summary["speed_m_s"])
+    assert summary["success_probability"] == pytest.approx(math.exp(-summary["risk"]))
+    assert summary["active_bound"] == "max_length"
+    assert {"specified_speed", "j_aux", "product", "terminal_miss_m", "converged"} <= set(summary["sweep"][0])
+    assert summary["path_xy_m"][0] == [-3.0, -4.0] and summary["path_xy_m"][-1] == pytest.approx([3.0, 3.0])
+    assert f"{summary['line_integral']:.6g}" in text
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_plan_sweep_only_prints_the_table_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--sweep-only", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:2] == ["Ṽ", "(m)"]
+    marked = [line for line in lines if line.endswith("<- minimum")]
+    assert len(marked) == 1 and marked[0].split()[0] == "14.561"
+    assert not out.exists()
+
+
+def test_plan_infeasible_limits_exit_2_naming_the_numbers(tmp_path, capsys):
+    bad = tmp_path / "short.toml"
+    bad.write_text((EXAMPLES / "seed-example.toml").read_text().replace("speed_m_s = [2.0, 4.0]",
+                                                                        "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 2.0]"))
+    assert main(["plan", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == (
+        f"gcsplan: error: {bad}: planner: limits: straight distance |AB| = 9.21954 m exceeds V2*T2 = 4 m/s * 2 s = 8 m\n")
+    assert not (tmp_path / "out").exists()
