@@ -1,0 +1,337 @@
+"""From a time-parameterised 3D trajectory to mission items an autopilot flies.
+
+The autopilot flies straight legs between consecutive NAV_WAYPOINT items, its altitude
+linear along each leg.  :func:`simplify_trajectory` picks as few trajectory stations as
+waypoints as it can (greedy farthest reach, exponential then binary search over the next
+station; near-optimal, exact when leg feasibility is monotone) such that every leg
+
+- stays within ``tolerance_m`` of the planned trajectory horizontally (the distance from
+  each station between the leg's ends to the leg),
+- and vertically (the leg's altitude against the station's, at the station's projection),
+- and keeps ``clearance_m`` above the terrain along the whole leg, checked every
+  ``check_step_m`` metres against the terrain model, not only at the items.
+
+A waypoint's altitude may be raised above the trajectory by up to the vertical tolerance
+when that lets a leg clear the terrain: each leg's end altitude is the lowest value that
+satisfies its constraints (a 1D linear feasibility problem), so the mission stays as low as
+the trajectory.  :func:`build_mission` then adds home, takeoff, the speed command and the end
+action for the autopilot flavour, and converts altitudes to the mission's frame.
+
+Points are ``(3, n)`` arrays: x east, y north (local metres), z metres AMSL.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import OutOfTerrainError, PlanningError
+from ..geo import LocalFrame
+from ..scenario import AltitudeFrame, AltitudePolicy, Autopilot, EndAction, MissionOptions
+from ..terrain import Terrain
+from .items import MavCmd, MavFrame, Mission, MissionItem, frame_for_altitude
+
+__all__ = [
+    "TrajectoryLike",
+    "Simplification",
+    "BuiltMission",
+    "simplify_trajectory",
+    "build_mission",
+    "mission_from_scenario",
+]
+
+# Numerical slack of the feasibility tests, metres.
+_SLACK_M = 1e-6
+
+
+class TrajectoryLike(Protocol):
+    """What mission building reads from a trajectory (see :class:`gcsplan.Trajectory`)."""
+
+    t_s: NDArray[np.float64]
+    xyz_m: NDArray[np.float64]
+    distance_m: NDArray[np.float64]
+    speed_m_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Simplification:
+    """The chosen waypoints of a trajectory.
+
+    ``indices`` ``(k,)`` the trajectory stations used (first and last included);
+    ``xyz_m`` ``(3, k)`` their positions, z possibly raised (m AMSL); read-only arrays.
+    ``max_horizontal_deviation_m``, ``max_vertical_deviation_m``: the largest deviation of
+    the trajectory from the legs; ``min_leg_clearance_m``: the least height above terrain
+    along the legs (checked every ``check_step_m`` metres).
+    """
+
+    indices: NDArray[np.intp]
+    xyz_m: NDArray[np.float64]
+    max_horizontal_deviation_m: float
+    max_vertical_deviation_m: float
+    min_leg_clearance_m: float
+    check_step_m: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class BuiltMission:
+    """A planned mission and how well it follows its trajectory (for reports and summary.json)."""
+
+    mission: Mission
+    simplification: Simplification
+    altitude_frame: AltitudeFrame
+
+    @property
+    def max_deviation_m(self) -> float:
+        """The larger of the horizontal and vertical deviations, metres."""
+        s = self.simplification
+        return max(s.max_horizontal_deviation_m, s.max_vertical_deviation_m)
+
+
+@dataclass(frozen=True, slots=True)
+class _Leg:
+    """Outcome of one leg test: feasible, the end altitude chosen, deviations, clearance."""
+
+    ok: bool
+    z_end: float = math.nan
+    horizontal: float = 0.0
+    vertical: float = 0.0
+    clearance: float = math.inf
+
+
+def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, clearance_m: float, tol_h: float,
+         tol_v: float, step_m: float) -> _Leg:
+    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j``."""
+    a, b = xyz[:2, i], xyz[:2, j]
+    d = b - a
+    length2 = float(d @ d)
+    inner = xyz[:, i + 1 : j]
+    if length2 == 0.0:
+        return _Leg(ok=False)
+    # Horizontal: distance of the stations in between to the segment.
+    u = np.clip(((inner[0] - a[0]) * d[0] + (inner[1] - a[1]) * d[1]) / length2, 0.0, 1.0)
+    px, py = a[0] + u * d[0], a[1] + u * d[1]
+    horizontal = float(np.max(np.hypot(inner[0] - px, inner[1] - py))) if inner.shape[1] else 0.0
+    if horizontal > tol_h + _SLACK_M:
+        return _Leg(ok=False)
+    # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0).
+    lo, hi = xyz[2, j] - tol_v, xyz[2, j] + tol_v
+    lo = max(lo, xyz[2, j])  # never below the trajectory at the item itself
+    pos = u > 1e-12
+    if np.any(pos):
+        uu, zz = u[pos], inner[2, pos]
+        lo = max(lo, float(np.max((zz - tol_v - z_i * (1.0 - uu)) / uu)))
+        hi = min(hi, float(np.min((zz + tol_v - z_i * (1.0 - uu)) / uu)))
+    # Clearance along the whole leg.
+    n = max(2, int(math.ceil(math.sqrt(length2) / step_m)) + 1)
+    t = np.linspace(0.0, 1.0, n)[1:]
+    try:
+        ground = terrain.height_m(np.vstack((a[0] + t * d[0], a[1] + t * d[1])))
+    except OutOfTerrainError:
+        return _Leg(ok=False)
+    lo = max(lo, float(np.max((ground + clearance_m - z_i * (1.0 - t)) / t)))
+    if lo > hi + _SLACK_M:
+        return _Leg(ok=False)
+    z_j = min(lo, hi) if lo > hi else lo
+    zl = z_i * (1.0 - t) + z_j * t
+    clearance = float(np.min(zl - ground))
+    vertical = float(np.max(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]))) if inner.shape[1] else 0.0
+    vertical = max(vertical, abs(z_j - xyz[2, j]))
+    return _Leg(ok=True, z_end=z_j, horizontal=horizontal, vertical=vertical, clearance=clearance)
+
+
+def simplify_trajectory(
+    xyz_m: NDArray[np.float64], terrain: Terrain, *, clearance_m: float, tolerance_m: float,
+    vertical_tolerance_m: Optional[float] = None, check_step_m: Optional[float] = None,
+) -> Simplification:
+    """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
+
+    ``tolerance_m`` bounds the horizontal deviation, ``vertical_tolerance_m`` (default the
+    same) the vertical one; ``check_step_m`` (default ``min(tolerance_m, 30 m)``) is the
+    spacing of the terrain checks along legs.  Raises :class:`PlanningError` naming the
+    station when no leg from it is feasible (the trajectory itself too close to the terrain
+    between two stations).
+    """
+    xyz = np.asarray(xyz_m, dtype=float)
+    if xyz.ndim != 2 or xyz.shape[0] != 3 or xyz.shape[1] < 2:
+        raise ValueError(f"mission: xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
+    tol_h = float(tolerance_m)
+    tol_v = tol_h if vertical_tolerance_m is None else float(vertical_tolerance_m)
+    step = float(check_step_m) if check_step_m is not None else min(tol_h, 30.0)
+    for name, v in (("tolerance_m", tol_h), ("vertical_tolerance_m", tol_v), ("check_step_m", step)):
+        if not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"mission: {name}: must be > 0, got {v!r}")
+    n = xyz.shape[1]
+    # Drop repeated stations: a zero-length leg has no direction.
+    keep = np.concatenate(([True], np.hypot(*np.diff(xyz[:2], axis=1)) > 0.0))
+    keep[-1] = True
+    station = np.flatnonzero(keep)
+    pts = xyz[:, station]
+    m = pts.shape[1]
+
+    def test(i: int, j: int, z_i: float) -> _Leg:
+        return _leg(pts, i, j, z_i, terrain, clearance_m, tol_h, tol_v, step)
+
+    chosen = [0]
+    zs = [float(pts[2, 0])]
+    h_dev = v_dev = 0.0
+    min_clear = math.inf
+    i = 0
+    while i < m - 1:
+        z_i = zs[-1]
+        best_j, best = i + 1, test(i, i + 1, z_i)
+        if not best.ok:
+            raise PlanningError(
+                f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
+                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m: the trajectory is too close"
+                " to the terrain between its samples"
+            )
+        # Exponential search for an infeasible reach, then binary search for the farthest feasible one.
+        span = 1
+        lo_j = best_j
+        hi_j = None
+        while True:
+            span *= 2
+            j = min(i + span, m - 1)
+            r = test(i, j, z_i)
+            if r.ok:
+                lo_j, best_j, best = j, j, r
+                if j == m - 1:
+                    break
+            else:
+                hi_j = j
+                break
+        if hi_j is not None:
+            while hi_j - lo_j > 1:
+                mid = (lo_j + hi_j) // 2
+                r = test(i, mid, z_i)
+                if r.ok:
+                    lo_j, best_j, best = mid, mid, r
+                else:
+                    hi_j = mid
+        chosen.append(best_j)
+        zs.append(best.z_end)
+        h_dev = max(h_dev, best.horizontal)
+        v_dev = max(v_dev, best.vertical)
+        min_clear = min(min_clear, best.clearance, float(z_i - terrain.height_m(pts[:2, i])))
+        i = best_j
+    idx = station[np.array(chosen)]
+    out = np.vstack((pts[:2, chosen], np.array(zs)))
+    idx.setflags(write=False)
+    out.setflags(write=False)
+    return Simplification(indices=idx, xyz_m=out, max_horizontal_deviation_m=h_dev, max_vertical_deviation_m=v_dev,
+                          min_leg_clearance_m=min_clear, check_step_m=step)
+
+
+def _item(seq: int, frame: int, command: int, *, lat: float = 0.0, lon: float = 0.0, z: float = 0.0,
+          params: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0), current: int = 0) -> MissionItem:
+    return MissionItem(seq=seq, frame=int(frame), command=int(command), current=current, autocontinue=1,
+                       param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+                       lat_deg=lat, lon_deg=lon, z_m=z)
+
+
+def build_mission(
+    trajectory: TrajectoryLike, terrain: Terrain, frame: LocalFrame, *, altitude: AltitudePolicy,
+    options: MissionOptions, clearance_m: Optional[float] = None,
+) -> BuiltMission:
+    """The mission for ``trajectory``: home, takeoff, DO_CHANGE_SPEED, waypoints, end action.
+
+    ``altitude`` gives the frame (AMSL 0, relative 3, terrain 10) and the home altitude
+    (default: the terrain at the start); ``options`` the flavour, tolerance, capacity, takeoff
+    altitude (m above home) and end action; ``clearance_m`` defaults to ``altitude.clearance_m``.
+    ArduPilot missions start with the home item (seq 0, current); PX4 has no home item and no
+    terrain frame (altitudes are converted to AMSL, and a note says so).  Raises
+    :class:`PlanningError` when the mission needs more items than ``options.max_items``.
+    """
+    xyz = np.asarray(trajectory.xyz_m, dtype=float)
+    clearance = altitude.clearance_m if clearance_m is None else float(clearance_m)
+    simp = simplify_trajectory(xyz, terrain, clearance_m=clearance, tolerance_m=options.tolerance_m)
+    notes: list[str] = []
+    alt_frame = AltitudeFrame(altitude.frame)
+    if options.autopilot is Autopilot.PX4 and alt_frame is AltitudeFrame.TERRAIN:
+        notes.append("PX4 has no terrain frame (MAV_FRAME 10): altitudes converted to AMSL (frame 0)")
+        alt_frame = AltitudeFrame.AMSL
+    if alt_frame is AltitudeFrame.TERRAIN:
+        notes.append(
+            "terrain frame: the autopilot flies above its own terrain data, which may differ from this"
+            f" scenario's ({terrain.describe()}); the planned clearance assumes they agree"
+        )
+    mav_frame = frame_for_altitude(alt_frame)
+    start_xy = xyz[:2, 0]
+    ground_start = float(terrain.height_m(start_xy))
+    home_amsl = ground_start if altitude.home_amsl_m is None else float(altitude.home_amsl_m)
+    home_lat, home_lon = (float(v) for v in frame.enu_to_geodetic(start_xy[0], start_xy[1]))
+    lat, lon = frame.enu_to_geodetic(simp.xyz_m[0], simp.xyz_m[1])
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+    z_amsl = simp.xyz_m[2]
+    ground = terrain.height_m(simp.xyz_m[:2])
+
+    def to_frame(z: NDArray | float, ground_m: NDArray | float):
+        if alt_frame is AltitudeFrame.AMSL:
+            return z
+        if alt_frame is AltitudeFrame.RELATIVE:
+            return z - home_amsl
+        return z - ground_m
+
+    takeoff_amsl = home_amsl + options.takeoff_alt_m
+    items: list[MissionItem] = []
+    times: list[float] = []
+    dists: list[float] = []
+    ardupilot = options.autopilot is Autopilot.ARDUPILOT
+    if ardupilot:
+        items.append(_item(0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT, lat=home_lat, lon=home_lon, z=home_amsl, current=1))
+        times.append(math.nan)
+        dists.append(math.nan)
+    seq = len(items)
+    items.append(_item(seq, mav_frame, MavCmd.NAV_TAKEOFF, lat=home_lat, lon=home_lon,
+                       z=float(to_frame(takeoff_amsl, ground_start)), current=0 if ardupilot else 1))
+    times.append(math.nan)
+    dists.append(math.nan)
+    # Speed type 1 (ground speed): the risk is accumulated over ground time.
+    items.append(_item(seq + 1, MavFrame.MISSION, MavCmd.DO_CHANGE_SPEED,
+                       params=(1.0, float(trajectory.speed_m_s), -1.0, 0.0)))
+    times.append(math.nan)
+    dists.append(math.nan)
+    z_items = to_frame(z_amsl, ground)
+    t_s = np.asarray(trajectory.t_s, dtype=float)
+    d_m = np.asarray(trajectory.distance_m, dtype=float)
+    for k, idx in enumerate(simp.indices):
+        items.append(_item(len(items), mav_frame, MavCmd.NAV_WAYPOINT, lat=float(lat[k]), lon=float(lon[k]),
+                           z=float(z_items[k])))
+        times.append(float(t_s[idx]))
+        dists.append(float(d_m[idx]))
+    end = EndAction(options.end)
+    if end is EndAction.RTL:
+        items.append(_item(len(items), MavFrame.MISSION, MavCmd.NAV_RETURN_TO_LAUNCH))
+        times.append(math.nan)
+        dists.append(math.nan)
+    elif end is EndAction.LAND:
+        items.append(_item(len(items), mav_frame, MavCmd.NAV_LAND, lat=float(lat[-1]), lon=float(lon[-1]),
+                           z=float(to_frame(ground[-1], ground[-1]))))
+        times.append(float(t_s[-1]))
+        dists.append(float(d_m[-1]))
+    else:
+        items.append(_item(len(items), mav_frame, MavCmd.NAV_LOITER_UNLIM, lat=float(lat[-1]), lon=float(lon[-1]),
+                           z=float(z_items[-1])))
+        times.append(float(t_s[-1]))
+        dists.append(float(d_m[-1]))
+    if len(items) > options.max_items:
+        raise PlanningError(
+            f"mission: {len(items)} items exceed the vehicle's capacity of {options.max_items}"
+            f" (mission.max_items) at a tolerance of {options.tolerance_m:g} m; allow a larger mission.tolerance_m"
+        )
+    mission = Mission(
+        items=tuple(items), autopilot=options.autopilot, home_lat_deg=home_lat, home_lon_deg=home_lon,
+        home_amsl_m=home_amsl, cruise_speed_m_s=float(trajectory.speed_m_s), planned_time_s=tuple(times),
+        planned_distance_m=tuple(dists), notes=tuple(notes),
+    )
+    return BuiltMission(mission=mission, simplification=simp, altitude_frame=alt_frame)
+
+
+def mission_from_scenario(trajectory: TrajectoryLike, scenario) -> BuiltMission:
+    """:func:`build_mission` with the scenario's terrain, frame, altitude policy and mission options."""
+    return build_mission(trajectory, scenario.terrain, scenario.frame, altitude=scenario.altitude,
+                         options=scenario.mission)

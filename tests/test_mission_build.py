@@ -1,0 +1,213 @@
+"""Trajectory -> mission items: error-bounded legs, clearance along legs, frames, flavours."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from gcsplan.errors import PlanningError
+from gcsplan.geo import LocalFrame
+from gcsplan.mission.build import build_mission, simplify_trajectory
+from gcsplan.mission.items import MavCmd, MavFrame
+from gcsplan.scenario import AltitudeFrame, AltitudePolicy, Autopilot, EndAction, MissionOptions
+from gcsplan.terrain import FlatTerrain, GridTerrain
+
+FRAME = LocalFrame(origin_lat_deg=36.5, origin_lon_deg=-84.3)
+
+
+@dataclass(frozen=True)
+class Track:
+    """A stand-in trajectory: stations (3, n), times and distances at constant speed."""
+
+    xyz_m: np.ndarray
+    speed_m_s: float = 20.0
+
+    @property
+    def distance_m(self):
+        return np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(self.xyz_m, axis=1), axis=0))))
+
+    @property
+    def t_s(self):
+        return self.distance_m / self.speed_m_s
+
+
+def arc(radius_m=1000.0, angle_rad=math.pi, n=4001, z=100.0):
+    a = np.linspace(0.0, angle_rad, n)
+    return np.vstack((radius_m * np.cos(a), radius_m * np.sin(a), np.full(n, z)))
+
+
+def ridge(height_m=200.0, width_m=300.0):
+    x = np.linspace(-3000.0, 3000.0, 601)
+    y = np.linspace(-3000.0, 3000.0, 601)
+    h = height_m * np.exp(-((x[None, :] / width_m) ** 2)) * np.ones((y.size, 1))
+    return GridTerrain(x_m=x, y_m=y, heights_m=h)
+
+
+def leg_report(xyz, simp, terrain, step_m=1.0):
+    """Independent check: deviation of every station from the flown legs, clearance along them."""
+    legs = simp.xyz_m
+    worst_h = worst_v = 0.0
+    for k in range(legs.shape[1] - 1):
+        i, j = simp.indices[k], simp.indices[k + 1]
+        a, b = legs[:, k], legs[:, k + 1]
+        d = b[:2] - a[:2]
+        pts = xyz[:, i : j + 1]
+        u = np.clip(((pts[0] - a[0]) * d[0] + (pts[1] - a[1]) * d[1]) / (d @ d), 0.0, 1.0)
+        worst_h = max(worst_h, float(np.max(np.hypot(pts[0] - a[0] - u * d[0], pts[1] - a[1] - u * d[1]))))
+        worst_v = max(worst_v, float(np.max(np.abs(a[2] + u * (b[2] - a[2]) - pts[2]))))
+    clear = math.inf
+    for k in range(legs.shape[1] - 1):
+        a, b = legs[:, k], legs[:, k + 1]
+        n = int(np.hypot(*(b[:2] - a[:2])) / step_m) + 2
+        t = np.linspace(0.0, 1.0, n)
+        p = a[:, None] + t * (b - a)[:, None]
+        clear = min(clear, float(np.min(p[2] - terrain.height_m(p[:2]))))
+    return worst_h, worst_v, clear
+
+
+def test_straight_level_track_is_one_leg():
+    xyz = np.vstack((np.linspace(0, 5000, 501), np.linspace(0, 2000, 501), np.full(501, 80.0)))
+    simp = simplify_trajectory(xyz, FlatTerrain(elevation_m=0.0), clearance_m=50.0, tolerance_m=1.0)
+    assert simp.indices.tolist() == [0, 500]
+    assert simp.max_horizontal_deviation_m < 1e-9 and simp.max_vertical_deviation_m < 1e-9
+    assert simp.min_leg_clearance_m == pytest.approx(80.0)
+
+
+@pytest.mark.parametrize("tol", [1.0, 5.0, 20.0])
+def test_arc_needs_about_the_chord_count_the_sagitta_allows(tol):
+    # A chord of a circle of radius R deviates by its sagitta R (1 - cos(θ/2)); the fewest legs
+    # for an arc of angle Φ is ceil(Φ / θ_max) with θ_max = 2 acos(1 - tol/R).
+    r, phi = 1000.0, math.pi
+    xyz = arc(r, phi)
+    simp = simplify_trajectory(xyz, FlatTerrain(elevation_m=0.0), clearance_m=50.0, tolerance_m=tol)
+    fewest = math.ceil(phi / (2.0 * math.acos(1.0 - tol / r)))
+    legs = simp.indices.size - 1
+    assert fewest <= legs <= fewest + 1
+    h, v, _ = leg_report(xyz, simp, FlatTerrain(elevation_m=0.0))
+    assert h <= tol + 1e-6 and simp.max_horizontal_deviation_m == pytest.approx(h, abs=1e-6)
+    assert v < 1e-9
+
+
+def test_legs_over_a_ridge_keep_the_clearance_between_items():
+    # A track at exactly the clearance over a ridge: chords between items would cut into the
+    # ridge's convex top, so items are added or raised (within the vertical tolerance).
+    terrain = ridge()
+    n = 3001
+    x = np.linspace(-2500.0, 2500.0, n)
+    xy = np.vstack((x, np.zeros(n)))
+    xyz = np.vstack((xy, terrain.height_m(xy) + 60.0))
+    tol = 10.0
+    simp = simplify_trajectory(xyz, terrain, clearance_m=60.0, tolerance_m=tol, check_step_m=2.0)
+    h, v, clear = leg_report(xyz, simp, terrain, step_m=0.5)
+    assert clear >= 60.0 - 0.05
+    assert v <= tol + 1e-6 and h <= tol + 1e-6
+    assert simp.min_leg_clearance_m >= 60.0 - 1e-6
+    assert 3 < simp.indices.size < 60
+    # Items are never below the trajectory, at most the tolerance above it.
+    lift = simp.xyz_m[2] - xyz[2, simp.indices]
+    assert np.all(lift >= -1e-9) and np.all(lift <= tol + 1e-6)
+
+
+def test_a_track_dipping_below_clearance_between_samples_is_refused():
+    terrain = ridge(height_m=300.0, width_m=100.0)
+    xy = np.vstack((np.array([-2000.0, 2000.0]), np.zeros(2)))
+    xyz = np.vstack((xy, np.array([100.0, 100.0])))
+    with pytest.raises(PlanningError) as info:
+        simplify_trajectory(xyz, terrain, clearance_m=50.0, tolerance_m=5.0)
+    assert str(info.value) == (
+        "mission: no leg from station 0 at -2000.0, 0.0 m keeps 50 m above the terrain within 5 m:"
+        " the trajectory is too close to the terrain between its samples")
+
+
+def opts(**kw):
+    base = dict(autopilot=Autopilot.ARDUPILOT, tolerance_m=5.0, max_items=700, takeoff_alt_m=30.0, end=EndAction.RTL)
+    base.update(kw)
+    return MissionOptions(**base)
+
+
+def build(frame=AltitudeFrame.RELATIVE, terrain=None, home=None, **kw):
+    terrain = terrain or GridTerrain(x_m=np.linspace(-2000, 2000, 41), y_m=np.linspace(-2000, 2000, 41),
+                                     heights_m=300.0 + 0.02 * np.linspace(-2000, 2000, 41)[None, :] * np.ones((41, 1)))
+    track = Track(arc(1000.0, math.pi / 2, 801, z=0.0))
+    xyz = np.array(track.xyz_m)
+    xyz[2] = terrain.height_m(xyz[:2]) + 80.0
+    track = Track(xyz)
+    policy = AltitudePolicy(clearance_m=50.0, ceiling_m=300.0, frame=frame, home_amsl_m=home)
+    return track, terrain, build_mission(track, terrain, FRAME, altitude=policy, options=opts(**kw))
+
+
+def test_ardupilot_mission_layout_and_relative_altitudes():
+    track, terrain, built = build()
+    m = built.mission
+    items = m.items
+    assert [it.seq for it in items] == list(range(len(items)))
+    assert items[0].command == MavCmd.NAV_WAYPOINT and items[0].frame == MavFrame.GLOBAL and items[0].current == 1
+    assert sum(it.current for it in items) == 1
+    home = float(terrain.height_m(track.xyz_m[:2, 0]))
+    assert m.home_amsl_m == pytest.approx(home) and items[0].z_m == pytest.approx(home)
+    assert items[1].command == MavCmd.NAV_TAKEOFF and items[1].z_m == pytest.approx(30.0)
+    speed = items[2]
+    assert (speed.command, speed.frame, speed.param1, speed.param2, speed.param3) == (178, 2, 1.0, 20.0, -1.0)
+    wps = [it for it in items[3:] if it.command == MavCmd.NAV_WAYPOINT]
+    simp = built.simplification
+    assert len(wps) == simp.indices.size
+    assert all(it.frame == MavFrame.GLOBAL_RELATIVE_ALT for it in wps)
+    assert np.allclose([it.z_m for it in wps], simp.xyz_m[2] - home, atol=1e-9)
+    lat, lon = FRAME.enu_to_geodetic(simp.xyz_m[0], simp.xyz_m[1])
+    assert np.allclose([it.lat_deg for it in wps], lat, atol=1e-12)
+    assert items[-1].command == MavCmd.NAV_RETURN_TO_LAUNCH and items[-1].frame == MavFrame.MISSION
+    # Planned time and distance of each waypoint come from the trajectory.
+    t = np.array(m.planned_time_s[3:-1])
+    assert np.allclose(t, track.t_s[simp.indices])
+    assert math.isnan(m.planned_time_s[0])
+
+
+def test_amsl_and_terrain_frames_convert_from_the_amsl_trajectory():
+    _, terrain, amsl = build(frame=AltitudeFrame.AMSL)
+    _, _, agl = build(frame=AltitudeFrame.TERRAIN)
+    wa = [it for it in amsl.mission.items[3:] if it.command == 16]
+    wt = [it for it in agl.mission.items[3:] if it.command == 16]
+    assert all(it.frame == 0 for it in wa) and all(it.frame == 10 for it in wt)
+    xy = amsl.simplification.xyz_m[:2]
+    assert np.allclose([it.z_m for it in wa], amsl.simplification.xyz_m[2])
+    assert np.allclose([it.z_m for it in wt], amsl.simplification.xyz_m[2] - terrain.height_m(xy))
+    assert any("terrain frame" in note for note in agl.mission.notes)
+    assert not amsl.mission.notes
+
+
+def test_px4_has_no_home_item_and_no_terrain_frame():
+    _, _, built = build(frame=AltitudeFrame.TERRAIN, autopilot=Autopilot.PX4)
+    items = built.mission.items
+    assert items[0].command == MavCmd.NAV_TAKEOFF and items[0].current == 1 and items[0].seq == 0
+    assert built.altitude_frame is AltitudeFrame.AMSL
+    assert all(it.frame in (0, 2) for it in items)
+    assert built.mission.notes == ("PX4 has no terrain frame (MAV_FRAME 10): altitudes converted to AMSL (frame 0)",)
+
+
+def test_home_altitude_from_the_scenario_is_the_relative_reference():
+    _, _, built = build(home=250.0)
+    wp = built.mission.items[3]
+    assert built.mission.home_amsl_m == 250.0 and built.mission.items[0].z_m == 250.0
+    assert wp.z_m == pytest.approx(built.simplification.xyz_m[2, 0] - 250.0)
+
+
+@pytest.mark.parametrize("end, command", [(EndAction.LAND, MavCmd.NAV_LAND), (EndAction.LOITER, MavCmd.NAV_LOITER_UNLIM)])
+def test_end_actions_at_the_goal(end, command):
+    track, terrain, built = build(end=end)
+    last = built.mission.items[-1]
+    assert last.command == command
+    wp = built.mission.items[-2]
+    assert (last.lat_deg, last.lon_deg) == (wp.lat_deg, wp.lon_deg)
+    if end is EndAction.LAND:
+        home = built.mission.home_amsl_m
+        assert last.z_m == pytest.approx(float(terrain.height_m(track.xyz_m[:2, -1])) - home)
+
+
+def test_capacity_is_enforced_with_a_clear_message():
+    with pytest.raises(PlanningError) as info:
+        build(max_items=5)
+    msg = str(info.value)
+    assert msg.startswith("mission: ") and "exceed the vehicle's capacity of 5 (mission.max_items)" in msg
