@@ -68,6 +68,16 @@ from .threats import (
     ThreatField,
     ThreatModel,
 )
+from .trajectory import (
+    ProfileSmoothing,
+    Trajectory,
+    TrajectoryOptions,
+    altitude_profile,
+    lift_path,
+    trajectory_csv,
+    trajectory_from_plan,
+    trajectory_summary,
+)
 
 try:
     __version__ = _metadata.version("gcsplan")
@@ -127,4 +137,13 @@ __all__ = [
     "ActiveBound",
     "plan_path",
     "problem_from_scenario",
+    # trajectory
+    "ProfileSmoothing",
+    "TrajectoryOptions",
+    "Trajectory",
+    "altitude_profile",
+    "lift_path",
+    "trajectory_from_plan",
+    "trajectory_csv",
+    "trajectory_summary",
 ]

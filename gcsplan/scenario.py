@@ -79,7 +79,7 @@ class EndAction(StrEnum):
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Vehicle:
-    """Admissible cruise speeds (m/s), flight times (s) and vertical rates (m/s)."""
+    """Admissible cruise speeds (m/s), flight times (s), vertical rates (m/s) and bank limit (degrees or None)."""
 
     speed_min_m_s: float
     speed_max_m_s: float
@@ -87,6 +87,7 @@ class Vehicle:
     flight_time_max_s: float = math.inf
     max_climb_m_s: float = 5.0
     max_descent_m_s: float = 3.0
+    max_bank_deg: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 < self.speed_min_m_s <= self.speed_max_m_s < math.inf:
@@ -99,6 +100,8 @@ class Vehicle:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name}: must be > 0, got {value}")
+        if self.max_bank_deg is not None and not 0.0 < self.max_bank_deg < 90.0:
+            raise ValueError(f"max_bank_deg: must be > 0 and < 90 degrees, got {self.max_bank_deg}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -277,6 +280,10 @@ def _finite(v: float) -> str | None:
     return None if math.isfinite(v) else "must be finite"
 
 
+def _bank_angle(v: float) -> str | None:
+    return None if 0.0 < v < 90.0 else "must be > 0 and < 90 degrees"
+
+
 def _non_negative_or_inf(v: float) -> str | None:
     return None if v >= 0.0 else "must be >= 0"
 
@@ -443,6 +450,7 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         flight_time_max_s=t2,
         max_climb_m_s=vt.number("max_climb_m_s", 5.0, check=_positive),
         max_descent_m_s=vt.number("max_descent_m_s", 3.0, check=_positive),
+        max_bank_deg=vt.number("max_bank_deg", check=_bank_angle) if vt.has("max_bank_deg") else None,
     )
     vt.finish()
 

@@ -196,6 +196,7 @@ BAD = [
     ("flight_time_s = [0.0, 1e9]", "flight_time_s = [-1.0, 1e9]", "s.toml: vehicle.flight_time_s[0]: must be >= 0, got -1.0"),
     ("max_climb_m_s = 5.0", "max_climb_m_s = 0", "s.toml: vehicle.max_climb_m_s: must be > 0, got 0.0"),
     ("max_climb_m_s = 5.0", "max_climb = 5.0", "s.toml: vehicle.max_climb: unknown key"),
+    ("max_climb_m_s = 5.0", "max_climb_m_s = 5.0\nmax_bank_deg = 90", "s.toml: vehicle.max_bank_deg: must be > 0 and < 90 degrees, got 90.0"),
     ('source = "flat"', 'source = "moon"', "s.toml: terrain.source: must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got 'moon'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "missing.hgt"', "s.toml: terrain.source: no such file: 'missing.hgt'"),
     ('source = "flat"', 'source = "seed"', "s.toml: terrain.elevation_m: only for source = 'flat', not 'seed'"),

@@ -1,0 +1,800 @@
+"""The 3D trajectory over terrain: altitude profile, smooth curve, constant-speed timing (section IV).
+
+The planner's 2D path (``(2, n)`` metres of the local frame) is lifted into a
+time-parameterised 3D trajectory in five small steps, each a pure function:
+
+1. Stations: the 2D path exactly as given, each segment subdivided evenly so
+   that the curve has at least ``TrajectoryOptions.min_samples`` samples (and
+   no step longer than ``max_step_m``).  Terrain heights at the stations come
+   from the :class:`~gcsplan.terrain.Terrain` (the seed's IV.A: barycentric
+   weights in the Delaunay triangle of each point, or the grid interpolator).
+2. The exact altitude envelope (:func:`altitude_profile`): the lowest profile
+   ``z(s)`` (metres AMSL over the horizontal distance ``s`` along the path) with
+   ``z >= terrain + clearance``, climb gradient ``dz/ds <= max_climb_m_s / V`` and
+   descent gradient ``-dz/ds <= max_descent_m_s / V`` at the chosen speed ``V``,
+   computed by a linear-time two-pass envelope; then checked against the ceiling
+   ``terrain + ceiling`` (the seed's h̃ in IV.B), which raises
+   :class:`~gcsplan.errors.InfeasibleError` naming where and by how much.
+   Because ``ds`` is the horizontal distance, the vertical rate
+   ``V sin(γ) = V g / sqrt(1 + g^2)`` at gradient ``g`` stays below ``V g``, so the
+   vehicle's climb and descent rates hold.
+3. The smooth curve (:func:`smooth_profile`): a smoothing spline of ``z(s)``
+   (default) or the seed's polynomial approximation (IV.C) of ``z(s)``, fitted
+   from above the envelope, then corrected on every station: the lowest
+   slope-feasible profile above both the fit and the envelope, with a fall-back
+   to the exact envelope where it would break the ceiling.  The horizontal path
+   is never smoothed (its risk is what the planner optimised); the seed also
+   fits ``x(s)`` and ``y(s)`` by polynomials.
+4. Re-timing at constant speed (:func:`constant_speed_times`, eq. (24)): the 3D
+   curve is parameterised by its arc length ``l`` and ``t = l / V``, so
+   ``T = L / V`` with ``L`` the 3D length.
+5. Figures: the risk ``J = ∫ f dt`` along the trajectory (:func:`risk_along`),
+   and the dynamics of the speed choice along the horizontal path (turn rate
+   ``V κ``, lateral acceleration ``V^2 κ``, bank angle ``atan(V^2 κ / g)``, with
+   ``κ`` the horizontal curvature, :func:`path_curvature`).
+
+:func:`lift_path` chains them into a :class:`Trajectory`;
+:func:`trajectory_from_plan` takes the limits from a scenario.
+:func:`trajectory_csv` and :func:`trajectory_summary` are the pure codecs of the
+trajectory file and of the summary figures.
+
+Units: lengths metres (x east, y north in the local frame, z AMSL), times
+seconds, speeds m/s, gradients dimensionless (metres per horizontal metre),
+curvature 1/m, angles degrees where the name says ``_deg``.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.polynomial import Chebyshev
+from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import make_smoothing_spline
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+from .errors import InfeasibleError
+from .geo import LocalFrame
+from .terrain import Terrain
+from .threats import ThreatField
+
+if TYPE_CHECKING:
+    from .planner.solve import PathPlan
+    from .scenario import Scenario
+
+__all__ = [
+    "ProfileSmoothing",
+    "TrajectoryOptions",
+    "Trajectory",
+    "STANDARD_GRAVITY_M_S2",
+    "altitude_profile",
+    "lowest_profile",
+    "smooth_profile",
+    "constant_speed_times",
+    "path_curvature",
+    "risk_along",
+    "lift_path",
+    "trajectory_from_plan",
+    "trajectory_csv",
+    "trajectory_summary",
+    "TRAJECTORY_CSV_HEADER",
+]
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+"""Standard gravity g (m/s^2) used for the bank angle ``atan(V^2 κ / g)``."""
+
+TRAJECTORY_CSV_HEADER = "t_s,x_m,y_m,z_amsl_m,lat_deg,lon_deg,terrain_m,speed_m_s"
+"""The header line of :func:`trajectory_csv`."""
+
+# Rounding allowance (m) of the envelope's cumulative sums when testing the ceiling.
+_ROUNDING_M = 1e-6
+
+
+class ProfileSmoothing(StrEnum):
+    """How the altitude profile is smoothed: a smoothing spline, the seed's polynomial (IV.C), or not at all."""
+
+    SPLINE = "spline"
+    POLYNOMIAL = "polynomial"
+    NONE = "none"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrajectoryOptions:
+    """Numerical settings of :func:`lift_path`.
+
+    ``smoothing``: a :class:`ProfileSmoothing`; the final profile is the exact
+    envelope (``"none"``, or after a fall-back) or a smooth curve corrected to
+    the limits (:func:`smooth_profile`).  ``smoothing_length_m``: the spline's
+    smoothing length ``ℓ`` (metres of horizontal distance; penalty
+    ``λ = ℓ^4 / h`` for fit points ``h`` metres apart), None for 1 % of the
+    horizontal path length; the correction's bumps are ``ℓ / 4`` wide.
+    ``polynomial_degree``: degree of the seed's polynomial ``z(s)`` (a Chebyshev
+    series, least squares).  ``min_samples``: the fewest stations of the final
+    curve (segments of the path are subdivided evenly); ``max_step_m``: the
+    longest horizontal step between stations, None for no limit.
+    ``fit_samples``: the most points the smooth fit is computed on (each the
+    highest envelope point of a run of stations).
+    """
+
+    smoothing: ProfileSmoothing = ProfileSmoothing.SPLINE
+    smoothing_length_m: float | None = None
+    polynomial_degree: int = 15
+    min_samples: int = 4001
+    max_step_m: float | None = None
+    fit_samples: int = 2001
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "smoothing", ProfileSmoothing(self.smoothing))
+        except ValueError:
+            raise ValueError(
+                f"TrajectoryOptions: smoothing: expected 'spline', 'polynomial' or 'none', got {self.smoothing!r}"
+            ) from None
+        for name in ("smoothing_length_m", "max_step_m"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"TrajectoryOptions: {name}: must be > 0 or None, got {value!r}")
+        for name, minimum in (("polynomial_degree", 1), ("min_samples", 2), ("fit_samples", 4)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+                raise ValueError(f"TrajectoryOptions: {name}: must be an integer >= {minimum}, got {value!r}")
+
+
+def _readonly(a: NDArray) -> NDArray:
+    a = np.array(a, dtype=float, order="C", copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Trajectory:
+    """A constant-speed 3D trajectory over terrain, sampled at ``n`` stations.
+
+    Arrays (read-only): ``t_s`` (n,) seconds from 0 to ``flight_time_s``;
+    ``xyz_m`` (3, n): x east, y north (local frame, metres), z metres AMSL;
+    ``terrain_m`` (n,) terrain heights (m AMSL) under the stations;
+    ``distance_m`` (n,) 3D arc length from the start (m);
+    ``horizontal_distance_m`` (n,) distance along the 2D path (m);
+    ``envelope_m`` (n,) the exact lowest admissible profile (m AMSL, :func:`altitude_profile`);
+    ``curvature_per_m`` (n,) signed curvature of the horizontal path (1/m, left turns positive).
+    The trajectory is the polyline through the stations flown at ``speed_m_s``
+    (``|dr/dt| = V`` on every segment, eq. (24)).
+
+    Scalars: ``speed_m_s`` V; ``clearance_m``, ``ceiling_m`` the limits above
+    terrain (m); ``climb_gradient_limit``, ``descent_gradient_limit`` the slope
+    limits ``max_climb_m_s / V``, ``max_descent_m_s / V``; ``risk_3d`` the risk
+    ``J = ∫ f dt`` (dimensionless); ``bank_limit_deg`` the vehicle's bank limit
+    or None; ``profile_method`` the profile actually flown (``"none"`` when the
+    exact envelope was used, requested or as a fall-back); ``corrected_samples``
+    how many stations of the smooth fit were raised or lowered by the correction.
+    """
+
+    t_s: NDArray[np.float64]
+    xyz_m: NDArray[np.float64]
+    terrain_m: NDArray[np.float64]
+    distance_m: NDArray[np.float64]
+    horizontal_distance_m: NDArray[np.float64]
+    envelope_m: NDArray[np.float64]
+    curvature_per_m: NDArray[np.float64]
+    speed_m_s: float
+    clearance_m: float
+    ceiling_m: float
+    climb_gradient_limit: float
+    descent_gradient_limit: float
+    risk_3d: float
+    bank_limit_deg: float | None = None
+    profile_method: ProfileSmoothing = ProfileSmoothing.NONE
+    corrected_samples: int = 0
+
+    def __post_init__(self) -> None:
+        xyz = np.asarray(self.xyz_m, dtype=float)
+        if xyz.ndim != 2 or xyz.shape[0] != 3 or xyz.shape[1] < 2:
+            raise ValueError(f"Trajectory: xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
+        n = xyz.shape[1]
+        object.__setattr__(self, "xyz_m", _readonly(xyz))
+        for name in ("t_s", "terrain_m", "distance_m", "horizontal_distance_m", "envelope_m", "curvature_per_m"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.shape != (n,):
+                raise ValueError(f"Trajectory: {name}: expected shape ({n},), got {a.shape}")
+            object.__setattr__(self, name, _readonly(a))
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0.0):
+            raise ValueError(f"Trajectory: speed_m_s: must be > 0, got {self.speed_m_s!r}")
+        object.__setattr__(self, "profile_method", ProfileSmoothing(self.profile_method))
+
+    # -- lengths and times
+    @property
+    def length_3d_m(self) -> float:
+        """The 3D length ``L`` (m)."""
+        return float(self.distance_m[-1])
+
+    @property
+    def length_2d_m(self) -> float:
+        """The horizontal length of the path (m)."""
+        return float(self.horizontal_distance_m[-1])
+
+    @property
+    def flight_time_s(self) -> float:
+        """``T = L / V`` (s)."""
+        return float(self.t_s[-1])
+
+    # -- altitudes
+    @property
+    def clearance_above_terrain_m(self) -> NDArray[np.float64]:
+        """``z - terrain`` (m) at every station, (n,)."""
+        return self.xyz_m[2] - self.terrain_m
+
+    @property
+    def min_clearance_m(self) -> float:
+        """The least height above terrain over the stations (m)."""
+        return float(self.clearance_above_terrain_m.min())
+
+    @property
+    def max_clearance_m(self) -> float:
+        """The greatest height above terrain over the stations (m)."""
+        return float(self.clearance_above_terrain_m.max())
+
+    def _gradients(self) -> NDArray[np.float64]:
+        return np.diff(self.xyz_m[2]) / np.diff(self.horizontal_distance_m)
+
+    @property
+    def max_climb_gradient(self) -> float:
+        """The steepest climb ``Δz / Δs`` between stations (0 if the profile never climbs)."""
+        return max(0.0, float(self._gradients().max()))
+
+    @property
+    def max_descent_gradient(self) -> float:
+        """The steepest descent ``-Δz / Δs`` between stations, as a positive number (0 if it never descends)."""
+        return max(0.0, float(-self._gradients().min()))
+
+    def _vertical_speeds(self) -> NDArray[np.float64]:
+        return np.diff(self.xyz_m[2]) / np.diff(self.t_s)
+
+    @property
+    def max_climb_rate_m_s(self) -> float:
+        """The greatest vertical speed upwards (m/s)."""
+        return max(0.0, float(self._vertical_speeds().max()))
+
+    @property
+    def max_descent_rate_m_s(self) -> float:
+        """The greatest vertical speed downwards, positive (m/s)."""
+        return max(0.0, float(-self._vertical_speeds().min()))
+
+    # -- dynamics of the speed choice
+    @property
+    def max_curvature_per_m(self) -> float:
+        """The greatest ``|κ|`` of the horizontal path (1/m)."""
+        return float(np.abs(self.curvature_per_m).max())
+
+    @property
+    def max_turn_rate_deg_s(self) -> float:
+        """The greatest turn rate ``V |κ|`` (deg/s)."""
+        return math.degrees(self.speed_m_s * self.max_curvature_per_m)
+
+    @property
+    def max_lateral_accel_m_s2(self) -> float:
+        """The greatest lateral acceleration ``V^2 |κ|`` (m/s^2)."""
+        return self.speed_m_s**2 * self.max_curvature_per_m
+
+    @property
+    def bank_deg(self) -> NDArray[np.float64]:
+        """The coordinated-turn bank angle ``atan(V^2 κ / g)`` (degrees, signed like ``κ``), (n,)."""
+        return np.degrees(np.arctan(self.speed_m_s**2 * self.curvature_per_m / STANDARD_GRAVITY_M_S2))
+
+    @property
+    def max_bank_deg(self) -> float:
+        """The greatest ``|bank angle|`` (degrees)."""
+        return math.degrees(math.atan(self.max_lateral_accel_m_s2 / STANDARD_GRAVITY_M_S2))
+
+    @property
+    def max_bank_distance_m(self) -> float:
+        """The 3D distance from the start (m) at which ``|bank angle|`` is greatest."""
+        return float(self.distance_m[int(np.argmax(np.abs(self.curvature_per_m)))])
+
+    @property
+    def bank_limit_exceeded(self) -> bool:
+        """True when a bank limit is given and the path needs a steeper bank somewhere."""
+        return self.bank_limit_deg is not None and self.max_bank_deg > self.bank_limit_deg
+
+    def geodetic(self, frame: LocalFrame) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """WGS84 ``(lat_deg, lon_deg)`` of the stations in ``frame``, each (n,)."""
+        return frame.enu_to_geodetic(self.xyz_m[0], self.xyz_m[1])
+
+
+# --------------------------------------------------------------------------- the exact envelope
+
+
+def _check_gradient(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"trajectory: {name}: must be finite and > 0, got {value!r}")
+    return value
+
+
+def _stations(distance_m: ArrayLike, name: str = "distance_m") -> NDArray[np.float64]:
+    s = np.asarray(distance_m, dtype=float)
+    if s.ndim != 1 or s.size < 1:
+        raise ValueError(f"trajectory: {name}: expected shape (n,) with n >= 1, got {s.shape}")
+    if not np.isfinite(s).all():
+        i = int(np.flatnonzero(~np.isfinite(s))[0])
+        raise ValueError(f"trajectory: {name}[{i}]: must be finite, got {float(s[i])!r}")
+    ds = np.diff(s)
+    if (ds < 0).any():
+        i = int(np.flatnonzero(ds < 0)[0])
+        raise ValueError(
+            f"trajectory: {name}: must be non-decreasing, got {float(s[i])!r} then {float(s[i + 1])!r} at index {i}"
+        )
+    return s
+
+
+def _running_source(values: NDArray[np.float64]) -> NDArray[np.intp]:
+    """For each ``i`` the last index ``j <= i`` where ``values[:i + 1]`` (n,) has its maximum."""
+    top = np.maximum.accumulate(values)
+    idx = np.where(values >= top, np.arange(values.size), 0)
+    return np.maximum.accumulate(idx)
+
+
+def _envelope(s: NDArray, lower: NDArray, c: float, d: float) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """:func:`lowest_profile` on validated input, and the station (n,) whose tent sets each value."""
+    s = s - s[0]  # small sums keep the rounding small
+    j = _running_source(lower + d * s)  # forward pass: descent-limited
+    forward = lower[j] - d * (s - s[j])
+    k = s.size - 1 - _running_source((forward - c * s)[::-1])[::-1]  # backward pass: climb-limited
+    z = forward[k] - c * (s[k] - s)
+    # Written as the source's floor minus its allowance, a station that is its own source is
+    # exactly on its floor (a level terrain gives a level profile to the last bit).
+    return np.maximum(z, lower), j[k]
+
+
+def lowest_profile(
+    distance_m: ArrayLike, lower_m: ArrayLike, *, max_climb_gradient: float, max_descent_gradient: float
+) -> NDArray[np.float64]:
+    """The lowest ``z`` (n,) with ``z >= lower_m`` and slope limits between consecutive stations.
+
+    ``distance_m`` (n,) non-decreasing horizontal distances (m), ``lower_m`` (n,)
+    the floor (m).  The constraints are ``z[i+1] - z[i] <= c Δs`` and
+    ``z[i] - z[i+1] <= d Δs`` with ``c = max_climb_gradient``,
+    ``d = max_descent_gradient``.  The answer is
+    ``z[i] = max_j (lower[j] - c (s[j] - s[i]) if j >= i else lower[j] - d (s[i] - s[j]))``,
+    the upper hull of one tent per station (each tent meets the limits, so
+    does their maximum, and every admissible profile lies above every tent),
+    found in two linear passes: a forward running maximum of ``lower + d s``
+    (descent-limited), then a backward running maximum of ``that - c s``
+    (climb-limited).
+    """
+    s = _stations(distance_m)
+    lower = np.asarray(lower_m, dtype=float)
+    if lower.shape != s.shape:
+        raise ValueError(f"trajectory: lower_m: expected shape {s.shape}, got {lower.shape}")
+    if not np.isfinite(lower).all():
+        i = int(np.flatnonzero(~np.isfinite(lower))[0])
+        raise ValueError(f"trajectory: lower_m[{i}]: must be finite, got {float(lower[i])!r}")
+    c = _check_gradient("max_climb_gradient", max_climb_gradient)
+    d = _check_gradient("max_descent_gradient", max_descent_gradient)
+    return _envelope(s, lower, c, d)[0]
+
+
+def altitude_profile(
+    distance_m: ArrayLike,
+    terrain_m: ArrayLike,
+    *,
+    clearance_m: ArrayLike,
+    ceiling_m: ArrayLike,
+    max_climb_gradient: float,
+    max_descent_gradient: float,
+) -> NDArray[np.float64]:
+    """The lowest admissible altitude profile ``z`` (n,) metres AMSL along a path.
+
+    ``distance_m`` (n,) non-decreasing horizontal distance along the path (m);
+    ``terrain_m`` (n,) terrain heights there (m AMSL); ``clearance_m`` and
+    ``ceiling_m`` heights above terrain (m), scalars or (n,); gradients
+    dimensionless (``max_climb_m_s / V``, ``max_descent_m_s / V``).  ``z`` is the
+    lowest profile with ``z >= terrain + clearance`` and the slope limits
+    (:func:`lowest_profile`), the seed's "heights above the relief" of IV.B
+    computed exactly.
+
+    Raises :class:`~gcsplan.errors.InfeasibleError` when the profile must rise
+    above ``terrain + ceiling`` somewhere, naming the worst point of the first
+    stretch where it does, how far above the ceiling it must be and the station
+    that forces it: a ridge ahead too steep to climb, or terrain behind too high
+    to descend from; or when the ceiling lies below the clearance at a station.
+    Misuse (shapes, non-finite values) raises ``ValueError``.
+    """
+    s = _stations(distance_m)
+    n = s.size
+    terrain = np.asarray(terrain_m, dtype=float)
+    if terrain.shape != (n,):
+        raise ValueError(f"trajectory: terrain_m: expected shape ({n},), got {terrain.shape}")
+    if not np.isfinite(terrain).all():
+        i = int(np.flatnonzero(~np.isfinite(terrain))[0])
+        raise ValueError(f"trajectory: terrain_m[{i}]: must be finite, got {float(terrain[i])!r}")
+    limits = []
+    for name, value in (("clearance_m", clearance_m), ("ceiling_m", ceiling_m)):
+        a = np.asarray(value, dtype=float)
+        try:
+            a = np.broadcast_to(a, (n,))
+        except ValueError:
+            raise ValueError(f"trajectory: {name}: expected a number or shape ({n},), got shape {a.shape}") from None
+        if not np.isfinite(a).all():
+            raise ValueError(f"trajectory: {name}: must be finite")
+        limits.append(a)
+    clearance, ceiling = limits
+    c = _check_gradient("max_climb_gradient", max_climb_gradient)
+    d = _check_gradient("max_descent_gradient", max_descent_gradient)
+    lower = terrain + clearance
+    upper = terrain + ceiling
+
+    inverted = ceiling < clearance
+    if inverted.any():
+        i = int(np.flatnonzero(inverted)[0])
+        raise InfeasibleError(
+            f"trajectory: altitude: ceiling below clearance at {s[i]:.1f} m along the path:"
+            f" needs {lower[i]:.1f} m AMSL (clearance {clearance[i]:.1f} m over terrain {terrain[i]:.1f} m),"
+            f" {lower[i] - upper[i]:.1f} m above the ceiling {upper[i]:.1f} m AMSL (ceiling {ceiling[i]:.1f} m)"
+        )
+
+    z, source = _envelope(s, lower, c, d)
+    excess = z - upper
+    over = excess > _ROUNDING_M
+    if over.any():
+        first = int(np.flatnonzero(over)[0])
+        stop = first + int(np.argmin(over[first:])) if not over[first:].all() else n
+        i = first + int(np.argmax(excess[first:stop]))
+        j = int(source[i])
+        if j > i:
+            cause = f"ridge too steep to climb before {s[j]:.1f} m (climb gradient {c:.4g})"
+        else:
+            cause = f"terrain too high to descend from after {s[j]:.1f} m (descent gradient {d:.4g})"
+        raise InfeasibleError(
+            f"trajectory: altitude: {cause}: needs {z[i]:.1f} m AMSL at {s[i]:.1f} m along the path,"
+            f" {excess[i]:.1f} m above the ceiling {upper[i]:.1f} m AMSL"
+            f" (terrain {terrain[i]:.1f} m + ceiling {ceiling[i]:.1f} m)"
+        )
+    return z
+
+
+# --------------------------------------------------------------------------- the smooth curve
+
+
+def _fit_points(lower: NDArray, m: int) -> NDArray[np.intp]:
+    """Indices (m,) of the highest station of ``lower`` (n,) in each of ``m`` contiguous runs of stations."""
+    n = lower.size
+    if m >= n:
+        return np.arange(n)
+    edges = np.linspace(0, n, m + 1).astype(np.intp)
+    counts = np.diff(edges)
+    width = int(counts.max())
+    # Pad each run to the same width with -inf, then one argmax per row.
+    offsets = np.arange(width)[None, :]
+    idx = np.minimum(edges[:-1, None] + offsets, n - 1)
+    vals = np.where(offsets < counts[:, None], lower[idx], -np.inf)
+    return edges[:-1] + np.argmax(vals, axis=1)
+
+
+def _fit(
+    method: ProfileSmoothing, s: NDArray, data: NDArray, smoothing_length_m: float, degree: int, s_eval: NDArray
+) -> NDArray[np.float64]:
+    """The smooth fit of ``data`` (m,) at ``s`` (m,) metres, evaluated at ``s_eval`` (n,)."""
+    if method is ProfileSmoothing.SPLINE:
+        h = (s[-1] - s[0]) / (s.size - 1)
+        spline = make_smoothing_spline(s, data, lam=smoothing_length_m**4 / h)
+        return spline(s_eval)
+    deg = min(degree, s.size - 1)
+    return Chebyshev.fit(s, data, deg, domain=[s[0], s[-1]])(s_eval)
+
+
+def _cover(deficit: NDArray[np.float64], w: int) -> NDArray[np.float64]:
+    """A smooth bump (n,) at least ``deficit`` (n,, >= 0) everywhere: a max filter of radius ``2 w``
+    stations, then two moving averages of radius ``w`` (each average of the dilated deficit over
+    ``|u| <= w`` is at least the deficit's maximum within ``w``, and so on)."""
+    bump = maximum_filter1d(deficit, 4 * w + 1, mode="nearest")
+    bump = uniform_filter1d(bump, 2 * w + 1, mode="nearest")
+    return uniform_filter1d(bump, 2 * w + 1, mode="nearest")
+
+
+def smooth_profile(
+    distance_m: ArrayLike,
+    envelope_m: ArrayLike,
+    upper_m: ArrayLike,
+    *,
+    max_climb_gradient: float,
+    max_descent_gradient: float,
+    options: TrajectoryOptions = TrajectoryOptions(),
+) -> tuple[NDArray[np.float64], ProfileSmoothing, int]:
+    """A smooth profile above the exact envelope, corrected to the limits at every station.
+
+    ``distance_m`` (n,) strictly increasing horizontal distances (m);
+    ``envelope_m`` (n,) the lowest admissible profile (m AMSL, from
+    :func:`altitude_profile`, so it meets every limit); ``upper_m`` (n,) the
+    ceiling ``terrain + ceiling`` (m AMSL).  Steps:
+
+    1. The fit (``options.smoothing``: a smoothing spline, or the seed's
+       polynomial of IV.C) of the envelope, computed on at most
+       ``options.fit_samples`` points (the highest station of each run).
+    2. Where the fit cuts into the envelope (it rounds every ridge top from
+       below) it is raised by a smooth bump ``ℓ / 4`` wide that covers the cut.
+    3. Where the fit is steeper than the limits, the lowest slope-feasible
+       profile above it (:func:`lowest_profile`) takes over.
+    4. Where that breaks the ceiling it is clipped to the ceiling and corrected
+       again (three times at most); failing that the envelope itself is used.
+
+    The result satisfies ``envelope <= z``, ``z <= upper`` and the slope limits
+    at every station.  Returns ``(z (n,), method, corrected)``: the profile
+    (m AMSL), the method actually used (``ProfileSmoothing.NONE`` for the
+    envelope) and how many stations steps 2-4 moved by more than 1 mm.
+    """
+    s = _stations(distance_m)
+    env = np.asarray(envelope_m, dtype=float)
+    upper = np.asarray(upper_m, dtype=float)
+    if env.shape != s.shape or upper.shape != s.shape:
+        raise ValueError(f"trajectory: envelope_m, upper_m: expected shape {s.shape}, got {env.shape}, {upper.shape}")
+    c = _check_gradient("max_climb_gradient", max_climb_gradient)
+    d = _check_gradient("max_descent_gradient", max_descent_gradient)
+    method = options.smoothing
+    if method is ProfileSmoothing.NONE or s.size < 4:
+        return env.copy(), ProfileSmoothing.NONE, 0
+    if not (np.diff(s) > 0).all():
+        raise ValueError("trajectory: distance_m: must be strictly increasing to fit a smooth profile")
+    length = s[-1] - s[0]
+    ell = options.smoothing_length_m if options.smoothing_length_m is not None else 0.01 * length
+    # Heights above the envelope's lowest point: a level envelope gives a level fit to the last bit.
+    base = float(env.min())
+    rel = env - base
+    k = _fit_points(rel, options.fit_samples)
+    fit = _fit(method, s[k], rel[k], ell, options.polynomial_degree, s)
+    deficit = rel - fit
+    raised = fit
+    if deficit.max() > 0.0:
+        w = max(1, int(round(0.25 * ell / (length / (s.size - 1)))))
+        raised = fit + _cover(np.maximum(deficit, 0.0), w)
+    low = {"max_climb_gradient": c, "max_descent_gradient": d}
+    z = lowest_profile(s, np.maximum(raised, rel), **low) + base
+    for _ in range(3):
+        if (z <= upper + _ROUNDING_M).all():
+            return z, method, int(np.count_nonzero(np.abs(z - (fit + base)) > 1e-3))
+        z = lowest_profile(s, np.maximum(np.minimum(z, upper), env), **low)
+    return env.copy(), ProfileSmoothing.NONE, 0
+
+
+# --------------------------------------------------------------------------- timing, risk, curvature
+
+
+def constant_speed_times(xyz_m: ArrayLike, speed_m_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Times (n,) seconds and 3D arc lengths (n,) metres of the polyline ``xyz_m`` (3, n) flown at ``speed_m_s``.
+
+    The seed's eq. (24) re-times a curve ``r(μ)`` to constant speed with
+    ``dμ/dt = V / |r'(μ)|``; for the polyline through the stations this
+    integrates exactly to ``t = l / V`` with ``l`` the arc length, so
+    ``|Δr / Δt| = V`` on every segment and ``T = L / V``.
+    """
+    xyz = np.asarray(xyz_m, dtype=float)
+    if xyz.ndim != 2 or xyz.shape[0] != 3 or xyz.shape[1] < 2:
+        raise ValueError(f"trajectory: xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"trajectory: speed_m_s: must be finite and > 0, got {speed_m_s!r}")
+    step = np.sqrt(np.einsum("ij,ij->j", d := np.diff(xyz, axis=1), d))
+    length = np.concatenate(([0.0], np.cumsum(step)))
+    return length / v, length
+
+
+def risk_along(threats: ThreatField, xyz_m: ArrayLike, speed_m_s: float) -> float:
+    """The risk ``J = ∫ f dt`` (dimensionless) of flying the polyline ``xyz_m`` (3, n) metres at ``speed_m_s``.
+
+    ``f`` (per second) depends on ``x, y`` only; ``dt = dl / V`` with ``dl`` the
+    3D arc length.  Simpson's rule on each segment (ends and midpoint).
+    """
+    xyz = np.asarray(xyz_m, dtype=float)
+    _, length = constant_speed_times(xyz, speed_m_s)
+    xy = xyz[:2]
+    f_nodes = threats.value(xy)
+    f_mid = threats.value(0.5 * (xy[:, :-1] + xy[:, 1:]))
+    per_segment = (f_nodes[:-1] + 4.0 * f_mid + f_nodes[1:]) / 6.0
+    return float(np.dot(per_segment, np.diff(length)) / float(speed_m_s))
+
+
+def path_curvature(xy_m: ArrayLike) -> NDArray[np.float64]:
+    """Signed curvature (n,) in 1/m of the horizontal path ``xy_m`` (2, n) metres, left turns positive.
+
+    At each interior vertex the curvature of the circle through it and its two
+    neighbours (Menger curvature ``4 A / (a b c)``), exact on a sampled circle;
+    the end vertices take their neighbour's value.  Consecutive vertices must
+    differ.
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    if xy.ndim != 2 or xy.shape[0] != 2 or xy.shape[1] < 2:
+        raise ValueError(f"trajectory: xy_m: expected shape (2, n) with n >= 2, got {xy.shape}")
+    n = xy.shape[1]
+    kappa = np.zeros(n)
+    if n < 3:
+        return kappa
+    a = xy[:, 1:-1] - xy[:, :-2]
+    b = xy[:, 2:] - xy[:, 1:-1]
+    cross = a[0] * b[1] - a[1] * b[0]
+    la = np.hypot(a[0], a[1])
+    lb = np.hypot(b[0], b[1])
+    lc = np.hypot(a[0] + b[0], a[1] + b[1])
+    denom = la * lb * lc
+    kappa[1:-1] = np.divide(2.0 * cross, denom, out=np.zeros(n - 2), where=denom > 0)
+    kappa[0], kappa[-1] = kappa[1], kappa[-2]
+    return kappa
+
+
+# --------------------------------------------------------------------------- the lift
+
+
+def _densify(xy: NDArray, min_samples: int, max_step_m: float | None) -> tuple[NDArray, NDArray, NDArray]:
+    """Stations on the polyline ``xy`` (2, m): ``(xy (2, n), s (n,), s_vertices (m,))`` metres."""
+    seg = np.hypot(*np.diff(xy, axis=1))
+    s_vertices = np.concatenate(([0.0], np.cumsum(seg)))
+    step = s_vertices[-1] / (min_samples - 1)
+    if max_step_m is not None:
+        step = min(step, max_step_m)
+    pieces = np.maximum(1, np.ceil(seg / step * (1.0 - 1e-12)).astype(np.intp))
+    owner = np.repeat(np.arange(seg.size), pieces)
+    first = np.concatenate(([0], np.cumsum(pieces)[:-1]))
+    frac = (np.arange(owner.size) - first[owner]) / pieces[owner]
+    dense = xy[:, owner] + frac * (xy[:, owner + 1] - xy[:, owner])
+    dense = np.concatenate((dense, xy[:, -1:]), axis=1)
+    s = np.concatenate((s_vertices[owner] + frac * seg[owner], s_vertices[-1:]))
+    return dense, s, s_vertices
+
+
+def lift_path(
+    path_m: ArrayLike,
+    terrain: Terrain,
+    *,
+    speed_m_s: float,
+    clearance_m: float,
+    ceiling_m: float,
+    max_climb_m_s: float,
+    max_descent_m_s: float,
+    threats: ThreatField,
+    max_bank_deg: float | None = None,
+    options: TrajectoryOptions = TrajectoryOptions(),
+) -> Trajectory:
+    """Lift the 2D path ``path_m`` (2, n) metres into a constant-speed 3D trajectory over ``terrain``.
+
+    ``speed_m_s`` V; ``clearance_m`` and ``ceiling_m`` heights above terrain
+    (m); ``max_climb_m_s``, ``max_descent_m_s`` vertical rates (m/s), giving the
+    gradient limits ``max_climb_m_s / V`` and ``max_descent_m_s / V``;
+    ``threats`` the field whose risk ``∫ f dt`` is reported; ``max_bank_deg``
+    the vehicle's bank limit (degrees) the dynamics are flagged against, or
+    None.  Steps: stations on the path (:class:`TrajectoryOptions`), terrain
+    heights, the exact envelope (:func:`altitude_profile`), the smooth corrected
+    profile (:func:`smooth_profile`), re-timing (:func:`constant_speed_times`,
+    eq. (24)), risk and curvature.
+
+    Raises :class:`~gcsplan.errors.InfeasibleError` when the altitude limits
+    cannot be met, :class:`~gcsplan.errors.OutOfTerrainError` when the path
+    leaves the terrain data, ``ValueError`` for misuse.
+    """
+    xy = np.asarray(path_m, dtype=float)
+    if xy.ndim != 2 or xy.shape[0] != 2 or xy.shape[1] < 2:
+        raise ValueError(f"trajectory: path_m: expected shape (2, n) with n >= 2, got {xy.shape}")
+    if not np.isfinite(xy).all():
+        i = int(np.flatnonzero(~np.isfinite(xy).all(axis=0))[0])
+        raise ValueError(f"trajectory: path_m[:, {i}]: must be finite, got ({xy[0, i]!r}, {xy[1, i]!r})")
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"trajectory: speed_m_s: must be finite and > 0, got {speed_m_s!r}")
+    for name, value in (("max_climb_m_s", max_climb_m_s), ("max_descent_m_s", max_descent_m_s)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"trajectory: {name}: must be finite and > 0, got {value!r}")
+    for name, value in (("clearance_m", clearance_m), ("ceiling_m", ceiling_m)):
+        if not math.isfinite(value):
+            raise ValueError(f"trajectory: {name}: must be finite, got {value!r}")
+    if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
+        raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
+    # Repeated points carry no direction; keep the first of each run.
+    keep = np.concatenate(([True], (np.diff(xy, axis=1) != 0).any(axis=0)))
+    xy = xy[:, keep]
+    if xy.shape[1] < 2:
+        raise ValueError("trajectory: path_m: every point coincides with the first")
+
+    c, d = max_climb_m_s / v, max_descent_m_s / v
+    dense_xy, s, s_vertices = _densify(xy, options.min_samples, options.max_step_m)
+    terrain_m = np.asarray(terrain.height_m(dense_xy), dtype=float)
+    envelope = altitude_profile(
+        s, terrain_m, clearance_m=clearance_m, ceiling_m=ceiling_m, max_climb_gradient=c, max_descent_gradient=d
+    )
+    z, method, corrected = smooth_profile(
+        s, envelope, terrain_m + ceiling_m, max_climb_gradient=c, max_descent_gradient=d, options=options
+    )
+    xyz = np.vstack((dense_xy, z))
+    t, length = constant_speed_times(xyz, v)
+    kappa = np.interp(s, s_vertices, path_curvature(xy))
+    return Trajectory(
+        t_s=t,
+        xyz_m=xyz,
+        terrain_m=terrain_m,
+        distance_m=length,
+        horizontal_distance_m=s,
+        envelope_m=envelope,
+        curvature_per_m=kappa,
+        speed_m_s=v,
+        clearance_m=float(clearance_m),
+        ceiling_m=float(ceiling_m),
+        climb_gradient_limit=c,
+        descent_gradient_limit=d,
+        risk_3d=risk_along(threats, xyz, v),
+        bank_limit_deg=max_bank_deg,
+        profile_method=method,
+        corrected_samples=corrected,
+    )
+
+
+def trajectory_from_plan(
+    plan: PathPlan, scenario: Scenario, *, options: TrajectoryOptions = TrajectoryOptions()
+) -> Trajectory:
+    """:func:`lift_path` of ``plan.path_m`` at ``plan.speed_m_s`` with the scenario's terrain, altitude and vehicle limits."""
+    return lift_path(
+        plan.path_m,
+        scenario.terrain,
+        speed_m_s=plan.speed_m_s,
+        clearance_m=scenario.altitude.clearance_m,
+        ceiling_m=scenario.altitude.ceiling_m,
+        max_climb_m_s=scenario.vehicle.max_climb_m_s,
+        max_descent_m_s=scenario.vehicle.max_descent_m_s,
+        threats=scenario.threats,
+        max_bank_deg=scenario.vehicle.max_bank_deg,
+        options=options,
+    )
+
+
+# --------------------------------------------------------------------------- codecs
+
+
+def trajectory_csv(traj: Trajectory, frame: LocalFrame) -> str:
+    """The trajectory as CSV text: :data:`TRAJECTORY_CSV_HEADER`, then one line per station.
+
+    Columns: time (s), x, y (local metres), z (m AMSL), WGS84 latitude and
+    longitude (degrees, 9 decimals, about 0.1 mm), terrain height (m AMSL),
+    speed (m/s).  Times, lengths and speed have 6 decimals.  Lines end with
+    ``\\n``.
+    """
+    lat, lon = traj.geodetic(frame)
+    n = traj.t_s.size
+    table = np.column_stack(
+        (traj.t_s, traj.xyz_m[0], traj.xyz_m[1], traj.xyz_m[2], lat, lon, traj.terrain_m, np.full(n, traj.speed_m_s))
+    )
+    if not np.isfinite(table).all():
+        i, j = (int(v) for v in np.argwhere(~np.isfinite(table))[0])
+        name = TRAJECTORY_CSV_HEADER.split(",")[j]
+        raise ValueError(f"trajectory.csv: row {i}: {name}: must be finite, got {table[i, j]!r}")
+    out = io.StringIO()
+    np.savetxt(out, table, fmt=["%.6f"] * 4 + ["%.9f"] * 2 + ["%.6f"] * 2, delimiter=",",
+               header=TRAJECTORY_CSV_HEADER, comments="")
+    return out.getvalue()
+
+
+def trajectory_summary(traj: Trajectory) -> dict[str, float | int | bool | str | None]:
+    """The trajectory's figures for ``summary.json`` (plain JSON values; units in the key names).
+
+    Keys: ``min_clearance_m``, ``max_clearance_m``, ``max_climb_gradient``,
+    ``max_descent_gradient``, ``length_3d_m``, ``flight_time_s``, ``risk_3d``,
+    ``max_climb_rate_m_s``, ``max_descent_rate_m_s``, ``max_turn_rate_deg_s``,
+    ``max_lateral_accel_m_s2``, ``max_bank_deg``, ``bank_limit_deg`` (None when
+    not given), ``bank_limit_exceeded``, ``profile_method``, ``samples``.
+    """
+    return {
+        "min_clearance_m": traj.min_clearance_m,
+        "max_clearance_m": traj.max_clearance_m,
+        "max_climb_gradient": traj.max_climb_gradient,
+        "max_descent_gradient": traj.max_descent_gradient,
+        "length_3d_m": traj.length_3d_m,
+        "flight_time_s": traj.flight_time_s,
+        "risk_3d": traj.risk_3d,
+        "max_climb_rate_m_s": traj.max_climb_rate_m_s,
+        "max_descent_rate_m_s": traj.max_descent_rate_m_s,
+        "max_turn_rate_deg_s": traj.max_turn_rate_deg_s,
+        "max_lateral_accel_m_s2": traj.max_lateral_accel_m_s2,
+        "max_bank_deg": traj.max_bank_deg,
+        "bank_limit_deg": traj.bank_limit_deg,
+        "bank_limit_exceeded": traj.bank_limit_exceeded,
+        "profile_method": traj.profile_method.value,
+        "samples": int(traj.t_s.size),
+    }
