@@ -29,6 +29,7 @@ __all__ = [
     "is_position_command",
     "degrees_to_int",
     "int_to_degrees",
+    "home_item",
 ]
 
 
@@ -111,6 +112,27 @@ def degrees_to_int(deg: float) -> int:
 def int_to_degrees(value: int) -> float:
     """MISSION_ITEM_INT's int32 ``x``/``y`` as degrees."""
     return value / 1e7
+
+
+def home_item(*, lat_deg: float, lon_deg: float, amsl_m: float, current: int = 1) -> MissionItem:
+    """ArduPilot's home item (seq 0) at ``lat_deg``, ``lon_deg`` (degrees), ``amsl_m`` (metres AMSL).
+
+    The canonical form gcsplan builds, writes and reads back: NAV_WAYPOINT in frame 0,
+    parameters 0, autocontinue 1 and, as Mission Planner writes it, ``current`` 1 (the
+    autopilot replaces the item with its own home and ignores the flag).  MAVSDK's plan
+    import builds the same item from ``plannedHomePosition`` but in frame 5 (GLOBAL_INT, a
+    synonym of 0) and marks the next item current instead.
+    """
+    return MissionItem(
+        seq=0,
+        frame=int(MavFrame.GLOBAL),
+        command=int(MavCmd.NAV_WAYPOINT),
+        current=current,
+        autocontinue=1,
+        lat_deg=lat_deg,
+        lon_deg=lon_deg,
+        z_m=amsl_m,
+    )
 
 
 def _num(name: str, value: object, seq: int) -> float:

@@ -1,0 +1,113 @@
+"""Mission files: pure codecs and one atomic writer.
+
+Each format is a module with ``dumps(mission, ...) -> str`` and (except GeoJSON)
+``loads(text, source=...) -> Mission``:
+
+* :mod:`.waypoints` -- QGC WPL 110 ``.waypoints`` (Mission Planner, MAVProxy);
+* :mod:`.qgc_plan` -- QGroundControl ``.plan`` JSON (QGroundControl, MAVSDK);
+* :mod:`.geojson` -- GeoJSON of the legs, the items and a flown path (write only).
+
+:func:`read_mission` and :func:`write_mission` choose the format by the file's extension.
+Writers check the mission (:func:`check_writable`) before producing any text and write
+through :func:`gcsplan.atomicio.write_text_atomic`: a refused mission or a failed write
+leaves no file behind.  Every problem is a :class:`~gcsplan.errors.MissionFormatError`
+whose message names the file, the line or JSON path or item, the field and the reason.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from numpy.typing import ArrayLike
+
+from ...atomicio import write_text_atomic
+from ...errors import MissionFormatError
+from ...scenario import Autopilot
+from ..items import Mission
+from . import geojson, qgc_plan, waypoints
+from ._common import check_writable
+from .qgc_plan import MavType
+
+__all__ = [
+    "FORMATS",
+    "MavType",
+    "check_writable",
+    "format_of",
+    "read_mission",
+    "write_mission",
+    "geojson",
+    "qgc_plan",
+    "waypoints",
+]
+
+#: File extension -> format name; ``geojson`` is written only.
+FORMATS = {".waypoints": "waypoints", ".plan": "plan", ".geojson": "geojson"}
+
+
+def format_of(path: str | os.PathLike[str]) -> str:
+    """The format name of ``path`` by its extension (case-insensitive), or MissionFormatError."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        known = ", ".join(FORMATS)
+        raise MissionFormatError(f"{path}: extension: unknown mission format {suffix or '(none)'!r}, expected one of {known}")
+    return FORMATS[suffix]
+
+
+def read_mission(path: str | os.PathLike[str], *, autopilot: Autopilot | str | None = None) -> Mission:
+    """Read the mission file at ``path`` (``.waypoints`` or ``.plan``).
+
+    ``autopilot`` is the flavour of a ``.waypoints`` file (which does not record it); None
+    infers it (see :func:`gcsplan.mission.formats.waypoints.loads`).  A ``.plan`` names its
+    flavour and must agree with ``autopilot`` if given.  Raises MissionFormatError for an
+    unreadable file, naming it.
+    """
+    kind = format_of(path)
+    if kind == "geojson":
+        raise MissionFormatError(f"{path}: extension: GeoJSON is written only; read a .waypoints or .plan file")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise MissionFormatError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise MissionFormatError(f"{path}: encoding: not UTF-8 text (byte {exc.start})") from None
+    source = str(path)
+    if kind == "waypoints":
+        return waypoints.loads(text, source, autopilot=autopilot)
+    mission = qgc_plan.loads(text, source)
+    if autopilot is not None and Autopilot(autopilot) is not mission.autopilot:
+        raise MissionFormatError(
+            f"{path}: mission.firmwareType: the plan is for {mission.autopilot.value}, not {Autopilot(autopilot).value}"
+        )
+    return mission
+
+
+def write_mission(
+    mission: Mission,
+    path: str | os.PathLike[str],
+    *,
+    vehicle_type: int = MavType.QUADROTOR,
+    path_lat_lon_alt: ArrayLike | None = None,
+) -> Path:
+    """Write ``mission`` to ``path`` in the format of its extension, atomically; return the path.
+
+    ``vehicle_type`` (MAV_TYPE) is used by ``.plan``; ``path_lat_lon_alt`` ((3, n) lat, lon
+    degrees, alt m AMSL: a dense flown path) by ``.geojson``.  The whole text is made (and
+    the mission checked) before the file is touched.  Raises MissionFormatError for a mission
+    the format cannot hold and for a failed write; neither leaves a file behind.
+    """
+    kind = format_of(path)
+    source = str(path)
+    if kind == "waypoints":
+        text = waypoints.dumps(mission, source=source)
+    elif kind == "plan":
+        text = qgc_plan.dumps(mission, vehicle_type=vehicle_type, source=source)
+    else:
+        text = geojson.dumps(mission, path_lat_lon_alt, source=source)
+    try:
+        return write_text_atomic(path, text)
+    except OSError as exc:
+        raise MissionFormatError(f"{path}: cannot write: {exc.strerror or exc}") from None

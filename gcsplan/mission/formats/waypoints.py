@@ -1,0 +1,136 @@
+"""QGC WPL 110 ``.waypoints`` files (Mission Planner, MAVProxy, QGroundControl import).
+
+The first line is ``QGC WPL 110``; every further line is one item, 12 tab-separated fields::
+
+    seq  current  frame  command  param1  param2  param3  param4  lat  lon  alt  autocontinue
+
+Latitude and longitude are written with 10 decimals (the 6 of pymavlink's writer lose
+MISSION_ITEM_INT's 1e-7 degree), the other numbers in the shortest form that reads back
+to the same float, NaN as ``NaN``.  For ArduPilot the line with seq 0 is the home position
+(the autopilot overwrites it); a PX4 mission has no home line, its seq 0 is its first item.
+
+The file records neither the flavour nor, for PX4, the home position, nor the planned
+speed, times and distances.  :func:`loads` takes the flavour as an argument or infers it:
+ArduPilot when the first item is a seq-0 NAV_WAYPOINT in frame 0 (a home line, as Mission
+Planner, MAVProxy and QGroundControl write it), else PX4.  Reading, the superseded frame
+numbers 5/6/11 become 0/3/10; the terrain frame stays the terrain frame.  The reader keeps
+whatever values the file holds (bad ones are :mod:`~gcsplan.mission.validate`'s to report)
+and refuses only what it cannot parse, as ``FILE:LINE: FIELD: reason``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ...errors import MissionFormatError
+from ...scenario import Autopilot
+from ..items import MavCmd, MavFrame, Mission, MissionItem, canonical_frame
+from ._common import check_writable, format_degrees, format_number
+
+__all__ = ["HEADER", "dumps", "loads"]
+
+HEADER = "QGC WPL 110"
+
+# (name, kind) of the 12 columns, in file order; names are MissionItem's fields.
+_COLUMNS = (
+    ("seq", int),
+    ("current", int),
+    ("frame", int),
+    ("command", int),
+    ("param1", float),
+    ("param2", float),
+    ("param3", float),
+    ("param4", float),
+    ("lat_deg", float),
+    ("lon_deg", float),
+    ("z_m", float),
+    ("autocontinue", int),
+)
+
+
+def _line(item: MissionItem) -> str:
+    fields = (
+        str(item.seq),
+        str(item.current),
+        str(canonical_frame(item.frame)),
+        str(item.command),
+        format_number(item.param1),
+        format_number(item.param2),
+        format_number(item.param3),
+        format_number(item.param4),
+        format_degrees(item.lat_deg),
+        format_degrees(item.lon_deg),
+        format_number(item.z_m),
+        str(item.autocontinue),
+    )
+    return "\t".join(fields)
+
+
+def dumps(mission: Mission, *, source: str = "mission.waypoints") -> str:
+    """The ``.waypoints`` text of ``mission`` (lines end in ``\\n``).
+
+    Raises MissionFormatError (naming ``source``, the item and the value) for a mission that
+    cannot be written faithfully; see :func:`~gcsplan.mission.formats.check_writable`.
+    Frames are written in their canonical numbers (5/6/11 as 0/3/10).
+    """
+    check_writable(mission, source)
+    lines = [HEADER]
+    lines.extend(_line(item) for item in mission.items)
+    return "\n".join(lines) + "\n"
+
+
+def _parse(source: str, lineno: int, name: str, kind: type, token: str) -> int | float:
+    try:
+        return kind(token)
+    except ValueError:
+        expected = "an integer" if kind is int else "a number"
+        shown = token if len(token) <= 40 else token[:37] + "..."
+        raise MissionFormatError(f"{source}:{lineno}: {name}: expected {expected}, got {shown!r}") from None
+
+
+def _looks_like_home(item: MissionItem) -> bool:
+    return item.seq == 0 and item.command == MavCmd.NAV_WAYPOINT and canonical_frame(item.frame) == MavFrame.GLOBAL
+
+
+def loads(text: str, source: str = "mission.waypoints", *, autopilot: Autopilot | str | None = None) -> Mission:
+    """Read a ``.waypoints`` text; ``source`` names it in errors.
+
+    ``autopilot`` is the flavour the file was written for; None infers it (ArduPilot if the
+    first item is a seq-0 NAV_WAYPOINT in frame 0, else PX4).  For ArduPilot the home
+    position is item 0's (its altitude only if item 0 is in frame 0); a PX4 file has none
+    (NaN).  Blank lines are skipped.  Raises MissionFormatError ``FILE:LINE: FIELD: reason``
+    for a wrong header, a line without exactly 12 fields or a field that is not a number.
+    """
+    lines = text.splitlines()
+    if not lines:
+        raise MissionFormatError(f"{source}:1: header: expected {HEADER!r}, got an empty file")
+    header = lines[0].strip()
+    if header != HEADER:
+        shown = header if len(header) <= 40 else header[:37] + "..."
+        raise MissionFormatError(f"{source}:1: header: expected {HEADER!r}, got {shown!r}")
+    items: list[MissionItem] = []
+    for lineno, raw in enumerate(lines[1:], start=2):
+        if not raw.strip():
+            continue
+        tokens = raw.split()
+        if len(tokens) != len(_COLUMNS):
+            raise MissionFormatError(f"{source}:{lineno}: fields: expected {len(_COLUMNS)} tab-separated fields, got {len(tokens)}")
+        values = {name: _parse(source, lineno, name, kind, token) for (name, kind), token in zip(_COLUMNS, tokens)}
+        values["frame"] = canonical_frame(values["frame"])
+        items.append(MissionItem(**values))
+
+    if autopilot is None:
+        flavour = Autopilot.ARDUPILOT if items and _looks_like_home(items[0]) else Autopilot.PX4
+    else:
+        try:
+            flavour = Autopilot(autopilot)
+        except ValueError:
+            raise ValueError(f"autopilot: expected 'ardupilot' or 'px4', got {autopilot!r}") from None
+
+    home_lat = home_lon = home_amsl = math.nan
+    if flavour is Autopilot.ARDUPILOT and items:
+        home = items[0]
+        home_lat, home_lon = home.lat_deg, home.lon_deg
+        if canonical_frame(home.frame) == MavFrame.GLOBAL:
+            home_amsl = home.z_m
+    return Mission(items=tuple(items), autopilot=flavour, home_lat_deg=home_lat, home_lon_deg=home_lon, home_amsl_m=home_amsl)
