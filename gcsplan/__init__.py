@@ -28,6 +28,23 @@ from .errors import (
     TerrainDataError,
 )
 from .geo import LocalFrame, geodesic_distance_m
+from .link import (
+    ClearResult,
+    Connection,
+    DownloadResult,
+    ItemMismatch,
+    LinkOptions,
+    MissionResult,
+    PymavlinkConnection,
+    UploadResult,
+    VerifyResult,
+    clear_mission,
+    download_mission,
+    open_connection,
+    read_signing_key,
+    upload_mission,
+    verify_mission,
+)
 from .planner import (
     ActiveBound,
     Candidate,
@@ -146,4 +163,20 @@ __all__ = [
     "trajectory_from_plan",
     "trajectory_csv",
     "trajectory_summary",
+    # MAVLink link
+    "LinkOptions",
+    "read_signing_key",
+    "Connection",
+    "PymavlinkConnection",
+    "open_connection",
+    "upload_mission",
+    "download_mission",
+    "clear_mission",
+    "verify_mission",
+    "UploadResult",
+    "DownloadResult",
+    "ClearResult",
+    "VerifyResult",
+    "ItemMismatch",
+    "MissionResult",
 ]

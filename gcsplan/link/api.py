@@ -1,0 +1,119 @@
+"""The link's public functions: upload, download, clear and verify a mission.
+
+Each takes either an open :class:`~gcsplan.link.connection.Connection` (used as it is and
+left open) or a pymavlink connection string, which is opened with ``options``, used for the
+one transfer and closed.  To upload and verify over one link, open it once::
+
+    with gcsplan.open_connection("udpout:127.0.0.1:14550", options) as link:
+        result = gcsplan.upload_mission(link, mission, options)
+        check = gcsplan.verify_mission(link, mission, options, opaque_id=result.opaque_id)
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from typing import Callable, Iterator, Optional, Union
+
+from ..errors import InputError
+from ..mission.items import Mission, MissionType
+from ..scenario import Autopilot
+from .connection import Connection
+from .options import LinkOptions
+from .protocol import ClearResult, UploadResult, mission_type_name, run_clear, run_download, run_upload
+from .pymavlink_transport import open_connection
+from .verify import VerifyResult, compare_missions
+
+__all__ = ["upload_mission", "download_mission", "clear_mission", "verify_mission"]
+
+Progress = Callable[[int, int], None]
+ConnectionOrUrl = Union[Connection, str, "os.PathLike[str]"]
+
+
+@contextmanager
+def _connected(connection_or_url: ConnectionOrUrl, options: LinkOptions) -> Iterator[Connection]:
+    if isinstance(connection_or_url, (str, os.PathLike)):
+        link = open_connection(os.fspath(connection_or_url), options)
+        try:
+            yield link
+        finally:
+            link.close()
+    else:
+        yield connection_or_url
+
+
+def _check_type(where: str, mission_type: object, allowed: tuple[int, ...]) -> int:
+    if isinstance(mission_type, bool) or not isinstance(mission_type, int) or int(mission_type) not in allowed:
+        raise InputError(f"{where}: mission_type: expected one of {', '.join(map(str, allowed))}, got {mission_type!r}")
+    return int(mission_type)
+
+
+def _check_mission(where: str, mission: object) -> Mission:
+    if not isinstance(mission, Mission):
+        raise InputError(f"{where}: mission: expected a Mission, got {type(mission).__name__}")
+    _check_type(where, mission.mission_type, (0, 1, 2))
+    if len(mission.items) > 65535:
+        raise InputError(f"{where}: items: MISSION_COUNT holds at most 65535 items, got {len(mission.items)}")
+    for i, item in enumerate(mission.items):
+        if item.seq != i:
+            raise InputError(f"{where}: items[{i}].seq: expected {i}, got {item.seq}")
+        if item.mission_type != mission.mission_type:
+            raise InputError(f"{where}: items[{i}].mission_type: expected {mission.mission_type} "
+                             f"({mission_type_name(mission.mission_type)}), got {item.mission_type}")
+    return mission
+
+
+def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
+                   progress: Optional[Progress] = None) -> UploadResult:
+    """Upload ``mission`` (of its ``mission_type``) and return once the vehicle ACCEPTED it.
+
+    ``progress(done, total)`` is called as items are requested.  Raises :class:`InputError` for
+    a mission whose ``seq`` is not its index or whose items mix mission types,
+    :class:`LinkError` when the vehicle refuses (the message names the MAV_MISSION_RESULT and
+    the item) or breaks the protocol, :class:`LinkTimeoutError` when it stops answering.
+    Success is never reported without the vehicle's final ``MISSION_ACK(ACCEPTED)``.
+    """
+    mission = _check_mission("upload", mission)
+    with _connected(connection_or_url, options) as link:
+        return run_upload(link, mission, options, progress)
+
+
+def download_mission(connection_or_url: ConnectionOrUrl, mission_type: int = MissionType.MISSION,
+                     options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None, *,
+                     autopilot: Optional[Autopilot] = None) -> Mission:
+    """The vehicle's items of ``mission_type`` (0 mission, 1 fence, 2 rally) as a :class:`Mission`.
+
+    ``autopilot`` (default: from the vehicle's heartbeat, ArduPilot for MAV_AUTOPILOT 3 and
+    PX4 otherwise) is the returned mission's flavour; for ArduPilot item 0 is the vehicle's
+    home, also put in ``home_lat_deg``/``home_lon_deg``/``home_amsl_m``.
+    """
+    mission_type = _check_type("download", mission_type, (0, 1, 2))
+    with _connected(connection_or_url, options) as link:
+        return run_download(link, mission_type, options, progress, autopilot).mission
+
+
+def clear_mission(connection_or_url: ConnectionOrUrl, mission_type: int = MissionType.MISSION,
+                  options: LinkOptions = LinkOptions()) -> ClearResult:
+    """Clear the vehicle's items of ``mission_type`` (255: all types) with ``MISSION_CLEAR_ALL``."""
+    mission_type = _check_type("clear", mission_type, (0, 1, 2, 255))
+    with _connected(connection_or_url, options) as link:
+        return run_clear(link, mission_type, options)
+
+
+def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
+                   progress: Optional[Progress] = None, *, opaque_id: int = 0) -> VerifyResult:
+    """Download the vehicle's items of ``mission.mission_type`` and compare them with ``mission``.
+
+    Differences are returned as data (``VerifyResult.ok``, ``.mismatches``); tolerances are
+    those of :func:`~gcsplan.link.verify.compare_missions` for ``mission.autopilot``.
+    ``opaque_id``: the plan id of the upload (``UploadResult.opaque_id``), compared with the
+    vehicle's when both are non-zero.
+    """
+    mission = _check_mission("verify", mission)
+    with _connected(connection_or_url, options) as link:
+        download = run_download(link, mission.mission_type, options, progress, mission.autopilot)
+    mismatches, not_compared = compare_missions(mission, download.mission, opaque_id=opaque_id,
+                                                on_board_opaque_id=download.opaque_id)
+    return VerifyResult(ok=not mismatches, item_count=len(mission.items), on_board_count=len(download.mission.items),
+                        mismatches=mismatches, not_compared=not_compared, opaque_id=opaque_id,
+                        on_board_opaque_id=download.opaque_id, download=download)

@@ -1,0 +1,109 @@
+"""Options of a MAVLink link: timeouts, retries, identities and signing, as explicit values."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+from ..errors import InputError
+
+__all__ = ["LinkOptions", "read_signing_key"]
+
+
+def _positive(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise InputError(f"link options: {name}: must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _count(name: str, value: object, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise InputError(f"link options: {name}: must be an integer in [{low}, {high}], got {value!r}")
+    return value
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class LinkOptions:
+    """How gcsplan talks to a vehicle.
+
+    Protocol timing (mavlink.io "Mission Protocol", Timeouts and Retries): ``timeout_s``
+    (1.5 s) is the wait for a reply to ``MISSION_COUNT``, ``MISSION_REQUEST_LIST``,
+    ``MISSION_CLEAR_ALL``, for the vehicle's next request during an upload and for its final
+    ``MISSION_ACK``; ``item_timeout_s`` (0.25 s) is the wait for an item during a download;
+    each wait is repeated ``retries`` (5) times, resending what was last sent, before the
+    transfer fails.  ``restarts`` (2): whole uploads started again when the end of a transfer
+    is ambiguous (the final ACK was lost: ArduPilot does not repeat it; or the vehicle left
+    the transfer, e.g. after a reboot).
+
+    Link set-up: ``heartbeat_timeout_s`` (5 s) to hear the vehicle's first heartbeat;
+    ``target_system``/``target_component``: the vehicle to talk to (None: the first vehicle
+    heard; a heartbeat from another system id is never taken for it); ``source_system``
+    (255) and ``source_component`` (190, MAV_COMP_ID_MISSIONPLANNER): gcsplan's own ids;
+    ``heartbeat_interval_s`` (1 s) between gcsplan's GCS heartbeats; ``signing_key``: a
+    32-byte MAVLink 2 signing key (:func:`read_signing_key`), None for unsigned messages;
+    ``signing_link_id`` (0) the signature's link id.
+    """
+
+    timeout_s: float = 1.5
+    item_timeout_s: float = 0.25
+    retries: int = 5
+    restarts: int = 2
+    heartbeat_timeout_s: float = 5.0
+    heartbeat_interval_s: float = 1.0
+    target_system: Optional[int] = None
+    target_component: Optional[int] = None
+    source_system: int = 255
+    source_component: int = 190
+    signing_key: Optional[bytes] = None
+    signing_link_id: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("timeout_s", "item_timeout_s", "heartbeat_timeout_s", "heartbeat_interval_s"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        _count("retries", self.retries, 0, 100)
+        _count("restarts", self.restarts, 0, 100)
+        _count("source_system", self.source_system, 1, 255)
+        _count("source_component", self.source_component, 1, 255)
+        _count("signing_link_id", self.signing_link_id, 0, 255)
+        if self.target_system is not None:
+            _count("target_system", self.target_system, 1, 255)
+        if self.target_component is not None:
+            _count("target_component", self.target_component, 1, 255)
+        if self.signing_key is not None:
+            if not isinstance(self.signing_key, (bytes, bytearray)) or len(self.signing_key) != 32:
+                got = len(self.signing_key) if isinstance(self.signing_key, (bytes, bytearray)) else type(self.signing_key).__name__
+                raise InputError(f"link options: signing_key: must be 32 bytes, got {got}")
+            object.__setattr__(self, "signing_key", bytes(self.signing_key))
+
+    def __repr__(self) -> str:  # never print a secret key
+        fields = ", ".join(
+            f"{name}={'<32-byte key>' if name == 'signing_key' and self.signing_key else getattr(self, name)!r}"
+            for name in self.__dataclass_fields__
+        )
+        return f"LinkOptions({fields})"
+
+
+def read_signing_key(path: str | Path) -> bytes:
+    """The 32-byte MAVLink 2 signing key in the file ``path``.
+
+    The file holds either the 32 raw bytes or the key as 64 hexadecimal digits (surrounding
+    white space is ignored).  MAVProxy and QGroundControl derive their keys from a passphrase
+    as SHA-256(passphrase); ``hashlib.sha256(b"...").hexdigest()`` writes such a key.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(4096)
+    except OSError as exc:
+        raise InputError(f"{path}: signing key: cannot read: {exc.strerror or exc}") from None
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    raise InputError(f"{path}: signing key: expected 32 bytes or 64 hexadecimal digits, got {len(data)} bytes")

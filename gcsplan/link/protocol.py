@@ -1,0 +1,645 @@
+"""The GCS side of the MAVLink mission protocol, as explicit state machines.
+
+mavlink.io "Mission Protocol" (``mavlink/mavlink-devguide:en/services/mission.md``):
+
+* upload: ``MISSION_COUNT`` -> ``MISSION_REQUEST_INT(seq)`` / ``MISSION_ITEM_INT(seq)`` ...
+  -> ``MISSION_ACK``;
+* download: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT`` -> ``MISSION_REQUEST_INT`` /
+  ``MISSION_ITEM_INT`` pairs -> gcsplan's ``MISSION_ACK(ACCEPTED)``;
+* clear: ``MISSION_CLEAR_ALL`` -> ``MISSION_ACK``.
+
+Each transfer is a small machine (:class:`UploadMachine`, :class:`DownloadMachine`,
+:class:`ClearMachine`) with three pure transitions, ``start(now)``, ``on_message(msg, now)``
+and ``on_timeout(now)``, each returning the messages to send, and a ``deadline`` on the
+connection's clock.  :func:`drive` runs a machine over a
+:class:`~gcsplan.link.connection.Connection`: it sends, waits until the deadline, filters
+what arrives (only messages from the target system, addressed to gcsplan, of the transfer's
+mission type reach the machine) and feeds the machine until it is finished.
+
+What the upload survives, and how it fails:
+
+* repeated and out-of-order requests are answered (any seq below the count);
+* ``MISSION_REQUEST`` (deprecated) is answered with ``MISSION_ITEM_INT``;
+* ``INVALID_SEQUENCE`` ACKs are noise (ArduPilot sends one for every item it did not ask
+  for and carries on);
+* messages of another mission type, from another system or for another GCS are ignored;
+* a vehicle that stops requesting fails the upload with "vehicle did not request items N..M";
+* an ``ACCEPTED`` before every item was requested is a failure (the mission on board is
+  incomplete); success is only ever an ``ACCEPTED`` after all items were sent;
+* an error ACK in reply to ``MISSION_COUNT`` or to a requested item is final and names the
+  MAV_MISSION_RESULT and the item;
+* when the end of a transfer is ambiguous (no final ACK: ArduPilot does not repeat it and
+  answers a repeated last item with ``MAV_MISSION_ERROR``; or an error in reply to an item
+  gcsplan repeated on its own, as a vehicle that rebooted mid-upload sends), the whole upload
+  starts again, at most ``LinkOptions.restarts`` times.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Callable, Optional, Sequence
+
+from ..errors import LinkError, LinkTimeoutError
+from ..mission.items import Mission, MissionItem, MissionType
+from ..scenario import Autopilot
+from .codec import MissionResult, item_to_message, message_to_item, opaque_id_of, result_name
+from .connection import Connection
+from .options import LinkOptions
+
+__all__ = [
+    "UploadResult",
+    "DownloadResult",
+    "ClearResult",
+    "UploadMachine",
+    "DownloadMachine",
+    "ClearMachine",
+    "drive",
+    "run_upload",
+    "run_download",
+    "run_clear",
+    "seq_ranges",
+    "mission_type_name",
+]
+
+Progress = Callable[[int, int], None]
+
+_MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+
+_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally", 255: "all"}
+
+
+def mission_type_name(mission_type: int) -> str:
+    """``mission``, ``fence``, ``rally`` or ``all`` for a MAV_MISSION_TYPE."""
+    return _TYPE_NAMES.get(int(mission_type), f"mission type {int(mission_type)}")
+
+
+def seq_ranges(seqs: Sequence[int] | set[int]) -> str:
+    """``"1..3, 7"`` for ``{1, 2, 3, 7}``: item numbers as compact ranges."""
+    values = sorted(set(seqs))
+    parts: list[str] = []
+    i = 0
+    while i < len(values):
+        j = i
+        while j + 1 < len(values) and values[j + 1] == values[j] + 1:
+            j += 1
+        parts.append(str(values[i]) if i == j else f"{values[i]}..{values[j]}")
+        i = j + 1
+    return ", ".join(parts)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class UploadResult:
+    """A mission the vehicle accepted (its final ``MISSION_ACK`` was ``ACCEPTED``).
+
+    ``mission_type``: MAV_MISSION_TYPE; ``item_count``: items sent; ``target_system``,
+    ``target_component``: the vehicle; ``opaque_id``: the plan id from the final ACK (0 if the
+    vehicle gives none); ``elapsed_s``: seconds on the connection's clock; ``attempts``: whole
+    uploads started (1 unless the end of one was ambiguous); ``requests``: item requests
+    answered, repeats included (the spec's minimum is ``item_count``); ``resends``: messages
+    gcsplan repeated after a timeout; ``ignored_acks``: ``INVALID_SEQUENCE`` ACKs taken as
+    noise; ``messages_sent``/``messages_received``: mission-protocol messages of the transfer;
+    ``notes``: what was survived, one line each.
+    """
+
+    mission_type: int
+    item_count: int
+    target_system: int
+    target_component: int
+    opaque_id: int
+    elapsed_s: float
+    attempts: int
+    requests: int
+    resends: int
+    ignored_acks: int
+    messages_sent: int
+    messages_received: int
+    notes: tuple[str, ...] = ()
+
+    @property
+    def requests_per_item(self) -> float:
+        """Item requests answered per item (1.0 on a perfect link)."""
+        return self.requests / self.item_count if self.item_count else 0.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DownloadResult:
+    """A mission read from a vehicle.
+
+    ``mission``: the items (frames 5/6/11 read as 0/3/10); ``opaque_id``: the plan id from
+    the vehicle's ``MISSION_COUNT`` (0 if none); ``elapsed_s``, ``requests`` (item requests
+    sent, repeats included), ``resends``, ``messages_sent``, ``messages_received`` as in
+    :class:`UploadResult`.
+    """
+
+    mission: Mission
+    opaque_id: int
+    target_system: int
+    target_component: int
+    elapsed_s: float
+    requests: int
+    resends: int
+    messages_sent: int
+    messages_received: int
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ClearResult:
+    """A ``MISSION_CLEAR_ALL`` the vehicle accepted, for ``mission_type`` (255: all types)."""
+
+    mission_type: int
+    target_system: int
+    target_component: int
+    elapsed_s: float
+    resends: int
+
+
+class _Phase(enum.Enum):
+    COUNT_SENT = "count sent"
+    ITEMS = "sending items"
+    FINAL_ACK = "awaiting the final ACK"
+    LIST_SENT = "request list sent"
+    RECEIVING = "receiving items"
+    CLEAR_SENT = "clear sent"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class _Machine:
+    """What the three machines share: the deadline, the outcome and the counters."""
+
+    def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
+                 options: LinkOptions, progress: Optional[Progress]):
+        self.mav = mav
+        self.target_system = int(target_system)
+        self.target_component = int(target_component)
+        self.mission_type = int(mission_type)
+        self.options = options
+        self.progress = progress
+        self.phase = _Phase.DONE
+        self.deadline = float("inf")
+        self.tries = 0
+        self.resends = 0
+        self.messages_sent = 0
+        self.messages_received = 0
+        self.ignored = 0
+        self.started_at = 0.0
+        self.finished_at = 0.0
+        self.statustext: Optional[str] = None
+        self._error: Optional[LinkError] = None
+        self._result: Any = None
+
+    @property
+    def finished(self) -> bool:
+        """True once the transfer succeeded or failed."""
+        return self.phase in (_Phase.DONE, _Phase.FAILED)
+
+    def result(self) -> Any:
+        """The result of a finished transfer; raises its :class:`LinkError` if it failed."""
+        if self._error is not None:
+            raise self._error
+        if self.phase is not _Phase.DONE:
+            raise LinkError(f"{self._what}: transfer not finished ({self.phase.value})")
+        return self._result
+
+    @property
+    def _what(self) -> str:
+        raise NotImplementedError
+
+    def _says(self) -> str:
+        return f" (vehicle says: {self.statustext!r})" if self.statustext else ""
+
+    def _fail(self, now: float, message: str, *, timeout: bool = False) -> list:
+        cls = LinkTimeoutError if timeout else LinkError
+        self._error = cls(f"{self._what}: {message}{self._says()}")
+        self.phase = _Phase.FAILED
+        self.finished_at = now
+        self.deadline = float("inf")
+        return []
+
+    def _wait(self, now: float, seconds: float) -> None:
+        self.deadline = now + seconds
+
+    def _sent(self, msgs: list) -> list:
+        self.messages_sent += len(msgs)
+        return msgs
+
+    def accepts(self, msg: Any) -> bool:
+        """True if ``msg`` belongs to this transfer's mission type (others are stale)."""
+        mission_type = getattr(msg, "mission_type", None)
+        if mission_type is None:
+            return True
+        return int(mission_type) == self.mission_type or self.mission_type == MissionType.ALL
+
+    def on_message(self, msg: Any, now: float) -> list:
+        """Feed one message from the vehicle; returns the messages to send."""
+        if self.finished:
+            return []
+        kind = msg.get_type()
+        if kind == "STATUSTEXT":
+            self.statustext = str(msg.text).strip("\x00").strip() or self.statustext
+            return []
+        if not kind.startswith("MISSION_") or kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
+            return []
+        if not self.accepts(msg):
+            self.ignored += 1
+            return []
+        self.messages_received += 1
+        return self._sent(self._on_mission_message(kind, msg, now))
+
+    def on_timeout(self, now: float) -> list:
+        """The deadline passed without the awaited message; returns the messages to send."""
+        if self.finished:
+            return []
+        self.tries += 1
+        return self._sent(self._on_timeout(now))
+
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+        raise NotImplementedError
+
+    def _on_timeout(self, now: float) -> list:
+        raise NotImplementedError
+
+
+class UploadMachine(_Machine):
+    """Upload ``items`` (one mission type, ``seq`` equal to the index) to the target."""
+
+    def __init__(self, items: Sequence[MissionItem], *, mav: Any, target_system: int, target_component: int,
+                 mission_type: int, options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None):
+        super().__init__(mav=mav, target_system=target_system, target_component=target_component,
+                         mission_type=mission_type, options=options, progress=progress)
+        self.items = tuple(items)
+        self.count = len(self.items)
+        self._count_msg = mav.mission_count_encode(self.target_system, self.target_component, self.count, self.mission_type)
+        self._item_msgs = [item_to_message(mav, it, self.target_system, self.target_component) for it in self.items]
+        self._max_repeats = max(100, 10 * (options.retries + 1))
+        self.attempt = 0
+        self.requests = 0
+        self.ignored_acks = 0
+        self.notes: list[str] = []
+        self._requested: set[int] = set()
+        self._repeats: Counter[int] = Counter()
+        self._last_sent: Optional[int] = None
+        self._solicited = True
+        self._silent_since = 0.0
+
+    @property
+    def _what(self) -> str:
+        return "upload" if self.mission_type == MissionType.MISSION else f"upload {mission_type_name(self.mission_type)}"
+
+    def start(self, now: float) -> list:
+        """Begin the upload: send ``MISSION_COUNT``."""
+        self.started_at = now
+        return self._sent(self._begin(now))
+
+    def _begin(self, now: float) -> list:
+        self.attempt += 1
+        self.phase = _Phase.COUNT_SENT
+        self.tries = 0
+        self._requested.clear()
+        self._repeats.clear()
+        self._last_sent = None
+        self._solicited = True
+        self._silent_since = now
+        self._wait(now, self.options.timeout_s)
+        if self.progress is not None:
+            self.progress(0, self.count)
+        return [self._count_msg]
+
+    def _attempts(self) -> str:
+        return f" (attempt {self.attempt} of {self.options.restarts + 1})" if self.attempt > 1 else ""
+
+    def _missing(self) -> set[int]:
+        return set(range(self.count)) - self._requested
+
+    def _restart(self, now: float, why: str) -> Optional[list]:
+        if self.attempt > self.options.restarts:
+            return None
+        self.notes.append(f"attempt {self.attempt}: {why}; uploading again")
+        self.resends += 1
+        return self._begin(now)
+
+    def _succeed(self, now: float, opaque_id: int) -> list:
+        self.phase = _Phase.DONE
+        self.finished_at = now
+        self.deadline = float("inf")
+        if self.ignored_acks:
+            self.notes.append(f"{self.ignored_acks} INVALID_SEQUENCE ACKs taken as noise")
+        if self.ignored:
+            self.notes.append(f"{self.ignored} messages of another mission type ignored")
+        self._result = UploadResult(
+            mission_type=self.mission_type, item_count=self.count, target_system=self.target_system,
+            target_component=self.target_component, opaque_id=opaque_id, elapsed_s=now - self.started_at,
+            attempts=self.attempt, requests=self.requests, resends=self.resends, ignored_acks=self.ignored_acks,
+            messages_sent=self.messages_sent, messages_received=self.messages_received, notes=tuple(self.notes),
+        )
+        return []
+
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            return self._on_request(int(msg.seq), now)
+        if kind == "MISSION_ACK":
+            return self._on_ack(int(msg.type), msg, now)
+        return []
+
+    def _on_request(self, seq: int, now: float) -> list:
+        if seq >= self.count:
+            self.notes.append(f"ignored a request for item {seq} of a {self.count}-item mission")
+            return []
+        self.requests += 1
+        self._repeats[seq] += 1
+        if self._repeats[seq] > self._max_repeats:
+            return self._fail(now, f"vehicle requested item {seq} {self._repeats[seq]} times without moving on{self._attempts()}")
+        if seq not in self._requested:
+            self._requested.add(seq)
+            if self.progress is not None:
+                self.progress(len(self._requested), self.count)
+        self.phase = _Phase.FINAL_ACK if len(self._requested) == self.count else _Phase.ITEMS
+        self._last_sent = seq
+        self._solicited = True
+        self._silent_since = now
+        self.tries = 0
+        self._wait(now, self.options.timeout_s)
+        return [self._item_msgs[seq]]
+
+    def _on_ack(self, result: int, msg: Any, now: float) -> list:
+        if self.count == 0 and self.phase is _Phase.COUNT_SENT:
+            if result == MissionResult.ACCEPTED:
+                return self._succeed(now, opaque_id_of(msg))
+            return self._fail(now, f"vehicle refused the empty mission (MISSION_COUNT 0): {result_name(result)}")
+        if result == MissionResult.INVALID_SEQUENCE:
+            self.ignored_acks += 1
+            return []
+        if result == MissionResult.ACCEPTED:
+            if self.phase is _Phase.COUNT_SENT and not self._requested and self.attempt > 1:
+                # a late duplicate of the previous attempt's ACK: that attempt is history
+                self.notes.append("ignored an ACCEPTED that arrived before any request of a new attempt")
+                return []
+            missing = self._missing()
+            if not missing:
+                return self._succeed(now, opaque_id_of(msg))
+            return self._fail(now, f"vehicle sent MAV_MISSION_ACCEPTED before requesting items {seq_ranges(missing)}: "
+                                   f"the mission on board is incomplete{self._attempts()}")
+        if self.phase is _Phase.COUNT_SENT:
+            return self._fail(now, f"vehicle refused MISSION_COUNT {self.count}: {result_name(result)}{self._attempts()}")
+        if not self._solicited:
+            again = self._restart(now, f"{result_name(result)} in reply to repeated item {self._last_sent}")
+            if again is not None:
+                return again
+            if self.phase is _Phase.FINAL_ACK:
+                return self._fail(now, f"no final MISSION_ACK after all {self.count} items were sent; the repeated item "
+                                       f"{self._last_sent} was answered with {result_name(result)}{self._attempts()}")
+            return self._fail(now, f"vehicle answered repeated item {self._last_sent} of {self.count} with {result_name(result)}: "
+                                   f"it may have left the transfer{self._attempts()}")
+        if result == MissionResult.OPERATION_CANCELLED:
+            return self._fail(now, f"vehicle cancelled the upload at item {self._last_sent} of {self.count}: "
+                                   f"{result_name(result)}{self._attempts()}")
+        return self._fail(now, f"vehicle refused item {self._last_sent} of {self.count}: {result_name(result)}{self._attempts()}")
+
+    def _on_timeout(self, now: float) -> list:
+        retries = self.options.retries
+        if self.phase is _Phase.COUNT_SENT:
+            if self.tries > retries:
+                if self.count == 0:
+                    return self._fail(now, f"no MISSION_ACK in reply to MISSION_COUNT 0 after {retries + 1} tries "
+                                           f"({now - self._silent_since:.1f} s){self._attempts()}", timeout=True)
+                return self._fail(now, f"vehicle did not request items 0..{self.count - 1}: no reply to MISSION_COUNT "
+                                       f"after {retries + 1} tries ({now - self._silent_since:.1f} s){self._attempts()}", timeout=True)
+            self.resends += 1
+            self._wait(now, self.options.timeout_s)
+            return [self._count_msg]
+        if self.tries > retries:
+            silent = now - self._silent_since
+            if self.phase is _Phase.FINAL_ACK:
+                again = self._restart(now, f"no final MISSION_ACK within {silent:.1f} s")
+                if again is not None:
+                    return again
+                return self._fail(now, f"no final MISSION_ACK within {silent:.1f} s after all {self.count} items were sent "
+                                       f"{self.attempt} times", timeout=True)
+            return self._fail(now, f"vehicle did not request items {seq_ranges(self._missing())} "
+                                   f"(no request for {silent:.1f} s after item {self._last_sent}){self._attempts()}", timeout=True)
+        # Repeat the last item: it, or the request that followed it, may have been lost.
+        self.resends += 1
+        self._solicited = False
+        self._wait(now, self.options.timeout_s)
+        return [self._item_msgs[self._last_sent]] if self._last_sent is not None else []
+
+
+class DownloadMachine(_Machine):
+    """Download the target's items of ``mission_type``, one request at a time."""
+
+    def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
+                 options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None,
+                 autopilot: Autopilot = Autopilot.PX4):
+        super().__init__(mav=mav, target_system=target_system, target_component=target_component,
+                         mission_type=mission_type, options=options, progress=progress)
+        self.autopilot = Autopilot(autopilot)
+        self.count = -1
+        self.opaque_id = 0
+        self.requests = 0
+        self.items: list[MissionItem] = []
+        self._wrong: Optional[int] = None
+
+    @property
+    def _what(self) -> str:
+        return "download" if self.mission_type == MissionType.MISSION else f"download {mission_type_name(self.mission_type)}"
+
+    def _request_list(self) -> Any:
+        return self.mav.mission_request_list_encode(self.target_system, self.target_component, self.mission_type)
+
+    def _request(self, seq: int) -> Any:
+        self.requests += 1
+        return self.mav.mission_request_int_encode(self.target_system, self.target_component, seq, self.mission_type)
+
+    def start(self, now: float) -> list:
+        """Begin the download: send ``MISSION_REQUEST_LIST``."""
+        self.started_at = now
+        self.phase = _Phase.LIST_SENT
+        self.tries = 0
+        self._wait(now, self.options.timeout_s)
+        return self._sent([self._request_list()])
+
+    def _finish(self, now: float) -> list:
+        self.phase = _Phase.DONE
+        self.finished_at = now
+        self.deadline = float("inf")
+        items = tuple(self.items)
+        home = {}
+        if self.autopilot is Autopilot.ARDUPILOT and self.mission_type == MissionType.MISSION and items and items[0].frame == 0:
+            home = {"home_lat_deg": items[0].lat_deg, "home_lon_deg": items[0].lon_deg, "home_amsl_m": items[0].z_m}
+        mission = Mission(items=items, autopilot=self.autopilot, mission_type=self.mission_type, **home)
+        self._result = DownloadResult(
+            mission=mission, opaque_id=self.opaque_id, target_system=self.target_system,
+            target_component=self.target_component, elapsed_s=now - self.started_at, requests=self.requests,
+            resends=self.resends, messages_sent=self.messages_sent + 1, messages_received=self.messages_received,
+        )
+        return [self.mav.mission_ack_encode(self.target_system, self.target_component, MissionResult.ACCEPTED, self.mission_type)]
+
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+        if kind == "MISSION_COUNT":
+            if self.phase is not _Phase.LIST_SENT:
+                return []  # a duplicate, answering a repeated MISSION_REQUEST_LIST
+            self.count = int(msg.count)
+            self.opaque_id = opaque_id_of(msg)
+            if self.progress is not None:
+                self.progress(0, self.count)
+            if self.count == 0:
+                return self._finish(now)
+            self.phase = _Phase.RECEIVING
+            self.tries = 0
+            self._wait(now, self.options.item_timeout_s)
+            return [self._request(0)]
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if self.phase is not _Phase.RECEIVING:
+                return []
+            seq = int(msg.seq)
+            expected = len(self.items)
+            if seq != expected:
+                if seq > expected:
+                    self._wrong = seq
+                return []  # out of sequence: dropped, the expected item is requested again
+            self.items.append(message_to_item(msg))
+            if self.progress is not None:
+                self.progress(len(self.items), self.count)
+            if len(self.items) == self.count:
+                return self._finish(now)
+            self.tries = 0
+            self._wrong = None
+            self._wait(now, self.options.item_timeout_s)
+            return [self._request(len(self.items))]
+        if kind == "MISSION_ACK":
+            result = int(msg.type)
+            if result == MissionResult.ACCEPTED:
+                return []
+            if self.phase is _Phase.LIST_SENT:
+                return self._fail(now, f"vehicle refused MISSION_REQUEST_LIST: {result_name(result)}")
+            return self._fail(now, f"vehicle refused to send item {len(self.items)} of {self.count}: {result_name(result)}")
+        return []
+
+    def _on_timeout(self, now: float) -> list:
+        retries = self.options.retries
+        if self.phase is _Phase.LIST_SENT:
+            if self.tries > retries:
+                return self._fail(now, f"no MISSION_COUNT in reply to MISSION_REQUEST_LIST after {retries + 1} tries "
+                                       f"({now - self.started_at:.1f} s)", timeout=True)
+            self.resends += 1
+            self._wait(now, self.options.timeout_s)
+            return [self._request_list()]
+        seq = len(self.items)
+        if self.tries > retries:
+            instead = f" (it sent item {self._wrong} instead)" if self._wrong is not None else ""
+            return self._fail(now, f"vehicle did not send item {seq} of {self.count} after {retries + 1} requests{instead}",
+                              timeout=True)
+        self.resends += 1
+        self._wait(now, self.options.item_timeout_s)
+        return [self._request(seq)]
+
+
+class ClearMachine(_Machine):
+    """Clear the target's items of ``mission_type`` (255: every type) with ``MISSION_CLEAR_ALL``."""
+
+    @property
+    def _what(self) -> str:
+        return "clear" if self.mission_type == MissionType.MISSION else f"clear {mission_type_name(self.mission_type)}"
+
+    def _clear(self) -> Any:
+        return self.mav.mission_clear_all_encode(self.target_system, self.target_component, self.mission_type)
+
+    def start(self, now: float) -> list:
+        """Send ``MISSION_CLEAR_ALL``."""
+        self.started_at = now
+        self.phase = _Phase.CLEAR_SENT
+        self.tries = 0
+        self._wait(now, self.options.timeout_s)
+        return self._sent([self._clear()])
+
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+        if kind != "MISSION_ACK":
+            return []
+        result = int(msg.type)
+        if result == MissionResult.ACCEPTED:
+            self.phase = _Phase.DONE
+            self.finished_at = now
+            self.deadline = float("inf")
+            self._result = ClearResult(mission_type=self.mission_type, target_system=self.target_system,
+                                       target_component=self.target_component, elapsed_s=now - self.started_at,
+                                       resends=self.resends)
+            return []
+        if result == MissionResult.INVALID_SEQUENCE:
+            return []  # left over from an upload
+        return self._fail(now, f"vehicle refused MISSION_CLEAR_ALL: {result_name(result)}")
+
+    def _on_timeout(self, now: float) -> list:
+        if self.tries > self.options.retries:
+            return self._fail(now, f"no MISSION_ACK in reply to MISSION_CLEAR_ALL after {self.options.retries + 1} tries "
+                                   f"({now - self.started_at:.1f} s)", timeout=True)
+        self.resends += 1
+        self._wait(now, self.options.timeout_s)
+        return [self._clear()]
+
+
+def _for_us(msg: Any, target_system: int, own_system: int, own_component: int) -> bool:
+    if msg.get_type() == "BAD_DATA" or msg.get_srcSystem() != target_system:
+        return False
+    ts = getattr(msg, "target_system", None)
+    if ts is not None and int(ts) not in (0, own_system):
+        return False
+    tc = getattr(msg, "target_component", None)
+    return tc is None or int(tc) in (0, own_component)
+
+
+def drive(connection: Connection, machine: _Machine) -> Any:
+    """Run ``machine`` over ``connection`` until it finishes; its result, or its :class:`LinkError`.
+
+    Only messages from ``connection.target_system`` addressed to gcsplan (``target_system``
+    and ``target_component`` 0 or gcsplan's own) reach the machine.
+    """
+    own_system, own_component = int(connection.mav.srcSystem), int(connection.mav.srcComponent)
+    for msg in machine.start(connection.clock()):
+        connection.send(msg)
+    while not machine.finished:
+        now = connection.clock()
+        if now >= machine.deadline:
+            out = machine.on_timeout(now)
+        else:
+            msg = connection.receive(machine.deadline - now)
+            if msg is None or not _for_us(msg, machine.target_system, own_system, own_component):
+                continue
+            out = machine.on_message(msg, connection.clock())
+        for msg in out:
+            connection.send(msg)
+    return machine.result()
+
+
+def run_upload(connection: Connection, mission: Mission, options: LinkOptions = LinkOptions(),
+               progress: Optional[Progress] = None) -> UploadResult:
+    """Upload ``mission`` (already checked) over an open connection."""
+    machine = UploadMachine(mission.items, mav=connection.mav, target_system=connection.target_system,
+                            target_component=connection.target_component, mission_type=mission.mission_type,
+                            options=options, progress=progress)
+    return drive(connection, machine)
+
+
+def autopilot_of(connection: Connection) -> Autopilot:
+    """The mission flavour of the connected vehicle: ArduPilot for MAV_AUTOPILOT 3, else PX4 (no home item)."""
+    return Autopilot.ARDUPILOT if int(getattr(connection, "target_autopilot", 0)) == _MAV_AUTOPILOT_ARDUPILOTMEGA else Autopilot.PX4
+
+
+def run_download(connection: Connection, mission_type: int = MissionType.MISSION, options: LinkOptions = LinkOptions(),
+                 progress: Optional[Progress] = None, autopilot: Optional[Autopilot] = None) -> DownloadResult:
+    """Download the items of ``mission_type`` over an open connection."""
+    machine = DownloadMachine(mav=connection.mav, target_system=connection.target_system,
+                              target_component=connection.target_component, mission_type=mission_type,
+                              options=options, progress=progress,
+                              autopilot=autopilot if autopilot is not None else autopilot_of(connection))
+    return drive(connection, machine)
+
+
+def run_clear(connection: Connection, mission_type: int = MissionType.MISSION,
+              options: LinkOptions = LinkOptions()) -> ClearResult:
+    """Clear the items of ``mission_type`` (255: all) over an open connection."""
+    machine = ClearMachine(mav=connection.mav, target_system=connection.target_system,
+                           target_component=connection.target_component, mission_type=mission_type,
+                           options=options, progress=None)
+    return drive(connection, machine)
