@@ -20,18 +20,22 @@ time-parameterised 3D trajectory in five small steps, each a pure function:
    vehicle's climb and descent rates hold.
 3. The smooth curve (:func:`smooth_profile`): a smoothing spline of ``z(s)``
    (default) or the seed's polynomial approximation (IV.C) of ``z(s)``, fitted
-   from above the envelope, then corrected on every station: the lowest
-   slope-feasible profile above both the fit and the envelope, with a fall-back
-   to the exact envelope where it would break the ceiling.  The horizontal path
-   is never smoothed (its risk is what the planner optimised); the seed also
-   fits ``x(s)`` and ``y(s)`` by polynomials.
+   to the envelope and then corrected on every station: raised by a smooth
+   bump wherever it cuts into the envelope (it rounds every ridge top from
+   below), replaced by the lowest slope-feasible profile above it where it is
+   too steep, clipped to the ceiling where it breaks it, and, failing all that,
+   dropped for the exact envelope.  The horizontal path is never smoothed (its
+   risk is what the planner optimised); the seed also fits ``x(s)`` and
+   ``y(s)`` by polynomials.
 4. Re-timing at constant speed (:func:`constant_speed_times`, eq. (24)): the 3D
    curve is parameterised by its arc length ``l`` and ``t = l / V``, so
    ``T = L / V`` with ``L`` the 3D length.
 5. Figures: the risk ``J = ∫ f dt`` along the trajectory (:func:`risk_along`),
    and the dynamics of the speed choice along the horizontal path (turn rate
-   ``V κ``, lateral acceleration ``V^2 κ``, bank angle ``atan(V^2 κ / g)``, with
-   ``κ`` the horizontal curvature, :func:`path_curvature`).
+   ``V κ``, lateral acceleration ``V^2 κ``, bank angle ``atan(V^2 κ / g)`` of a
+   coordinated turn, with ``κ`` the horizontal curvature, :func:`path_curvature`).
+   These are the level-flight values at ``V``; climbing or descending, the
+   horizontal speed ``V cos(γ)`` is lower, so they bound the true ones.
 
 :func:`lift_path` chains them into a :class:`Trajectory`;
 :func:`trajectory_from_plan` takes the limits from a scenario.
@@ -90,7 +94,7 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 TRAJECTORY_CSV_HEADER = "t_s,x_m,y_m,z_amsl_m,lat_deg,lon_deg,terrain_m,speed_m_s"
 """The header line of :func:`trajectory_csv`."""
 
-# Rounding allowance (m) of the envelope's cumulative sums when testing the ceiling.
+# Rounding allowance (m) of the envelope's sums when testing it against the ceiling.
 _ROUNDING_M = 1e-6
 
 

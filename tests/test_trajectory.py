@@ -18,6 +18,7 @@ from gcsplan import (
     GridTerrain,
     InfeasibleError,
     LocalFrame,
+    OutOfTerrainError,
     ProfileSmoothing,
     ThreatField,
     TrajectoryOptions,
@@ -31,7 +32,13 @@ from gcsplan import (
     trajectory_summary,
 )
 from gcsplan.planner import line_integral_of_polyline, plan_path, problem_from_scenario
-from gcsplan.trajectory import STANDARD_GRAVITY_M_S2, constant_speed_times, lowest_profile, path_curvature
+from gcsplan.trajectory import (
+    STANDARD_GRAVITY_M_S2,
+    constant_speed_times,
+    lowest_profile,
+    path_curvature,
+    smooth_profile,
+)
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 NO_THREATS = ThreatField(())
@@ -176,6 +183,37 @@ def test_the_spline_rounds_the_kinks_of_the_envelope_at_little_height(case, fact
     assert _vertical_curvature_per_m(smooth).max() < factor * _vertical_curvature_per_m(exact).max()
     # Lower is safer: on average the smooth curve flies only a little above the lowest profile.
     assert np.mean(smooth.xyz_m[2] - exact.xyz_m[2]) < raise_m
+
+
+def test_where_the_smooth_curve_would_break_the_ceiling_it_is_clipped_and_corrected():
+    # A tent at the slope limits with the ceiling 0.5 m above it: the spline's rounded top
+    # (and its bump over the apex) would rise higher.
+    s = np.linspace(0.0, 1000.0, 1001)
+    floor = np.zeros(1001)
+    floor[500] = 100.0
+    env = lowest_profile(s, floor, max_climb_gradient=0.2, max_descent_gradient=0.2)
+    upper = env + 0.5
+    options = TrajectoryOptions(smoothing_length_m=100.0)
+    unclipped, _, _ = smooth_profile(s, env, env + 100.0, max_climb_gradient=0.2, max_descent_gradient=0.2,
+                                     options=options)
+    assert np.max(unclipped - upper) > 1.0
+    z, method, corrected = smooth_profile(s, env, upper, max_climb_gradient=0.2, max_descent_gradient=0.2,
+                                          options=options)
+    assert method is ProfileSmoothing.SPLINE and corrected > 0
+    assert np.all(z >= env - 1e-9) and np.all(z <= upper + 1e-6)
+    g = np.diff(z) / np.diff(s)
+    assert g.max() <= 0.2 + 1e-9 and g.min() >= -0.2 - 1e-9
+
+
+def test_station_spacing_and_terrain_extent_are_honoured():
+    terrain = _wall(lambda x: 0.1 * x)
+    path = np.array([[0.0, 400.0, 1000.0], [0.0, 30.0, 0.0]])
+    kw = dict(speed_m_s=20.0, clearance_m=50.0, ceiling_m=300.0, max_climb_m_s=3.0, max_descent_m_s=3.0,
+              threats=NO_THREATS)
+    traj = lift_path(path, terrain, options=TrajectoryOptions(min_samples=10, max_step_m=0.75), **kw)
+    assert np.diff(traj.horizontal_distance_m).max() <= 0.75 * (1 + 1e-12)
+    with pytest.raises(OutOfTerrainError, match=r"^terrain: xy_m\[:, \d+\]: \(\d+\.\d, 1\d\d\.\d\) m is outside"):
+        lift_path(path + np.array([[0.0], [80.0]]), terrain, **kw)
 
 
 # --------------------------------------------------------------------------- the exact envelope
