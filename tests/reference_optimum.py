@@ -25,7 +25,10 @@ Method, in two independent stages.
    uniform (segment length ``|c|``) and the length is ``M |c|``.  The objective is the line integral
    of the polyline itself (3-point Gauss-Legendre per segment, analytic gradient through the
    threat field's gradient); the length bound and the box are inequality constraints of an
-   augmented Lagrangian minimised by L-BFGS-B, on a coarse-to-fine sequence of ``M``.
+   augmented Lagrangian minimised by L-BFGS-B, on a coarse-to-fine sequence of ``M``, met to
+   ``1e-8 |AB|``.  The segment AB is always a candidate too.  All candidates are polished at the
+   coarsest level (24 to 47 segments); those within 2 % of the best, less duplicates, go on to
+   the finest.  A polished path may leave the class its start was forced into.
 
 The returned ``line_integral`` is the integral of ``f`` along the returned polyline, an admissible
 path: it is an upper bound of the continuum optimum, above it by ``O(1/M²)``.  The two finest levels
@@ -45,6 +48,9 @@ Units: metres for points, lengths and boxes; ``f`` per second, so ``J`` and ``λ
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -80,9 +86,12 @@ class ReferencePath:
     ``length_m``: its length.  ``multiplier``: ``λ >= 0`` of the length bound (``-dJ/dL``; 0 when
     the bound is inactive).  ``extrapolated_line_integral``: the Richardson estimate of the continuum
     optimum from the two finest levels (``coarse_segments`` and ``n - 1`` segments, whose value is
-    ``coarse_line_integral``).  ``grid_line_integral``, ``grid_multiplier``: the winning global-stage
-    grid path.  ``homotopy``: the forced sides ``((source index, +1 left of it | -1 right), ...)``
-    of the class the winner came from, ``()`` for the unforced search.  ``candidate_line_integrals``:
+    ``coarse_line_integral``).  ``grid_line_integral``, ``grid_multiplier``: the best admissible path
+    of the global stage (on the grid) and its ``λ``.  ``winding_numbers``: per source, the winding
+    number about its centre of the loop "path from A to B, then the segment from B back to A": +1
+    if the path keeps the centre on its left and the segment AB keeps it on its right, -1 the
+    other way round, 0 if both keep it on the same side (undefined if AB passes through the
+    centre); it names the homotopy class.  ``candidate_line_integrals``:
     the coarse polished value of every candidate, ascending.  ``converged``/``message``: whether the
     final augmented Lagrangian met its tolerances, and why not.
     """
@@ -96,7 +105,7 @@ class ReferencePath:
     coarse_segments: int
     grid_line_integral: float
     grid_multiplier: float
-    homotopy: tuple[tuple[int, int], ...]
+    winding_numbers: tuple[int, ...]
     candidate_line_integrals: tuple[float, ...]
     max_length_m: float | None
     box_m: Box
@@ -112,10 +121,14 @@ class ReferencePath:
 # --------------------------------------------------------------------------- polyline integrals
 
 
+@functools.cache
 def _gauss_legendre(q: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Nodes and weights of the ``q``-point Gauss-Legendre rule on ``[0, 1]``."""
     t, w = np.polynomial.legendre.leggauss(q)
-    return 0.5 * (t + 1.0), 0.5 * w
+    t, w = 0.5 * (t + 1.0), 0.5 * w
+    t.setflags(write=False)
+    w.setflags(write=False)
+    return t, w
 
 
 def polyline_length(path_m: ArrayLike) -> float:
@@ -165,7 +178,7 @@ def _integral_and_gradient(field: ThreatField, p: NDArray[np.float64]) -> tuple[
 
 @dataclass(frozen=True, slots=True, eq=False)
 class _Grid:
-    """A 16-connected grid graph: node coordinates ``(2, N)``, edge ends ``(E,)``, lengths and f-costs."""
+    """A 16-connected grid graph: node coordinates ``(2, N)``, edge ends, lengths and f-costs ``(E,)``, A's and B's nodes."""
 
     nodes: NDArray[np.float64]
     src: NDArray[np.intp]
@@ -174,7 +187,6 @@ class _Grid:
     f_cost: NDArray[np.float64]
     i_start: int
     i_goal: int
-    cell_m: float
 
 
 def _build_grid(field: ThreatField, a: NDArray, b: NDArray, box: Box, cells: int, max_length: float | None) -> _Grid:
@@ -220,7 +232,6 @@ def _build_grid(field: ThreatField, a: NDArray, b: NDArray, box: Box, cells: int
         f_cost=np.concatenate(f_cost),
         i_start=nearest(a),
         i_goal=nearest(b),
-        cell_m=cell,
     )
 
 
@@ -247,11 +258,14 @@ class _GridPath:
     length: float
     cost: float  # line integral of f along path
     multiplier: float
-    homotopy: tuple[tuple[int, int], ...]
 
 
 class _Dual:
-    """Shortest paths of one (possibly cut) grid graph for given multipliers."""
+    """Shortest paths of one (possibly cut) grid graph, edges ``keep`` ``(E,)``, for given multipliers ``λ``.
+
+    Edge weights are ``f_cost + (λ + floor) length``: the small ``floor > 0`` keeps every weight
+    positive (scipy drops zero-weight edges) and breaks ties in favour of the shorter path.
+    """
 
     def __init__(self, field, grid: _Grid, keep: NDArray[np.bool_], a, b, floor: float):
         self.field, self.grid, self.a, self.b = field, grid, a, b
@@ -276,7 +290,7 @@ class _Dual:
         return path, float(dist[goal])
 
 
-def _lagrangian_search(dual: _Dual, max_length, homotopy, bound: float, f_scale: float):
+def _lagrangian_search(dual: _Dual, max_length, bound: float, f_scale: float) -> list[_GridPath]:
     """Candidate grid paths of one class: the bracket of the bisection on ``λ`` that meets the bound.
 
     ``bound`` is the best admissible grid value found so far; the class is abandoned (``[]``)
@@ -284,12 +298,14 @@ def _lagrangian_search(dual: _Dual, max_length, homotopy, bound: float, f_scale:
     """
 
     def at(lam):
-        limit = _PRUNE_FACTOR * bound + lam * max_length if max_length is not None and np.isfinite(bound) else np.inf
+        limit = np.inf
+        if max_length is not None and np.isfinite(bound):
+            limit = _PRUNE_FACTOR * bound + (lam + dual.floor) * max_length
         path, value = dual.solve(lam, limit * (1.0 + 1e-9) + 1e-300)
         if path is None:
             return None
         length = polyline_length(path)
-        return _GridPath(path, length, line_integral_of_polyline(dual.field, path), lam, homotopy)
+        return _GridPath(path, length, line_integral_of_polyline(dual.field, path), lam)
 
     free = at(0.0)
     if free is None:
@@ -378,9 +394,10 @@ class _Polished:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class _Constraints:
-    """Constraint data of the augmented Lagrangian: bound ``L`` (or None), box rows ``(2, 1)``, multipliers, ``ρ``."""
+    """Data of the augmented Lagrangian: bound ``L`` (or None), length weight, box rows ``(2, 1)``, multipliers, ``ρ``."""
 
     max_length: float | None
+    tie_break: float
     lo: NDArray[np.float64] | None
     hi: NDArray[np.float64] | None
     y_len: float
@@ -403,7 +420,10 @@ def _evaluate_headings(theta, a: complex, d: complex, con: _Constraints):
 
 
 def _augmented_lagrangian(theta, field: ThreatField, a: complex, d: complex, con: _Constraints):
-    """``Φ(θ) = J + Σ ψ(g_i, y_i)`` and ``dΦ/dθ`` ``(M,)``, with ``ψ(g, y) = (max(0, y + ρ g)² - y²) / (2ρ)``.
+    """``Φ(θ) = J + ε length + Σ ψ(g_i, y_i)`` and ``dΦ/dθ`` ``(M,)``, ``ψ(g, y) = (max(0, y + ρ g)² - y²) / (2ρ)``.
+
+    ``ε = con.tie_break`` makes the shortest path win where ``J`` cannot tell paths apart (a zero
+    field); it is ``1e-9`` of the mean field otherwise.
 
     With ``δJ = Re(conj(G_k) δz_k)`` (``G = dJ/dx + i dJ/dy``), ``z_k = A + c q_k`` and
     ``c = D / e``: ``dJ/dθ_j = Re(i u_j c (Σ_{k>j} conj(G_k) - Σ_k conj(G_k) q_k / e))``.
@@ -413,11 +433,12 @@ def _augmented_lagrangian(theta, field: ThreatField, a: complex, d: complex, con
     p = np.stack([z.real, z.imag])
     phi, grad = _integral_and_gradient(field, p)
     rho = con.rho
-    dlen = 0.0
+    phi += con.tie_break * length
+    dlen = con.tie_break
     if con.max_length is not None:
         s = max(0.0, con.y_len + rho * g_len)
         phi += (s * s - con.y_len**2) / (2.0 * rho)
-        dlen = s
+        dlen += s
     if con.lo is not None:
         s = np.maximum(0.0, con.y_box + rho * g_box)
         phi += float(((s * s - con.y_box**2) / (2.0 * rho)).sum())
@@ -431,7 +452,7 @@ def _augmented_lagrangian(theta, field: ThreatField, a: complex, d: complex, con
     return phi, dtheta
 
 
-def _polish(field, a, b, theta, max_length, box, multiplier, j_ref) -> _Polished:
+def _polish(field, a, b, theta, max_length, box, multiplier, j_ref, tie_break) -> _Polished:
     """Minimise ``J`` over the equal-segment polylines with headings ``theta``, subject to the bound and box.
 
     An augmented Lagrangian (:func:`_augmented_lagrangian`) for the constraints
@@ -443,29 +464,31 @@ def _polish(field, a, b, theta, max_length, box, multiplier, j_ref) -> _Polished
     dist = abs(d)
     con = _Constraints(
         max_length=max_length,
+        tie_break=tie_break,
         lo=None if box is None else np.array([[box[0]], [box[2]]]),
         hi=None if box is None else np.array([[box[1]], [box[3]]]),
         y_len=float(multiplier) if max_length is not None else 0.0,
         y_box=np.zeros((4, m - 1)),
         rho=100.0 * j_ref / dist**2,
     )
-    tol = 1e-10 * dist
-    converged, message, previous = False, "augmented Lagrangian: iteration limit", np.inf
+    tol = 1e-8 * dist
+    converged, message, previous = False, "augmented Lagrangian: no convergence in 40 iterations", np.inf
     for _ in range(40):
         res = minimize(_augmented_lagrangian, theta, args=(field, za, d, con), jac=True, method="L-BFGS-B",
                        options={"maxiter": 20000, "maxcor": 30, "ftol": 1e-15, "gtol": 1e-13 * j_ref})
         theta = res.x
         *_, g_len, g_box = _evaluate_headings(theta, za, d, con)
-        violation = max(g_len, float(g_box.max()), 0.0)
+        # Residual of the constraint with complementarity, max(g, -y/ρ): zero at a KKT point.
+        residual = max(abs(max(g_len, -con.y_len / con.rho)),
+                       float(np.max(np.abs(np.maximum(g_box, -con.y_box / con.rho)))))
         y_len = max(0.0, con.y_len + con.rho * g_len) if max_length is not None else 0.0
         y_box = np.maximum(0.0, con.y_box + con.rho * g_box) if box is not None else con.y_box
-        step = abs(y_len - con.y_len)
         rho = con.rho
-        if violation > 0.25 * previous:
-            rho = min(rho * 10.0, 1e12 * j_ref / dist**2)
-        previous = violation
-        con = _Constraints(max_length=max_length, lo=con.lo, hi=con.hi, y_len=y_len, y_box=y_box, rho=rho)
-        if violation <= tol and step <= 1e-9 * max(y_len, j_ref / dist):
+        if residual > tol and residual > 0.25 * previous:
+            rho = min(rho * 10.0, 1e8 * j_ref / dist**2)
+        previous = residual
+        con = _Constraints(max_length=max_length, tie_break=tie_break, lo=con.lo, hi=con.hi, y_len=y_len, y_box=y_box, rho=rho)
+        if residual <= tol:
             converged, message = True, "converged"
             break
     z, *_rest, length, _g, _b = _evaluate_headings(theta, za, d, con)
@@ -473,11 +496,53 @@ def _polish(field, a, b, theta, max_length, box, multiplier, j_ref) -> _Polished
     return _Polished(theta, path, line_integral_of_polyline(field, path), length, con.y_len, converged, message)
 
 
+def _winding_number(path: NDArray, centre: NDArray) -> int:
+    """Winding number about ``centre`` ``(2,)`` of ``path`` ``(2, n)`` closed by the segment back to its start."""
+    z = (path[0] - centre[0]) + 1j * (path[1] - centre[1])
+    z = np.concatenate([z, z[:1]])
+    return int(round(float(np.angle(z[1:] / z[:-1]).sum()) / (2.0 * math.pi)))
+
+
 def _levels(segments: int) -> list[int]:
     levels = [segments]
     while levels[-1] >= 2 * _COARSEST_SEGMENTS:
         levels.append(levels[-1] // 2)
     return levels[::-1]
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the block with every loaded OpenBLAS on one thread, then restore its thread count.
+
+    scipy's L-BFGS-B makes thousands of tiny BLAS calls; with more than one OpenBLAS thread on a
+    busy machine each call can wait a scheduler slice for the other threads, and a polish that
+    takes 1.5 s takes 30 s.  Where the libraries cannot be found (not Linux, another BLAS) this
+    does nothing.
+    """
+    restore = []
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower() and ".so" in line})
+    except OSError:
+        paths = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get, put in (("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                         ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                         ("openblas_get_num_threads", "openblas_set_num_threads")):
+            if hasattr(lib, get) and hasattr(lib, put):
+                getattr(lib, put).argtypes = [ctypes.c_int]
+                restore.append((getattr(lib, put), int(getattr(lib, get)())))
+                getattr(lib, put)(1)
+                break
+    try:
+        yield
+    finally:
+        for put, threads in restore:
+            put(threads)
 
 
 # --------------------------------------------------------------------------- entry point
@@ -532,7 +597,6 @@ def reference_optimum(
         max_length_m = float(max_length_m)
         if not max_length_m > dist * (1.0 + 1e-9):
             raise ValueError(f"max_length_m: must exceed |AB| = {dist!r}, got {max_length_m!r}")
-    constrain_box = box_m is not None or max_length_m is None
     if box_m is not None:
         box = tuple(float(v) for v in box_m)
         if len(box) != 4 or not (box[0] < box[1] and box[2] < box[3]):
@@ -546,58 +610,75 @@ def reference_optimum(
             grid_box = (max(box[0], e[0]), min(box[1], e[1]), max(box[2], e[2]), min(box[3], e[3]))
     else:
         box = grid_box = _default_box(field, a, b, max_length_m)
+    polish_box = box if box_m is not None or max_length_m is None else None
+    with _one_blas_thread():
+        candidates, floor = _global_stage(field, a, b, max_length_m, grid_box, grid_cells, homotopy_threats)
+        return _local_stage(field, a, b, max_length_m, box, polish_box, candidates, floor, polyline_points - 1)
 
-    # Global stage.
-    grid = _build_grid(field, a, b, grid_box, grid_cells, max_length_m)
+
+def _global_stage(field, a, b, max_length, grid_box, grid_cells, homotopy_threats) -> tuple[list[_GridPath], float]:
+    """Candidate paths: the Lagrangian search without and with forced classes, and the segment AB.
+
+    Also returns the tie-break length weight ``ε`` (see :func:`_augmented_lagrangian`).
+    """
+    dist = float(np.hypot(*(b - a)))
+    grid = _build_grid(field, a, b, grid_box, grid_cells, max_length)
     f_scale = float(np.mean(grid.f_cost / grid.length))
-    floor = 1e-9 * max(f_scale, 1e-300) if f_scale > 0.0 else 1e-9
+    floor = 1e-9 * f_scale if f_scale > 0.0 else 1.0
     candidates: list[_GridPath] = []
     bound = np.inf
 
     def add(found):
         nonlocal bound
-        candidates.extend(found)
         for c in found:
-            if max_length_m is None or c.length <= max_length_m:
+            if any(c.path.shape == k.path.shape and np.array_equal(c.path, k.path) for k in candidates):
+                continue
+            candidates.append(c)
+            if max_length is None or c.length <= max_length:
                 bound = min(bound, c.cost)
 
     everything = np.ones(grid.src.size, dtype=bool)
-    add(_lagrangian_search(_Dual(field, grid, everything, a, b, floor), max_length_m, (), bound, f_scale))
-    sources = _obstructing_sources(field, a, b, grid_box, max_length_m, homotopy_threats)
+    add(_lagrangian_search(_Dual(field, grid, everything, a, b, floor), max_length, bound, f_scale))
+    sources = _obstructing_sources(field, a, b, grid_box, max_length, homotopy_threats)
     normal = np.array([-(b - a)[1], (b - a)[0]]) / dist
     reach = 2.0 * math.hypot(grid_box[1] - grid_box[0], grid_box[3] - grid_box[2])
     cuts = {(i, side): _ray_cut(grid, field.centres_m[:, i], -side * normal, reach) for i in sources for side in (1, -1)}
     for sides in itertools.product((1, -1), repeat=len(sources)):
-        homotopy = tuple(zip(sources, sides))
         keep = everything.copy()
-        for key in homotopy:
+        for key in zip(sources, sides):
             keep &= ~cuts[key]
-        add(_lagrangian_search(_Dual(field, grid, keep, a, b, floor), max_length_m, homotopy, bound, f_scale))
-    candidates.append(_GridPath(np.stack([a, b], axis=1), dist, line_integral_of_polyline(field, np.stack([a, b], axis=1)), 0.0, ()))
+        add(_lagrangian_search(_Dual(field, grid, keep, a, b, floor), max_length, bound, f_scale))
+    segment = np.stack([a, b], axis=1)
+    candidates.append(_GridPath(segment, dist, line_integral_of_polyline(field, segment), 0.0))
+    return candidates, floor
 
-    # Local stage: every candidate at the coarse level, the best ones through the finer levels.
-    levels = _levels(polyline_points - 1)
-    polish_box = box if constrain_box else None
+
+def _local_stage(field, a, b, max_length, box, polish_box, candidates, floor, segments) -> ReferencePath:
+    """Polish every candidate at the coarsest level, the best distinct ones up to ``segments``; pick the best."""
+    dist = float(np.hypot(*(b - a)))
+    levels = _levels(segments)
     j_ref = min(c.cost for c in candidates)
     if not j_ref > 1e-12 * dist:
         j_ref = dist  # a (nearly) zero field: any positive scale
     coarse = []
     for c in candidates:
-        done = _polish(field, a, b, _headings_of(c.path, levels[0]), max_length_m, polish_box, c.multiplier, j_ref)
-        coarse.append((done.value, c, done))
-    feasible = [item for item in coarse if max_length_m is None or item[2].length <= max_length_m * (1.0 + 1e-6)]
-    pool = feasible or coarse
-    best_coarse = min(v for v, *_ in pool)
-    finals = []
-    for value, c, done in sorted(pool, key=lambda item: item[0]):
-        if value > _KEEP_FACTOR * best_coarse + 1e-12 * j_ref:
+        done = _polish(field, a, b, _headings_of(c.path, levels[0]), max_length, polish_box, c.multiplier, j_ref, floor)
+        coarse.append((done.value, done))
+    feasible = [item for item in coarse if max_length is None or item[1].length <= max_length * (1.0 + 1e-6)]
+    pool = sorted(feasible or coarse, key=lambda item: item[0])
+    finals, seen = [], []
+    for value, done in pool:
+        if value > _KEEP_FACTOR * pool[0][0] + 1e-12 * j_ref:
             break
+        if any(np.abs(done.path - other).max() <= 1e-3 * dist for other in seen):
+            continue  # the same local optimum from another start
+        seen.append(done.path)
         history = [done]
         for m in levels[1:]:
-            history.append(_polish(field, a, b, _headings_of(history[-1].path, m), max_length_m, polish_box,
-                                   history[-1].multiplier, j_ref))
-        finals.append((history[-1].value, c, history))
-    _, winner, history = min(finals, key=lambda item: item[0])
+            history.append(_polish(field, a, b, _headings_of(history[-1].path, m), max_length, polish_box,
+                                   history[-1].multiplier, j_ref, floor))
+        finals.append(history)
+    history = min(finals, key=lambda h: h[-1].value)
     fine = history[-1]
     if len(history) >= 2:
         m_fine, m_coarse = levels[-1], levels[-2]
@@ -605,6 +686,8 @@ def reference_optimum(
         extrapolated = (m_fine**2 * fine.value - m_coarse**2 * coarse_value) / (m_fine**2 - m_coarse**2)
     else:
         m_coarse, coarse_value, extrapolated = levels[-1], fine.value, fine.value
+    admissible = [c for c in candidates if max_length is None or c.length <= max_length]
+    best_grid = min(admissible or candidates, key=lambda c: c.cost)
     return ReferencePath(
         path_m=fine.path,
         line_integral=fine.value,
@@ -613,11 +696,11 @@ def reference_optimum(
         extrapolated_line_integral=float(extrapolated),
         coarse_line_integral=coarse_value,
         coarse_segments=m_coarse,
-        grid_line_integral=winner.cost,
-        grid_multiplier=winner.multiplier,
-        homotopy=winner.homotopy,
-        candidate_line_integrals=tuple(sorted(v for v, *_ in coarse)),
-        max_length_m=max_length_m,
+        grid_line_integral=best_grid.cost,
+        grid_multiplier=best_grid.multiplier,
+        winding_numbers=tuple(_winding_number(fine.path, c) for c in field.centres_m.T),
+        candidate_line_integrals=tuple(sorted(v for v, _ in coarse)),
+        max_length_m=max_length,
         box_m=box,
         converged=fine.converged,
         message=fine.message,

@@ -229,21 +229,40 @@ def winding_signature(path_m: NDArray[np.float64], points_m: NDArray[np.float64]
     return tuple(int(v) for v in np.rint(turn.sum(axis=1) / (2.0 * np.pi)))
 
 
-def strong_threat_centres(field: ThreatField, box: Box, max_count: int, merge_distance_m: float) -> NDArray[np.float64]:
-    """Centres ``(2, K)`` of the strongest sources inside ``box``, ranked by their own peak rate.
+def strong_threat_centres(
+    field: ThreatField, box: Box, max_count: int, merge_distance_m: float,
+    start_m: Optional[NDArray[np.float64]] = None, goal_m: Optional[NDArray[np.float64]] = None,
+) -> NDArray[np.float64]:
+    """Centres ``(2, K)`` of the sources inside ``box`` that obstruct the route most.
 
-    Sources closer than ``merge_distance_m`` to a stronger one are merged into it (one cut per
-    cluster), and sources weaker than 5 % of the strongest are ignored.
+    With ``start_m`` and ``goal_m`` a source's weight is its own line integral along the
+    segment AB and along the two edges of the box's bounding triangle through its centre
+    (how much it costs to fly past it closely), else its peak rate.  Sources closer than
+    ``merge_distance_m`` to a heavier one are merged into it (one cut per cluster), and sources
+    weighing less than 5 % of the heaviest are ignored.
     """
     if len(field) == 0 or max_count <= 0:
         return np.zeros((2, 0))
     c = field.centres_m
-    peak = np.array([ThreatField((s,)).value(c[:, k : k + 1])[0] for k, s in enumerate(field.sources)])
     inside = (c[0] >= box[0]) & (c[0] <= box[1]) & (c[1] >= box[2]) & (c[1] <= box[3])
-    order = [k for k in np.argsort(-peak) if inside[k]]
+    weight = np.zeros(c.shape[1])
+    t = np.linspace(0.0, 1.0, 65)
+    for k, src in enumerate(field.sources):
+        if not inside[k]:
+            continue
+        one = ThreatField((src,))
+        if start_m is None or goal_m is None:
+            weight[k] = one.value(c[:, k : k + 1])[0]
+            continue
+        a, b = np.asarray(start_m, float), np.asarray(goal_m, float)
+        # The cheaper of AB itself and the detour A -> centre -> B: how much it is in the way.
+        seg = a[:, None] + (b - a)[:, None] * t
+        straight = one.value(seg).mean() * float(np.hypot(*(b - a)))
+        weight[k] = straight
+    order = [int(k) for k in np.argsort(-weight) if inside[k] and weight[k] > 0.0]
     chosen: list[int] = []
     for k in order:
-        if peak[k] < 0.05 * peak[order[0]]:
+        if weight[k] < 0.05 * weight[order[0]]:
             break
         if all(np.hypot(*(c[:, k] - c[:, j])) > merge_distance_m for j in chosen):
             chosen.append(k)
@@ -276,21 +295,26 @@ def homotopy_grid_paths(
 ) -> tuple[tuple[GridPath, tuple[int, ...]], ...]:
     """Length-constrained grid paths, one per distinct homotopy class, best (grid cost) first.
 
-    The unconstrained-class path, then for each centre in ``centres_m`` ``(2, K)`` the paths forced
-    to each side of it by a cut; each with its :func:`winding_signature` about ``centres_m``.
+    The unconstrained-class path, then for each of the ``2^K`` choices of sides of the ``K``
+    centres in ``centres_m`` ``(2, K)`` the path forced to those sides by cuts (a ray from each
+    centre, perpendicular to AB, on the side the path must not pass); each with its
+    :func:`winding_signature` about ``centres_m``.  Paths longer than ``max_length_m`` (a
+    class the bound does not admit on this grid) are left out.
     """
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])
     found: dict[tuple[int, ...], GridPath] = {}
-    first = length_constrained_grid_path(graph, start_m, goal_m, max_length_m)
-    trials = [first]
-    for k in range(centres_m.shape[1]):
-        for sign in (1.0, -1.0):
-            blocked = cut_edges(graph, centres_m[:, k], sign * normal)
-            # A start or goal sitting on the cut would disconnect them: leave those classes out.
-            trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked))
+    trials = [length_constrained_grid_path(graph, start_m, goal_m, max_length_m)]
+    k = centres_m.shape[1]
+    cuts = [[cut_edges(graph, centres_m[:, i], sign * normal) for sign in (1.0, -1.0)] for i in range(k)]
+    for choice in range(2**k if k else 0):
+        blocked = np.zeros(graph.tails.size, bool)
+        for i in range(k):
+            blocked |= cuts[i][(choice >> i) & 1]
+        # A start or goal sitting on a cut disconnects them: that class is left out.
+        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked))
     for p in trials:
-        if p is None:
+        if p is None or p.length_m > max_length_m * (1.0 + 1e-9):
             continue
         sig = winding_signature(p.path_m, centres_m)
         cost = p.line_integral + p.multiplier_per_s * p.length_m

@@ -55,6 +55,9 @@ __all__ = [
     "line_integral_of_polyline",
 ]
 
+# Relative length overhead allowed to grid paths over the bound (16-connected grids: <= 2.7 %).
+_GRID_SLACK = 0.03
+
 # Relative spread of the Hamiltonian (19) along a solution above which it is not an extremal.
 _SPREAD_LIMIT = 1e-3
 
@@ -350,13 +353,34 @@ def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
 def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
     """The class's optimum over ``[lo, hi]`` from a grid geodesic; every solve goes to ``tried``.
 
-    The BVP is first solved at the guess's own length (a consistent start), then continued to
-    ``hi`` while ``H > 0`` (the bound is active), or released to the free-length BVP when
-    ``H < 0`` (the optimum is shorter), clamped to ``lo``.
+    The BVP is first solved at the guess's own length (a consistent start), then released to
+    the free-length BVP, or continued towards the bound the sign of ``H`` points at.  When the
+    last step fails (a nearly free field, where ``f + H`` vanishes far from the threats and the
+    extremals degenerate), the cheapest converged admissible solve of the class is kept.
     """
+    first = len(tried)
+    st = _class_search(ctx, guess, tried)
+    lo, hi = ctx.lo, ctx.hi
+    ok = [t for t in tried[first:] if t.converged and lo * (1 - 1e-9) <= t.length_m <= hi * (1 + 1e-9)]
+    if st is not None and st.converged:
+        return st
+    return min(ok, key=lambda t: t.product) if ok else None
+
+
+def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
+    """The search of :func:`_optimum_of_class` (``None`` when its last step failed)."""
     lo, hi, scaling = ctx.lo, ctx.hi, ctx.scaling
     smooth = _smooth(guess.path_m)
-    length0 = min(max(float(np.hypot(*np.diff(smooth, axis=1)).sum()), lo * (1 + 1e-3)), hi)
+    length0 = float(np.hypot(*np.diff(smooth, axis=1)).sum())
+    if length0 > hi:
+        # A grid path longer than the bound (see _GRID_SLACK): solve at its own length, then shorten.
+        first = _fixed(ctx, *initial_state(smooth, guess.multiplier_per_s / scaling.rate_per_s,
+                                           length0 / scaling.length_m, ctx.problem.threats, scaling, 61), length0)
+        tried.append(first)
+        if not first.converged:
+            return None
+        return _finish_at(ctx, first, hi, tried)
+    length0 = max(length0, lo * (1 + 1e-3))
     mult_hat = guess.multiplier_per_s / scaling.rate_per_s
     s0, y0 = initial_state(smooth, mult_hat, length0 / scaling.length_m, ctx.problem.threats, scaling, 61)
 
@@ -528,13 +552,16 @@ def plan_path(
     ctx = _Context(problem=problem, options=options, scaling=scaling, lo=lo, hi=hi)
 
     cell = (box[1] - box[0]) / options.grid_cells
-    centres = strong_threat_centres(problem.threats, box, options.homotopy_threats, 2.0 * cell)
+    centres = strong_threat_centres(problem.threats, box, options.homotopy_threats, 2.0 * cell,
+                                    problem.start_m, problem.goal_m)
     if centres.shape[1]:
         # A threat on top of A or B has no sides to pass it on.
         da = np.hypot(*(centres - problem.start_m[:, None]))
         db = np.hypot(*(centres - problem.goal_m[:, None]))
         centres = centres[:, (da > 3.0 * cell) & (db > 3.0 * cell)]
-    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi, centres)
+    # Grid paths are longer than the smooth paths near them (up to a few per cent on a
+    # 16-connected grid): the grid gets that much slack, the BVP then holds the exact bound.
+    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi * (1.0 + _GRID_SLACK), centres)
 
     tried: list[_State] = []
     optima: list[tuple[_State, GridPath, tuple[int, ...]]] = []
