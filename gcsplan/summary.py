@@ -7,11 +7,14 @@ whatever the scenario's ``units``.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .planner.solve import PathPlan
 
-__all__ = ["plan_summary", "sweep_table", "human_summary"]
+if TYPE_CHECKING:
+    from .pipeline import MissionPlan
+
+__all__ = ["plan_summary", "mission_summary", "sweep_table", "human_summary", "mission_human_summary"]
 
 
 def _num(value: float) -> float | None:
@@ -79,4 +82,58 @@ def human_summary(plan: PathPlan) -> str:
         f"risk J             {plan.risk:.6g}  (success probability {plan.success_probability:.4f})",
         f"candidates         {len(plan.candidates)} homotopy classes, {sum(s.converged for s in plan.sweep)}"
         f"/{len(plan.sweep)} sweep solves converged",
+    ))
+
+
+def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, Any]:
+    """The ``summary.json`` mapping of a whole pipeline run (fields documented in the README).
+
+    The 2D figures of :func:`plan_summary`, with ``flight_time_s`` now the flown (3D)
+    trajectory's time and the planner's ``T = Ṽ / V`` kept as ``flight_time_2d_s``; the
+    trajectory's figures; the mission's item count, deviation, leg clearance and frame.
+    """
+    from .trajectory import trajectory_summary
+
+    out = plan_summary(result.plan, scenario_name=result.scenario.name, version=version)
+    path = out.pop("path_xy_m")
+    out["flight_time_2d_s"] = out.pop("flight_time_s")
+    out["active_bound"] = result.active_bound
+    out.update(trajectory_summary(result.trajectory))
+    built = result.built
+    simp = built.simplification
+    out.update({
+        "mission_items": len(built.mission),
+        "max_deviation_m": built.max_deviation_m,
+        "max_horizontal_deviation_m": simp.max_horizontal_deviation_m,
+        "max_vertical_deviation_m": simp.max_vertical_deviation_m,
+        "min_leg_clearance_m": simp.min_leg_clearance_m,
+        "altitude_frame": str(built.altitude_frame),
+        "autopilot": str(built.mission.autopilot),
+        "notes": list(result.notes) + list(built.mission.notes),
+        "timings_s": {name: round(t, 6) for name, t in _merge(result.timings_s)},
+    })
+    out["path_xy_m"] = path
+    return out
+
+
+def _merge(timings: tuple[tuple[str, float], ...]) -> list[tuple[str, float]]:
+    total: dict[str, float] = {}
+    for name, t in timings:
+        total[name] = total.get(name, 0.0) + t
+    return list(total.items())
+
+
+def mission_human_summary(result: "MissionPlan") -> str:
+    """A few lines for the terminal about a whole pipeline run."""
+    plan, traj, built = result.plan, result.trajectory, result.built
+    return "\n".join((
+        f"path               {traj.length_3d_m / 1000.0:.3f} km flown ({plan.path_length_m / 1000.0:.3f} km in plan,"
+        f" bound: {result.active_bound})",
+        f"flight             {traj.flight_time_s:.1f} s at {plan.speed_m_s:.4g} m/s",
+        f"risk               {traj.risk_3d:.4g} (2D plan {plan.risk:.4g}), success probability"
+        f" {math.exp(-traj.risk_3d):.3f}",
+        f"clearance          {traj.min_clearance_m:.1f} .. {traj.max_clearance_m:.1f} m above terrain;"
+        f" along legs >= {built.simplification.min_leg_clearance_m:.1f} m",
+        f"mission            {len(built.mission)} items ({built.mission.autopilot}, {built.altitude_frame} altitudes),"
+        f" within {built.max_deviation_m:.2f} m of the trajectory",
     ))
