@@ -21,7 +21,7 @@ import select
 import socket
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from typing import Optional
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -169,6 +169,7 @@ class UdpVehicle:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"fake-vehicle-{self.port}", daemon=True)
         self.datagrams_in = self.datagrams_out = 0
+        self.first_bytes: Counter = Counter()  # 0xFD MAVLink 2, 0xFE MAVLink 1
         self.error: Optional[BaseException] = None
 
     @property
@@ -230,7 +231,11 @@ class UdpVehicle:
                     except OSError:
                         break
                     self.datagrams_in += 1
-                    self.peer = addr
+                    self.first_bytes[data[:1].hex()] += 1
+                    if addr != self.peer:
+                        self.peer = addr
+                        with self.lock:
+                            self.vehicle.announce(time.monotonic())
                     if self.loss and self._rng.random() < self.loss:
                         continue
                     with self.lock:

@@ -69,5 +69,5 @@ def sample_mission(n: int = 10, autopilot: str = "ardupilot", mission_type: int 
             items.append(MissionItem(seq=seq, frame=2, command=178, param1=1.0, param2=12.5, param3=-1.0))
         else:
             items.append(MissionItem(seq=seq, frame=3, command=16, param2=2.0, lat_deg=lat, lon_deg=lon,
-                                     z_m=50.0 + seq * 0.37))
+                                     z_m=50.0 + seq * 0.3719))
     return Mission(items=tuple(items), autopilot=Autopilot(autopilot), mission_type=mission_type)

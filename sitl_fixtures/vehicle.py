@@ -249,6 +249,7 @@ class FakeVehicle:
         self._rebooted = False
         self.stats: Counter = Counter()
         self.acks_sent: list[int] = []
+        self.gcs_heartbeats: list[tuple] = []  # (system, component, MAV_TYPE, MAV_AUTOPILOT) heard
         self.log: list[str] = []
 
     # -- what it holds --------------------------------------------------------------
@@ -284,6 +285,10 @@ class FakeVehicle:
         if self._down and now >= self._down_until:
             self._down = False
             self.log.append(f"{now:.3f} back from reboot")
+
+    def announce(self, now: float) -> None:
+        """Send a heartbeat at the next :meth:`tick` (a new GCS address appeared)."""
+        self._next_heartbeat = min(self._next_heartbeat, now)
 
     def next_wakeup(self) -> float:
         """When :meth:`tick` next has something to do (heartbeat, re-request, abort, end of a reboot)."""
@@ -366,12 +371,18 @@ class FakeVehicle:
     # -- messages -----------------------------------------------------------------------
     def _handle(self, msg, now: float) -> list[bytes]:
         kind = msg.get_type()
+        self.stats[kind] += 1
+        if kind == "HEARTBEAT":
+            if not self.gcs_heartbeats:
+                self._next_heartbeat = min(self._next_heartbeat, now)  # answer a new GCS at once
+            self.gcs_heartbeats.append((msg.get_srcSystem(), msg.get_srcComponent(), int(msg.type), int(msg.autopilot)))
+            return []
         if not kind.startswith("MISSION_"):
             return []
         if int(getattr(msg, "target_system", self.system_id)) not in (0, self.system_id):
+            self.stats["addressed to another system"] += 1
             return []
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
-        self.stats[kind] += 1
         if kind == "MISSION_COUNT":
             return self._on_count(msg, partner, now)
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):

@@ -182,9 +182,9 @@ UPLOAD_FAILURES = {
     Fault.FIRST_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 0: the mission on board is incomplete"),
     Fault.SECOND_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 1: the mission on board is incomplete"),
     Fault.ERROR_ACK_INSTEAD_OF_REQUEST_0: (LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1)"),
-    Fault.ERROR_ACK_INSTEAD_OF_REQUEST_1: (LinkError, "upload: vehicle refused item 0 of 10: MAV_MISSION_ERROR (1)"),
+    Fault.ERROR_ACK_INSTEAD_OF_REQUEST_1: (LinkError, "upload: vehicle refused item 0 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
     Fault.NO_FINAL_ACK: (LinkError, "upload: no final MISSION_ACK after all 10 items were sent; the repeated item 9 was answered with MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
-    Fault.FINAL_ACK_ERROR: (LinkError, "upload: vehicle refused item 9 of 10: MAV_MISSION_ERROR (1)"),
+    Fault.FINAL_ACK_ERROR: (LinkError, "upload: vehicle refused item 9 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
     Fault.EARLY_ACCEPT_AFTER_ITEM_3: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 4..9: the mission on board is incomplete"),
 }
 

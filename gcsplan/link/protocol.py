@@ -282,7 +282,15 @@ class UploadMachine(_Machine):
         self._repeats: Counter[int] = Counter()
         self._last_sent: Optional[int] = None
         self._solicited = True
+        self._pending: Optional[str] = None
+        self._refusal: Optional[str] = None
         self._silent_since = 0.0
+
+    def _forget_pending(self) -> None:
+        if self._pending is not None or self._refusal is not None:
+            self.notes.append("a MAV_MISSION_ERROR ACK was followed by more requests or an ACCEPTED "
+                              "(a reply to a duplicated or delayed item); ignored")
+        self._pending = self._refusal = None
 
     @property
     def _what(self) -> str:
@@ -301,6 +309,7 @@ class UploadMachine(_Machine):
         self._repeats.clear()
         self._last_sent = None
         self._solicited = True
+        self._pending = None
         self._silent_since = now
         self._wait(now, self.options.timeout_s)
         if self.progress is not None:
@@ -348,6 +357,7 @@ class UploadMachine(_Machine):
             self.notes.append(f"ignored a request for item {seq} of a {self.count}-item mission")
             return []
         self.requests += 1
+        self._forget_pending()
         self._repeats[seq] += 1
         if self._repeats[seq] > self._max_repeats:
             return self._fail(now, f"vehicle requested item {seq} {self._repeats[seq]} times without moving on{self._attempts()}")
@@ -378,29 +388,51 @@ class UploadMachine(_Machine):
                 return []
             missing = self._missing()
             if not missing:
+                self._forget_pending()
                 return self._succeed(now, opaque_id_of(msg))
             return self._fail(now, f"vehicle sent MAV_MISSION_ACCEPTED before requesting items {seq_ranges(missing)}: "
                                    f"the mission on board is incomplete{self._attempts()}")
-        if self.phase is _Phase.COUNT_SENT:
-            return self._fail(now, f"vehicle refused MISSION_COUNT {self.count}: {result_name(result)}{self._attempts()}")
-        if not self._solicited:
+        if not self._solicited and self.phase is not _Phase.COUNT_SENT:
             again = self._restart(now, f"{result_name(result)} in reply to repeated item {self._last_sent}")
             if again is not None:
                 return again
+            if self._refusal is not None:
+                return self._fail(now, self._refusal + self._attempts())
             if self.phase is _Phase.FINAL_ACK:
                 return self._fail(now, f"no final MISSION_ACK after all {self.count} items were sent; the repeated item "
                                        f"{self._last_sent} was answered with {result_name(result)}{self._attempts()}")
             return self._fail(now, f"vehicle answered repeated item {self._last_sent} of {self.count} with {result_name(result)}: "
                                    f"it may have left the transfer{self._attempts()}")
-        if result == MissionResult.OPERATION_CANCELLED:
-            return self._fail(now, f"vehicle cancelled the upload at item {self._last_sent} of {self.count}: "
-                                   f"{result_name(result)}{self._attempts()}")
-        return self._fail(now, f"vehicle refused item {self._last_sent} of {self.count}: {result_name(result)}{self._attempts()}")
+        if self.phase is _Phase.COUNT_SENT:
+            message = f"vehicle refused MISSION_COUNT {self.count}: {result_name(result)}"
+        elif result == MissionResult.OPERATION_CANCELLED:
+            message = f"vehicle cancelled the upload at item {self._last_sent} of {self.count}: {result_name(result)}"
+        else:
+            message = f"vehicle refused item {self._last_sent} of {self.count}: {result_name(result)}"
+        if result == MissionResult.ERROR and self.phase is _Phase.COUNT_SENT and self.attempt > 1:
+            # items of the previous attempt may still be in flight and draw errors: wait for the retries
+            self._refusal = self._refusal or message
+            return []
+        if result == MissionResult.ERROR and self._refusal is None:
+            # MAV_MISSION_ERROR is also what ArduPilot and PX4 answer to an item that arrives outside a
+            # transfer, such as a copy the link duplicated or delayed.  It is taken as a refusal only if
+            # no request and no ACCEPTED follows before the deadline, and a second one (with no request
+            # in between) is final.
+            if self._pending is None:
+                self._pending = message
+            return []
+        return self._fail(now, message + self._attempts())
 
     def _on_timeout(self, now: float) -> list:
+        if self._pending is not None:
+            # The vehicle fell silent after MAV_MISSION_ERROR: remember it as the likely cause and
+            # retry as after any timeout (the error may still have answered a stale copy).
+            self._refusal, self._pending = self._pending, None
         retries = self.options.retries
         if self.phase is _Phase.COUNT_SENT:
             if self.tries > retries:
+                if self._refusal is not None:
+                    return self._fail(now, self._refusal + self._attempts())
                 if self.count == 0:
                     return self._fail(now, f"no MISSION_ACK in reply to MISSION_COUNT 0 after {retries + 1} tries "
                                            f"({now - self._silent_since:.1f} s){self._attempts()}", timeout=True)
@@ -415,6 +447,9 @@ class UploadMachine(_Machine):
                 again = self._restart(now, f"no final MISSION_ACK within {silent:.1f} s")
                 if again is not None:
                     return again
+            if self._refusal is not None:
+                return self._fail(now, self._refusal + self._attempts())
+            if self.phase is _Phase.FINAL_ACK:
                 return self._fail(now, f"no final MISSION_ACK within {silent:.1f} s after all {self.count} items were sent "
                                        f"{self.attempt} times", timeout=True)
             return self._fail(now, f"vehicle did not request items {seq_ranges(self._missing())} "

@@ -54,7 +54,7 @@ def parse_connection_string(url: str) -> tuple[str, str, int]:
     if sep and scheme == "serial":
         device, _, baud = rest.rpartition(":") if re.search(r":\d+$", rest) else (rest, "", "")
         return "serial", _check_device(url, device), _baud(url, baud)
-    if re.match(r"^[a-z]+:", url) and not re.match(r"^[A-Za-z]:\\", url):
+    if re.match(r"^[A-Za-z][\w+.-]*:", url) and not re.match(r"^[A-Za-z]:[\\/]", url):
         raise InputError(f"connect: {url}: unknown link type {scheme!r} (udpin, udpout, udp, tcp, tcpin, serial)")
     device, _, baud = url.partition(",")
     return "serial", _check_device(url, device), _baud(url, baud)

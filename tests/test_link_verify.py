@@ -1,0 +1,177 @@
+"""Reading a mission back and comparing it item by item; the wire codec it relies on."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+import gcsplan
+from gcsplan.link.codec import item_to_message, message_to_item, opaque_id_of, result_name
+from gcsplan.link.verify import compare_missions
+from gcsplan.mission.items import Mission, MissionItem
+from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, Fault, SimulatedLink
+from sitl_fixtures.missions import expected_wire, sample_mission
+
+
+def _mav(system=255, component=190):
+    return mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
+
+
+def _through_the_wire(msg):
+    parser = _mav(1, 1)
+    return parser.parse_buffer(msg.pack(_mav()))[0]
+
+
+# -- codec ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("lat, lon", [(47.3977419, 8.5455938), (-35.3632621, 149.1652374), (89.9999999, -179.9999999)])
+def test_positions_survive_the_wire_to_1e_7_degree(lat, lon):
+    item = MissionItem(seq=3, frame=3, command=16, lat_deg=lat, lon_deg=lon, z_m=123.45)
+    back = message_to_item(_through_the_wire(item_to_message(_mav(), item, 1, 1)))
+    assert round(back.lat_deg * 1e7) == round(lat * 1e7) and round(back.lon_deg * 1e7) == round(lon * 1e7)
+    assert abs(back.lat_deg - lat) < 0.6e-7 and back.z_m == pytest.approx(123.45, abs=1e-5)
+
+
+def test_superseded_int_frames_are_sent_and_read_as_plain_frames():
+    for sent, plain in ((5, 0), (6, 3), (11, 10)):
+        item = MissionItem(seq=0, frame=sent, command=16, lat_deg=1.0, lon_deg=2.0)
+        msg = item_to_message(_mav(), item, 1, 1)
+        assert msg.frame == plain and msg.x == 10_000_000
+        vehicle_msg = _mav(1, 1).mission_item_int_encode(255, 190, 0, sent, 16, 0, 1, 0, 0, 0, 0, 10_000_000, 20_000_000, 5.0, 0)
+        assert message_to_item(_through_the_wire(vehicle_msg)).frame == plain
+
+
+def test_params_5_and_6_of_items_without_a_position_are_unscaled():
+    item = MissionItem(seq=1, frame=2, command=177, param1=2.0, param2=3.0, lat_deg=0.0)  # DO_JUMP
+    assert item_to_message(_mav(), item, 1, 1).x == 0
+    item = MissionItem(seq=1, frame=2, command=31000, lat_deg=42.0, lon_deg=-7.0)
+    msg = item_to_message(_mav(), item, 1, 1)
+    assert (msg.x, msg.y) == (42, -7)
+    assert message_to_item(_through_the_wire(msg)).lat_deg == 42.0
+
+
+def test_deprecated_mission_item_is_read():
+    msg = _mav(1, 1).mission_item_encode(255, 190, 4, 3, 16, 0, 1, 0, 2.0, 0, 0, 47.25, 8.5, 60.0, 0)
+    item = message_to_item(_through_the_wire(msg))
+    assert (item.seq, item.frame, item.param2, item.z_m) == (4, 3, 2.0, 60.0)
+    assert item.lat_deg == pytest.approx(47.25, abs=1e-5)
+
+
+def test_opaque_id_is_read_from_the_extension_bytes():
+    vehicle = FakeVehicle(PX4)
+    frame = vehicle._ack((255, 190), 0, 0, opaque_id=0xDEADBEEF)
+    msg = _mav().parse_buffer(frame)[0]
+    assert msg.get_type() == "MISSION_ACK" and opaque_id_of(msg) == 0xDEADBEEF
+    plain = _through_the_wire(_mav(1, 1).mission_ack_encode(255, 190, 0, 0))
+    assert opaque_id_of(plain) == 0
+
+
+def test_result_names():
+    assert result_name(4) == "MAV_MISSION_NO_SPACE (4)"
+    assert result_name(13) == "MAV_MISSION_INVALID_SEQUENCE (13)"
+    assert result_name(99) == "MAV_MISSION_RESULT 99"
+    assert gcsplan.MissionResult.INVALID_PARAM5_X == 10
+
+
+# -- comparison -------------------------------------------------------------------------------
+
+def test_compare_tolerances():
+    mission = sample_mission(6, "px4")
+    items = list(mission.items)
+    wp = items[2]
+    assert wp.command == 16
+    same = dataclasses.replace(wp, lat_deg=wp.lat_deg + 0.4e-7, z_m=wp.z_m + 1e-9, current=1)
+    items_on_board = items[:2] + [same] + items[3:]
+    on_board = dataclasses.replace(mission, items=tuple(items_on_board))
+    assert compare_missions(mission, on_board) == ((), ("opaque_id: the vehicle gives none",))
+
+    off = dataclasses.replace(wp, lat_deg=wp.lat_deg + 3e-7, z_m=wp.z_m + 0.004, param2=2.5)
+    mismatches, _ = compare_missions(mission, dataclasses.replace(mission, items=tuple(items[:2] + [off] + items[3:])))
+    assert [m.field for m in mismatches] == ["param2", "lat_deg", "z_m"]
+    assert str(mismatches[0]) == "item 2: param2: uploaded 2.0, on board 2.5"
+
+
+def test_ardupilot_allows_centimetres_and_skips_home():
+    mission = sample_mission(6, "ardupilot")
+    items = list(mission.items)
+    home = dataclasses.replace(items[0], lat_deg=-35.0, lon_deg=149.0, z_m=584.0)
+    wp = dataclasses.replace(items[2], z_m=items[2].z_m + 0.006)
+    on_board = dataclasses.replace(mission, items=tuple([home, items[1], wp] + items[3:]))
+    mismatches, skipped = compare_missions(mission, on_board)
+    assert mismatches == ()
+    assert "item 0: the home position, which ArduPilot replaces" in skipped
+    mismatches, _ = compare_missions(dataclasses.replace(mission, autopilot="px4"), on_board)
+    assert {m.seq for m in mismatches} == {0, 2}
+
+
+def test_count_command_frame_and_nan_params():
+    a = Mission(items=(MissionItem(seq=0, frame=3, command=16, param4=math.nan, lat_deg=1, lon_deg=2, z_m=3),), autopilot="px4")
+    same_nan = dataclasses.replace(a, items=(dataclasses.replace(a.items[0], frame=6),))
+    assert compare_missions(a, same_nan)[0] == ()
+    other = dataclasses.replace(a, items=(dataclasses.replace(a.items[0], frame=0, param4=0.0), a.items[0]))
+    fields = [m.field for m in compare_missions(a, other)[0]]
+    assert fields == ["item count", "frame", "param4"]
+    cmd = dataclasses.replace(a, items=(dataclasses.replace(a.items[0], command=17),))
+    assert str(compare_missions(a, cmd)[0][0]) == "item 0: command: uploaded 16, on board 17"
+
+
+def test_opaque_ids_are_compared_when_both_are_given():
+    mission = sample_mission(4, "px4")
+    assert compare_missions(mission, mission, opaque_id=5, on_board_opaque_id=5) == ((), ())
+    mismatches, _ = compare_missions(mission, mission, opaque_id=5, on_board_opaque_id=6)
+    assert str(mismatches[0]) == "opaque_id: uploaded 5, on board 6"
+
+
+# -- verify against the fake vehicle -----------------------------------------------------------
+
+def test_verify_ardupilot_altitudes_stored_in_centimetres():
+    mission = sample_mission(12)
+    assert any(abs(it.z_m * 100 - round(it.z_m * 100)) > 1e-3 for it in mission.items)  # some are off the cm grid
+    link = SimulatedLink(FakeVehicle(ARDUPILOT))
+    gcsplan.upload_mission(link, mission)
+    check = gcsplan.verify_mission(link, mission)
+    assert check.ok, check.message
+    assert check.message == "verify: 12 items match"
+    back = check.download.mission
+    assert back.items[0].lat_deg == -35.3632621  # the vehicle's home, not the planned one
+
+
+def test_verify_reports_an_item_the_vehicle_changed():
+    mission = sample_mission(8)
+    link = SimulatedLink(FakeVehicle(ARDUPILOT, faults=[Fault.ALTER_STORED_ITEM_2]))
+    gcsplan.upload_mission(link, mission)
+    check = gcsplan.verify_mission(link, mission)
+    assert not check.ok
+    assert len(check.mismatches) == 1 and check.mismatches[0].seq == 2 and check.mismatches[0].field == "z_m"
+    assert check.message.startswith("verify: 1 difference: item 2: z_m: uploaded 50.7")
+
+
+def test_verify_compares_px4_opaque_ids():
+    mission = sample_mission(8, "px4")
+    link = SimulatedLink(FakeVehicle(PX4))
+    result = gcsplan.upload_mission(link, mission)
+    assert result.opaque_id != 0
+    check = gcsplan.verify_mission(link, mission, opaque_id=result.opaque_id)
+    assert check.ok and check.on_board_opaque_id == result.opaque_id and check.not_compared == ()
+
+    link = SimulatedLink(FakeVehicle(PX4, faults=[Fault.OPAQUE_ID_CHANGED]))
+    result = gcsplan.upload_mission(link, mission)
+    check = gcsplan.verify_mission(link, mission, opaque_id=result.opaque_id)
+    assert [m.field for m in check.mismatches] == ["opaque_id"]
+
+
+def test_verify_of_a_partial_ardupilot_upload_shows_the_difference():
+    # ArduPilot writes in place: after a refused item the vehicle holds a mix (REFERENCES.md).
+    mission = sample_mission(10)
+    vehicle = FakeVehicle(ARDUPILOT, preload={0: expected_wire(sample_mission(10))})
+    link = SimulatedLink(vehicle)
+    bad = dataclasses.replace(mission, items=tuple(dataclasses.replace(it, z_m=it.z_m + 7) if it.seq >= 1 else it for it in mission.items))
+    items = list(bad.items)
+    items[6] = dataclasses.replace(items[6], lat_deg=91.0)
+    with pytest.raises(gcsplan.LinkError, match="refused item 6 of 10: MAV_MISSION_INVALID_PARAM5_X"):
+        gcsplan.upload_mission(link, dataclasses.replace(bad, items=tuple(items)))
+    check = gcsplan.verify_mission(link, bad)
+    assert not check.ok and {m.seq for m in check.mismatches} >= {6, 7, 8}
