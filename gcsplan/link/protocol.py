@@ -27,7 +27,9 @@ What the upload survives, and how it fails:
 * an ``ACCEPTED`` before every item was requested is a failure (the mission on board is
   incomplete); success is only ever an ``ACCEPTED`` after all items were sent;
 * an error ACK in reply to ``MISSION_COUNT`` or to a requested item is final and names the
-  MAV_MISSION_RESULT and the item;
+  MAV_MISSION_RESULT and the item.  The generic ``MAV_MISSION_ERROR`` is also what ArduPilot
+  and PX4 answer to an item that arrives outside a transfer (a copy the link duplicated or
+  delayed), so it counts only if the vehicle then falls silent until the deadline;
 * when the end of a transfer is ambiguous (no final ACK: ArduPilot does not repeat it and
   answers a repeated last item with ``MAV_MISSION_ERROR``; or an error in reply to an item
   gcsplan repeated on its own, as a vehicle that rebooted mid-upload sends), the whole upload
