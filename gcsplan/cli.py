@@ -62,47 +62,134 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _cmd_plan(args: argparse.Namespace) -> int:
-    from .atomicio import write_text_atomic
-    from .planner import plan_path, problem_from_scenario
-    from .scenario import load_scenario
-    from .summary import human_summary, plan_summary, sweep_table
+def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
+    """Every output file of a pipeline run in ``out``; each is written atomically."""
+    import numpy as np
 
-    scenario = load_scenario(args.scenario)
+    from .atomicio import write_text_atomic
+    from .mission.formats import write_mission
+    from .summary import mission_summary
+    from .trajectory import trajectory_csv
+
+    scenario = result.scenario
+    traj = result.trajectory
+    mission = result.built.mission
+    lat, lon = scenario.frame.enu_to_geodetic(traj.xyz_m[0], traj.xyz_m[1])
+    flown = np.vstack((lat, lon, traj.xyz_m[2]))
+    summary = mission_summary(result, version=__version__)
+    written = [
+        write_mission(mission, out / "mission.waypoints"),
+        write_mission(mission, out / "mission.plan"),
+        write_mission(mission, out / "mission.geojson", path_lat_lon_alt=flown),
+        write_text_atomic(out / "trajectory.csv", trajectory_csv(traj, scenario.frame)),
+    ]
+    if plot:
+        from .plots import render_plots, write_plots
+        from .report import write_report
+
+        images = render_plots(result)
+        written.extend(write_plots(result, out, images))
+        written.append(write_report(result, out, images, version=__version__))
+        summary["plots"] = [p.name for p in written if p.suffix == ".png"]
+    written.append(write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
+    return written
+
+
+def _run_pipeline(scenario_path, args: argparse.Namespace, *, scenario=None):
+    from .pipeline import plan_mission
+    from .scenario import load_scenario
+
+    scenario = load_scenario(scenario_path) if scenario is None else scenario
     progress = _Progress("sweep", not args.quiet)
     try:
-        plan = plan_path(problem_from_scenario(scenario), progress=progress)
+        return plan_mission(scenario, progress=progress)
     except InfeasibleError as exc:
         raise InfeasibleError(f"{scenario.source}: {exc}") from None
     finally:
         progress.close()
-    summary = plan_summary(plan, scenario_name=scenario.name, version=__version__)
+
+
+def _report(result, written: list[Path], args: argparse.Namespace) -> None:
+    from .summary import mission_human_summary, mission_summary
+
+    if args.json:
+        summary = mission_summary(result, version=__version__)
+        summary.pop("path_xy_m")
+        summary["files"] = [str(p) for p in written]
+        print(json.dumps(summary, indent=2))
+    elif not args.quiet:
+        print(f"{result.scenario.name}: wrote {', '.join(p.name for p in written)} to {written[0].parent}")
+        print(mission_human_summary(result))
+        for note in result.notes + result.built.mission.notes:
+            print(f"note: {note}")
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .planner import plan_path, problem_from_scenario
+    from .scenario import load_scenario
+    from .summary import plan_summary, sweep_table
+
     if args.sweep_only:
+        scenario = load_scenario(args.scenario)
+        progress = _Progress("sweep", not args.quiet)
+        try:
+            plan = plan_path(problem_from_scenario(scenario), progress=progress)
+        except InfeasibleError as exc:
+            raise InfeasibleError(f"{scenario.source}: {exc}") from None
+        finally:
+            progress.close()
+        summary = plan_summary(plan, scenario_name=scenario.name, version=__version__)
         print(json.dumps(summary["sweep"], indent=2) if args.json else sweep_table(plan))
         return EXIT_OK
-    out = Path(args.out)
-    path = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    if args.json:
-        print(json.dumps({k: v for k, v in summary.items() if k != "path_xy_m"}, indent=2))
-    elif not args.quiet:
-        print(f"{scenario.name}: wrote {path}")
-        print(human_summary(plan))
+    result = _run_pipeline(args.scenario, args)
+    written = _write_outputs(result, Path(args.out), args.plot)
+    _report(result, written, args)
     return EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    _not_available("demo", "the demo lands with the first-hour work")
-    return EXIT_FAILURE
+    from .scenario import load_scenario
+
+    result = _run_pipeline(None, args, scenario=load_scenario(default_scenario_path()))
+    written = _write_outputs(result, Path(args.out), not args.no_plot)
+    _report(result, written, args)
+    return EXIT_OK
+
+
+def default_scenario_path() -> Path:
+    """The embedded default scenario (``gcsplan/data/demo.toml``) that ``gcsplan demo`` plans."""
+    return Path(__file__).resolve().parent / "data" / "demo.toml"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    _not_available("validate", "mission validation lands with the mission work")
-    return EXIT_FAILURE
+    from .mission.formats import read_mission
+    from .mission.validate import format_violations, validate_mission
+    from .scenario import load_scenario
+
+    mission = read_mission(args.mission)
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    violations = validate_mission(mission, scenario)
+    if args.json:
+        print(json.dumps({"mission": args.mission, "items": len(mission), "clean": not violations,
+                          "violations": [{"seq": v.seq, "field": v.field, "message": v.message} for v in violations]},
+                         indent=2))
+    elif violations:
+        print(format_violations(violations, args.mission))
+    elif not args.quiet:
+        print(f"{args.mission}: {len(mission)} items, no violations")
+    return EXIT_FAILURE if violations else EXIT_OK
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    _not_available("export", "mission file conversion lands with the mission work")
-    return EXIT_FAILURE
+    from .mission.formats import read_mission, write_mission
+
+    mission = read_mission(args.mission)
+    path = write_mission(mission, args.to)
+    if args.json:
+        print(json.dumps({"from": args.mission, "to": str(path), "items": len(mission)}))
+    elif not args.quiet:
+        print(f"{args.mission}: wrote {len(mission)} items to {path}")
+    return EXIT_OK
 
 
 def _cmd_upload(args: argparse.Namespace) -> int:
@@ -113,6 +200,11 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 def _cmd_download(args: argparse.Namespace) -> int:
     _not_available("download", "the MAVLink link lands with the link work")
     return EXIT_FAILURE
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print a machine-readable result on stdout")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors, no progress")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -128,22 +220,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
     p.add_argument("--out", metavar="DIR", default="gcsplan-out", help="output directory (default: gcsplan-out)")
     p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table, write nothing")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors, no progress")
+    p.add_argument("--plot", action="store_true", help="also write the plots (PNG) and report.html")
+    _common(p)
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("demo", help="run the whole pipeline on the embedded default scenario")
     p.add_argument("--out", metavar="DIR", default="gcsplan-demo", help="output directory (default: gcsplan-demo)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the plots and report.html")
+    _common(p)
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("validate", help="check a mission file and list every violation")
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan)")
     p.add_argument("--scenario", metavar="S", help="scenario for terrain, speed and ceiling checks")
+    _common(p)
     p.set_defaults(func=_cmd_validate)
 
     p = sub.add_parser("export", help="convert a mission file to another format")
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan)")
-    p.add_argument("--to", metavar="FILE", required=True, help="output file; its extension picks the format")
+    p.add_argument("--to", metavar="FILE", required=True, help="output file (.waypoints, .plan or .geojson)")
+    _common(p)
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("upload", help="upload a mission to a vehicle over MAVLink")

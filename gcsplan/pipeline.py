@@ -70,10 +70,10 @@ def plan_mission(
     traj = timed("trajectory", trajectory_from_plan, plan, scenario, options=trajectory_options)
     for _ in range(max_replans):
         limit = _length_limit_3d(scenario, plan.speed_m_s)
-        if traj.length_3d_m <= limit * (1.0 + 1e-9):
+        if traj.length_3d_m <= limit * (1.0 + 1e-6):
             break
         # The 3D/2D length ratio barely changes with the bound: one step usually suffices.
-        bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-7)
+        bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-5)
         notes.append(
             f"the 3D trajectory ({traj.length_3d_m:.6g} m, {traj.flight_time_s:.6g} s) exceeded the length or time"
             f" limit; 2D length bound tightened to {bound:.6g} m and the path planned again"

@@ -56,9 +56,6 @@ def test_missing_scenario_exits_2(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, command",
     [
-        (["demo"], "demo"),
-        (["validate", "m.waypoints"], "validate"),
-        (["export", "m.waypoints", "--to", "m.plan"], "export"),
         (["upload", "m.waypoints", "--connect", "udpout:127.0.0.1:14550"], "upload"),
         (["download", "--connect", "udpout:127.0.0.1:14550", "--out", "m.plan"], "download"),
     ],
@@ -106,15 +103,49 @@ def test_plan_writes_the_summary_with_every_documented_field(tmp_path, capsys):
     for key in ("line_integral", "path_length_m", "terminal_miss_m", "speed_m_s", "flight_time_s", "risk",
                 "success_probability", "sweep", "candidates", "path_xy_m", "active_bound", "risk_by_speed"):
         assert key in summary, key
-    assert summary["path_length_m"] == pytest.approx(14.561)
+    # The 3D trajectory climbs, so the 2D bound is tightened until the flown length fits 14.561.
+    assert summary["path_length_m"] <= 14.561 and summary["length_3d_m"] <= 14.561 * (1 + 1e-6)
     assert summary["line_integral"] < 5.865
     assert summary["risk"] == pytest.approx(summary["line_integral"] / summary["speed_m_s"])
+    assert summary["flight_time_s"] == pytest.approx(summary["length_3d_m"] / summary["speed_m_s"])
+    assert summary["mission_items"] == 13 and summary["altitude_frame"] == "relative"
+    assert summary["max_deviation_m"] <= 0.1 + 1e-6 and summary["min_leg_clearance_m"] >= 0.5 - 1e-6
+    for name in ("mission.waypoints", "mission.plan", "mission.geojson", "trajectory.csv"):
+        assert (out / name).stat().st_size > 0, name
     assert summary["success_probability"] == pytest.approx(math.exp(-summary["risk"]))
     assert summary["active_bound"] == "max_length"
     assert {"specified_speed", "j_aux", "product", "terminal_miss_m", "converged"} <= set(summary["sweep"][0])
     assert summary["path_xy_m"][0] == [-3.0, -4.0] and summary["path_xy_m"][-1] == pytest.approx([3.0, 3.0])
-    assert f"{summary['line_integral']:.6g}" in text
+    assert f"{summary['length_3d_m'] / 1000:.3f} km flown" in text and f"{summary['risk_3d']:.4g}" in text
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_demo_writes_the_mission_plots_and_report(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"mission.waypoints", "mission.plan", "mission.geojson", "trajectory.csv", "summary.json",
+            "report.html", "threat_field.png", "sweep.png", "profile.png", "trajectory_3d.png",
+            "mission_map.png"} <= names
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "demo" and summary["mission_items"] >= 5
+    assert "mission" in capsys.readouterr().out
+
+
+def test_validate_and_export_round_trip(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(out), "--quiet"]) == 0
+    assert main(["validate", str(out / "mission.waypoints"), "--scenario", str(EXAMPLES / "seed-example.toml")]) == 0
+    assert capsys.readouterr().out == f"{out / 'mission.waypoints'}: 13 items, no violations\n"
+    assert main(["export", str(out / "mission.plan"), "--to", str(tmp_path / "back.waypoints"), "--quiet"]) == 0
+    assert (tmp_path / "back.waypoints").read_text() == (out / "mission.waypoints").read_text()
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t99\t16\t0\t0\t0\t0\t36.5\t-84.2\t300\t1\n")
+    assert main(["validate", str(bad)]) == 1
+    assert "frame" in capsys.readouterr().out
+    assert main(["validate", str(tmp_path / "missing.plan")]) == 2
 
 
 def test_plan_sweep_only_prints_the_table_and_writes_nothing(tmp_path, capsys):
