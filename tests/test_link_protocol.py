@@ -16,7 +16,7 @@ import pytest
 
 import gcsplan
 from gcsplan import LinkError, LinkOptions, LinkTimeoutError
-from gcsplan.mission.items import Mission, MissionItem
+from gcsplan.mission.items import Mission
 from sitl_fixtures import ARDUPILOT, ARDUPILOT_NO_TERRAIN, PX4, FakeVehicle, Fault, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission, wire_keys
 
