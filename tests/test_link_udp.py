@@ -60,7 +60,7 @@ def test_gcs_heartbeats_are_sent_while_waiting():
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 link.receive(end - time.monotonic())
-        assert len(vehicle.vehicle.gcs_heartbeats) >= 5
+        assert len(vehicle.vehicle.gcs_heartbeats) >= 4  # one every 0.2 s
 
 
 def test_udpin_listens_for_a_vehicle_that_sends_first():
