@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Sequence
 
 from . import __version__
-from .errors import GcsplanError, InfeasibleError, InputError, NotAvailableError
+from .errors import GcsplanError, InfeasibleError, InputError
 
 __all__ = ["main"]
 
@@ -33,10 +33,6 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # noqa: D401 - argparse hook
         raise _UsageError(f"{self.prog}: {message}")
-
-
-def _not_available(command: str, issue: str) -> None:
-    raise NotAvailableError(f"{command}: not available in gcsplan {__version__} yet ({issue})")
 
 
 class _Progress:
@@ -192,14 +188,102 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _link_options(args: argparse.Namespace):
+    from .link import LinkOptions, read_signing_key
+
+    kw = {}
+    if args.timeout is not None:
+        # Keep the spec's 1500 ms / 250 ms ratio between the message and item timeouts.
+        kw.update(timeout_s=args.timeout, item_timeout_s=args.timeout / 6.0)
+    if args.retries is not None:
+        kw["retries"] = args.retries
+    if args.target_system is not None:
+        kw["target_system"] = args.target_system
+    if args.signing_key_file:
+        kw["signing_key"] = read_signing_key(args.signing_key_file)
+    try:
+        return LinkOptions(**kw)
+    except ValueError as exc:
+        raise InputError(f"link options: {exc}") from None
+
+
+def _as_json(value) -> str:
+    import dataclasses
+
+    def default(obj):
+        if dataclasses.is_dataclass(obj):
+            return dataclasses.asdict(obj)
+        return str(obj)
+
+    return json.dumps(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value, indent=2,
+                      default=default)
+
+
 def _cmd_upload(args: argparse.Namespace) -> int:
-    _not_available("upload", "the MAVLink link lands with the link work")
-    return EXIT_FAILURE
+    from .link import clear_mission, open_connection, upload_mission, verify_mission
+    from .mission.formats import read_mission
+
+    options = _link_options(args)
+    if args.clear:
+        if args.mission:
+            raise _UsageError("gcsplan upload: --clear takes no MISSION")
+        result = clear_mission(args.connect, options=options)
+        print(_as_json(result) if args.json else f"{args.connect}: mission cleared")
+        return EXIT_OK
+    if not args.mission:
+        raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
+    mission = read_mission(args.mission)
+    progress = _Progress("upload", not args.quiet and not args.json)
+    with open_connection(args.connect, options) as link:
+        try:
+            uploaded = upload_mission(link, mission, options, progress)
+        finally:
+            progress.close()
+        verified = None
+        if args.verify:
+            progress = _Progress("verify", not args.quiet and not args.json)
+            try:
+                verified = verify_mission(link, mission, options, progress, opaque_id=uploaded.opaque_id)
+            finally:
+                progress.close()
+    if args.json:
+        print(_as_json({"upload": uploaded, "verify": verified}))
+    elif not args.quiet:
+        print(f"{args.mission}: {uploaded.item_count} items accepted by system {uploaded.target_system}"
+              f" in {uploaded.elapsed_s:.2f} s")
+        if verified is not None:
+            print(verified.message)
+    if verified is not None and not verified.ok:
+        if args.json or args.quiet:
+            print(f"gcsplan: error: {verified.message}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
 
 
 def _cmd_download(args: argparse.Namespace) -> int:
-    _not_available("download", "the MAVLink link lands with the link work")
-    return EXIT_FAILURE
+    from .link import download_mission
+    from .mission.formats import format_of, write_mission
+
+    format_of(args.out)  # an unwritable extension is refused before the link is opened
+    options = _link_options(args)
+    progress = _Progress("download", not args.quiet and not args.json)
+    try:
+        mission = download_mission(args.connect, options=options, progress=progress)
+    finally:
+        progress.close()
+    path = write_mission(mission, args.out)
+    if args.json:
+        print(json.dumps({"connect": args.connect, "out": str(path), "items": len(mission)}))
+    elif not args.quiet:
+        print(f"{args.connect}: wrote {len(mission)} items to {path}")
+    return EXIT_OK
+
+
+def _link_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--timeout", metavar="S", type=float, help="seconds to wait for the vehicle before repeating (default 1.5)")
+    p.add_argument("--retries", metavar="N", type=int, help="repeats before giving up (default 5)")
+    p.add_argument("--target-system", metavar="ID", type=int, help="talk only to this MAVLink system id")
+    p.add_argument("--signing-key-file", metavar="FILE", help="sign messages with this 32-byte MAVLink 2 key")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -247,11 +331,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--verify", action="store_true", help="read the mission back and compare it item by item")
     p.add_argument("--clear", action="store_true", help="clear the vehicle's mission instead of uploading")
+    _link_arguments(p)
+    _common(p)
     p.set_defaults(func=_cmd_upload)
 
     p = sub.add_parser("download", help="download the vehicle's mission over MAVLink")
     p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string")
-    p.add_argument("--out", metavar="FILE", required=True, help="mission file to write")
+    p.add_argument("--out", metavar="FILE", required=True, help="mission file to write (.waypoints or .plan)")
+    _link_arguments(p)
+    _common(p)
     p.set_defaults(func=_cmd_download)
     return parser
 

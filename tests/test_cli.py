@@ -53,20 +53,6 @@ def test_missing_scenario_exits_2(tmp_path, capsys):
     assert capsys.readouterr().err == f"gcsplan: error: {tmp_path / 'none.toml'}: cannot read: No such file or directory\n"
 
 
-@pytest.mark.parametrize(
-    "argv, command",
-    [
-        (["upload", "m.waypoints", "--connect", "udpout:127.0.0.1:14550"], "upload"),
-        (["download", "--connect", "udpout:127.0.0.1:14550", "--out", "m.plan"], "download"),
-    ],
-)
-def test_commands_not_available_yet_say_so_and_exit_1(argv, command, capsys):
-    assert main(argv) == 1
-    err = capsys.readouterr().err
-    assert err.startswith(f"gcsplan: error: {command}: not available in gcsplan {gcsplan.__version__} yet (")
-    assert err.count("\n") == 1
-
-
 def test_unexpected_errors_have_no_traceback(monkeypatch, capsys):
     import gcsplan.cli as cli
 
@@ -166,3 +152,39 @@ def test_plan_infeasible_limits_exit_2_naming_the_numbers(tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"gcsplan: error: {bad}: planner: limits: straight distance |AB| = 9.21954 m exceeds V2*T2 = 4 m/s * 2 s = 8 m\n")
     assert not (tmp_path / "out").exists()
+
+
+def test_upload_verify_download_clear_over_udp_against_the_fake_vehicle(tmp_path, capsys):
+    from sitl_fixtures import ARDUPILOT, FakeVehicle, UdpVehicle
+
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(out), "--quiet"]) == 0
+    mission = out / "mission.plan"
+    with UdpVehicle(FakeVehicle(ARDUPILOT)) as vehicle:
+        assert main(["upload", str(mission), "--connect", vehicle.url, "--verify", "--timeout", "0.6"]) == 0
+        text = capsys.readouterr().out
+        assert "13 items accepted by system 1" in text and "verify: 13 items match" in text
+        assert len(vehicle.holds(0)) == 13
+        back = tmp_path / "back.waypoints"
+        assert main(["download", "--connect", vehicle.url, "--out", str(back), "--quiet"]) == 0
+        assert len(back.read_text().splitlines()) == 14
+        assert main(["upload", "--clear", "--connect", vehicle.url, "--json"]) == 0
+        assert vehicle.holds(0) == ()
+        assert vehicle.error is None
+
+
+def test_upload_to_nobody_fails_with_one_line_and_exit_1(tmp_path, capsys):
+    from sitl_fixtures import free_udp_port
+
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    url = f"udpout:127.0.0.1:{free_udp_port()}"
+    assert main(["upload", str(out / "mission.plan"), "--connect", url, "--timeout", "0.3"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("gcsplan: error: ") and err.count("\n") == 1 and "heartbeat" in err
+
+
+def test_upload_needs_a_mission_or_clear(capsys):
+    assert main(["upload", "--connect", "udpout:127.0.0.1:9"]) == 2
+    assert capsys.readouterr().err == "gcsplan: error: gcsplan upload: MISSION is required (or --clear)\n"
