@@ -4,11 +4,16 @@ Run ``python bench/bench_planner.py`` (needs the ``bench`` extra: scikit-fmm).  
 prints the time gcsplan needs to plan (with and without the sweep table), the line integral it
 reaches, and the time scikit-fmm needs, doubling its grid, to reach the same line integral
 within 0.1 %, and the ratio.  The baseline is given its best chance: for a length-bounded case
-it runs with the length multiplier λ that gcsplan found (a user of fast marching alone would
-also have to search for λ, one solve per step), so the ratio is a lower bound.
+it runs with the length multiplier λ that gcsplan found, and is asked for the same value of
+the Lagrangian ``∫ (f + λ) dl`` (a user of fast marching alone would also have to search for
+λ, one solve per step, so the ratio is a lower bound).  A case with a planning area compares
+the free problem (λ = 0) in the same box; gcsplan keeps paths inside the area only by
+rejecting BVP solutions that leave it, so there it may stop at a worse local optimum (the
+printed values show it).
 
 Cases: the seed's example (length bound 14.561 active) and a 100-threat field over a 20 km
-square (planning area the square, no length bound).  Targets: the seed's example well under a
+square, once with the square as the planning area and no length bound, once with a 30 km
+length bound.  Targets: the seed's example well under a
 second, gcsplan at least 5x faster than the baseline at equal accuracy.
 """
 
@@ -23,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fmm_baseline import fmm_cells_to_target, random_threat_field, seed_field  # noqa: E402
+from fmm_baseline import fmm_solve, random_threat_field, seed_field  # noqa: E402
 
 from gcsplan.planner import PlannerOptions, PlanningProblem, plan_path  # noqa: E402
 
@@ -37,22 +42,37 @@ def best_of(fn, repeats=3):
     return best, out
 
 
+def fmm_to_target(problem, box, lam, target, rtol=1e-3, cells=50, max_cells=3200):
+    """Double scikit-fmm's grid until ``∫ (f + λ) dl`` of its path is within ``rtol`` of ``target``.
+
+    With ``λ`` the length multiplier of gcsplan's solution, both solve the same Lagrangian
+    problem: ``min ∫ (f + λ) dl``, whose value at gcsplan's path is ``J + λ L``.
+    """
+    history = []
+    while True:
+        r = fmm_solve(problem.threats, problem.start_m, problem.goal_m, box, cells, lam)
+        value = r.line_integral + lam * r.length_m
+        history.append((cells, value, r.seconds))
+        if abs(value - target) <= rtol * abs(target) or 2 * cells > max_cells:
+            return cells, r, value, abs(value - target) <= rtol * abs(target)
+        cells *= 2
+
+
 def case(title, problem, fmm_box):
     t_full, plan = best_of(lambda: plan_path(problem))
     t_core, core = best_of(lambda: plan_path(problem, PlannerOptions(sweep_points=0)))
-    target = core.line_integral
     lam = max(core.multiplier_per_s, 0.0) if math.isfinite(core.multiplier_per_s) else 0.0
-    conv = fmm_cells_to_target(problem.threats, problem.start_m, problem.goal_m, fmm_box, target, rtol=1e-3,
-                               multiplier=lam)
+    target = core.line_integral + lam * core.path_length_m
+    cells, r, value, met = fmm_to_target(problem, fmm_box, lam, target)
     print(f"\n{title}")
-    print(f"  gcsplan          {t_core:8.3f} s   line integral {target:.7g}, length {core.path_length_m:.6g} m,"
-          f" bound {core.active_bound}, {len(core.candidates)} candidates")
+    print(f"  gcsplan          {t_core:8.3f} s   line integral {core.line_integral:.7g}, length {core.path_length_m:.6g} m,"
+          f" bound {core.active_bound}, {len(core.candidates)} candidates; ∫(f+λ)dl = {target:.7g} (λ = {lam:.3g})")
     print(f"  gcsplan + sweep  {t_full:8.3f} s   ({len(plan.sweep)} BVP samples,"
           f" {sum(s.converged for s in plan.sweep)} converged)")
-    status = "within 0.1 %" if conv.met else "NOT within 0.1 % at the largest grid"
-    print(f"  scikit-fmm       {conv.seconds:8.3f} s   {status} at {conv.cells} cells"
-          f" (value {conv.line_integral:.7g}, lambda {lam:.3g}; all refinements {conv.total_seconds:.3f} s)")
-    print(f"  ratio fmm/gcsplan {conv.seconds / t_core:7.2f}x   (target >= 5x)")
+    status = "within 0.1 %" if met else "NOT within 0.1 % at the largest grid"
+    print(f"  scikit-fmm       {r.seconds:8.3f} s   {status} at {cells} cells: ∫(f+λ)dl = {value:.7g}"
+          f" (line integral {r.line_integral:.7g}, length {r.length_m:.6g} m)")
+    print(f"  ratio fmm/gcsplan {r.seconds / t_core:7.2f}x   (target >= 5x)")
 
 
 def main() -> None:
@@ -64,6 +84,9 @@ def main() -> None:
     square = PlanningProblem(threats=field, start_m=np.array([1000.0, 1000.0]), goal_m=np.array([19000.0, 19000.0]),
                              speed_range_m_s=(15.0, 25.0), time_range_s=(0.0, math.inf), area_m=(0.0, side, 0.0, side))
     case("100 threats over a 20 km square (area = the square, no length bound)", square, (0.0, side, 0.0, side))
+    bounded = PlanningProblem(threats=field, start_m=np.array([1000.0, 1000.0]), goal_m=np.array([19000.0, 19000.0]),
+                              speed_range_m_s=(15.0, 25.0), time_range_s=(0.0, math.inf), max_length_m=30e3)
+    case("100 threats over a 20 km square (length <= 30 km)", bounded, (-5000.0, side + 5000.0, -5000.0, side + 5000.0))
 
 
 if __name__ == "__main__":

@@ -86,19 +86,23 @@ class PlannerOptions:
     """Numerical settings of :func:`plan_path` (defaults suit the seed's example and km scenarios).
 
     ``grid_cells``: cells along the longer side of the global-initialisation grid;
-    ``homotopy_threats``: how many of the strongest threats get their own homotopy classes;
+    ``homotopy_threats``: how many of the most obstructing threats get their own homotopy
+    classes (``2^K`` of them);
+    ``class_cost_ratio``: classes whose grid line integral exceeds the best class's by more
+    than this factor are not refined (they cannot win; the BVP solves are the planner's cost);
     ``sweep_points``: specified speeds sampled for the sweep table (0: no sweep);
     ``tol``: ``solve_bvp`` tolerance; ``max_nodes``: its mesh limit;
     ``terminal_weight``: the seed's ``k`` of (18)/(21) in 1/(s m²), or ``None`` for the hard
     terminal condition ``x(1) = B`` (the limit ``k -> ∞``);
     ``terminal_tolerance_m``: largest terminal miss ``|x(1) - B|`` of a converged sample, metres;
     ``length_limit_factor``: the longest path considered, in multiples of ``Ṽ_min`` (``|AB|``
-    or ``V1 T1``), when the
-    problem's own bounds allow longer ones (:class:`ActiveBound` ``search_limit``).
+    or ``V1 T1``), when the problem's own bounds allow longer ones (:class:`ActiveBound`
+    ``search_limit``).
     """
 
     grid_cells: int = 80
     homotopy_threats: int = 3
+    class_cost_ratio: float = 1.5
     sweep_points: int = 8
     tol: float = 1e-6
     max_nodes: int = 2000
@@ -114,6 +118,8 @@ class PlannerOptions:
         if not (isinstance(self.length_limit_factor, (int, float)) and self.length_limit_factor > 1.0
                 and math.isfinite(self.length_limit_factor)):
             raise ValueError(f"planner: length_limit_factor: must be a finite number > 1, got {self.length_limit_factor!r}")
+        if not (isinstance(self.class_cost_ratio, (int, float)) and self.class_cost_ratio >= 1.0):
+            raise ValueError(f"planner: class_cost_ratio: must be a number >= 1, got {self.class_cost_ratio!r}")
         for name in ("tol", "terminal_tolerance_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -565,7 +571,10 @@ def plan_path(
 
     tried: list[_State] = []
     optima: list[tuple[_State, GridPath, tuple[int, ...]]] = []
+    cutoff = options.class_cost_ratio * min((g.line_integral for g, _ in classes), default=0.0)
     for guess, _sig in classes:
+        if guess.line_integral > cutoff:
+            continue
         st = _optimum_of_class(ctx, guess, tried)
         if st is None:
             continue
