@@ -17,7 +17,14 @@ time-parameterised 3D trajectory in five small steps, each a pure function:
    :class:`~gcsplan.errors.InfeasibleError` naming where and by how much.
    Because ``ds`` is the horizontal distance, the vertical rate
    ``V sin(γ) = V g / sqrt(1 + g^2)`` at gradient ``g`` stays below ``V g``, so the
-   vehicle's climb and descent rates hold.
+   vehicle's climb and descent rates hold.  :func:`lift_path` holds the limits
+   along the whole polyline, not only at the stations: the terrain between two
+   stations can bulge above the chord of their heights (or sag below it), so the
+   clearance at each station is raised by the largest bulge of its two adjacent
+   segments and the ceiling lowered by the largest sag (:func:`between_stations`);
+   and it takes the gradient limits a hair inside the vehicle's (relative
+   :data:`GRADIENT_MARGIN`), so that a straight leg between two stations stays
+   within them even when its ends are rounded (a mission file's 1e-10 degree).
 3. The smooth curve (:func:`smooth_profile`): a smoothing spline of ``z(s)``
    (default) or the seed's polynomial approximation (IV.C) of ``z(s)``, fitted
    to the envelope and then corrected on every station: raised by a smooth
@@ -77,6 +84,7 @@ __all__ = [
     "STANDARD_GRAVITY_M_S2",
     "altitude_profile",
     "lowest_profile",
+    "between_stations",
     "smooth_profile",
     "constant_speed_times",
     "path_curvature",
@@ -86,6 +94,7 @@ __all__ = [
     "trajectory_csv",
     "trajectory_summary",
     "TRAJECTORY_CSV_HEADER",
+    "GRADIENT_MARGIN",
 ]
 
 STANDARD_GRAVITY_M_S2 = 9.80665
@@ -94,8 +103,17 @@ STANDARD_GRAVITY_M_S2 = 9.80665
 TRAJECTORY_CSV_HEADER = "t_s,x_m,y_m,z_amsl_m,lat_deg,lon_deg,terrain_m,speed_m_s"
 """The header line of :func:`trajectory_csv`."""
 
+GRADIENT_MARGIN = 1e-4
+"""Relative margin :func:`lift_path` keeps inside the gradient limits: slopes at most ``(1 - 1e-4) c``.
+A leg between stations ``L`` metres apart then has ``1e-4 c L`` metres of climb to spare, which
+covers the ~1.4e-5 m a mission file's rounding (1e-10 degree) can take off its length when
+``L >= 0.15 m``."""
+
 # Rounding allowance (m) of the envelope's sums when testing it against the ceiling.
 _ROUNDING_M = 1e-6
+
+# Spacing (m) of the terrain samples between stations in :func:`between_stations`.
+_BETWEEN_STEP_M = 0.5
 
 
 class ProfileSmoothing(StrEnum):
@@ -163,14 +181,16 @@ class Trajectory:
     ``terrain_m`` (n,) terrain heights (m AMSL) under the stations;
     ``distance_m`` (n,) 3D arc length from the start (m);
     ``horizontal_distance_m`` (n,) distance along the 2D path (m);
-    ``envelope_m`` (n,) the exact lowest admissible profile (m AMSL, :func:`altitude_profile`);
+    ``envelope_m`` (n,) the exact lowest admissible profile (m AMSL, :func:`altitude_profile`
+    with the limits :func:`lift_path` holds between stations);
     ``curvature_per_m`` (n,) signed curvature of the horizontal path (1/m, left turns positive).
     The trajectory is the polyline through the stations flown at ``speed_m_s``
     (``|dr/dt| = V`` on every segment, eq. (24)).
 
     Scalars: ``speed_m_s`` V; ``clearance_m``, ``ceiling_m`` the limits above
     terrain (m); ``climb_gradient_limit``, ``descent_gradient_limit`` the slope
-    limits ``max_climb_m_s / V``, ``max_descent_m_s / V``; ``risk_3d`` the risk
+    limits ``max_climb_m_s / V``, ``max_descent_m_s / V`` (the vehicle's; the
+    profile keeps :data:`GRADIENT_MARGIN` inside them); ``risk_3d`` the risk
     ``J = ∫ f dt`` (dimensionless); ``bank_limit_deg`` the vehicle's bank limit
     or None; ``profile_method`` the profile actually flown (``"none"`` when the
     exact envelope was used, requested or as a fall-back); ``corrected_samples``
@@ -389,6 +409,7 @@ def altitude_profile(
     ceiling_m: ArrayLike,
     max_climb_gradient: float,
     max_descent_gradient: float,
+    gradient_margin: float = 0.0,
 ) -> NDArray[np.float64]:
     """The lowest admissible altitude profile ``z`` (n,) metres AMSL along a path.
 
@@ -398,7 +419,8 @@ def altitude_profile(
     dimensionless (``max_climb_m_s / V``, ``max_descent_m_s / V``).  ``z`` is the
     lowest profile with ``z >= terrain + clearance`` and the slope limits
     (:func:`lowest_profile`), the seed's "heights above the relief" of IV.B
-    computed exactly.
+    computed exactly; with ``gradient_margin`` ``μ`` in [0, 1) the slopes are held
+    to ``(1 - μ)`` times the limits (messages still name the limits).
 
     Raises :class:`~gcsplan.errors.InfeasibleError` when the profile must rise
     above ``terrain + ceiling`` somewhere, naming the worst point of the first
@@ -428,6 +450,9 @@ def altitude_profile(
     clearance, ceiling = limits
     c = _check_gradient("max_climb_gradient", max_climb_gradient)
     d = _check_gradient("max_descent_gradient", max_descent_gradient)
+    margin = float(gradient_margin)
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"trajectory: gradient_margin: must be >= 0 and < 1, got {gradient_margin!r}")
     lower = terrain + clearance
     upper = terrain + ceiling
 
@@ -440,7 +465,7 @@ def altitude_profile(
             f" {lower[i] - upper[i]:.1f} m above the ceiling {upper[i]:.1f} m AMSL (ceiling {ceiling[i]:.1f} m)"
         )
 
-    z, source = _envelope(s, lower, c, d)
+    z, source = _envelope(s, lower, c * (1.0 - margin), d * (1.0 - margin))
     excess = z - upper
     over = excess > _ROUNDING_M
     if over.any():
@@ -458,6 +483,53 @@ def altitude_profile(
             f" (terrain {terrain[i]:.1f} m + ceiling {ceiling[i]:.1f} m)"
         )
     return z
+
+
+def between_stations(
+    xy_m: ArrayLike, terrain_m: ArrayLike, terrain: Terrain, *, step_m: float = _BETWEEN_STEP_M
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """How far the terrain rises above, and falls below, the chord of the station heights between stations.
+
+    ``xy_m`` (2, n) the stations (m), ``terrain_m`` (n,) the terrain under them (m AMSL),
+    ``step_m`` the spacing of the samples inside each segment (an even number of pieces, so
+    each segment's midpoint is one).  With ``r(u) = h(u) - chord(u)`` the terrain above the
+    straight line between the station heights, each segment's bulge is
+    ``max(0, max r + max |Δr| / 2)`` over its samples, and its sag the same of ``-r``:
+    ``|Δr| / 2`` allows for what the terrain does between samples (a kink at a grid cell's
+    edge).  Returns ``(bulge (n,), sag (n,))`` metres, each station taking the larger of its
+    two adjacent segments'.  A polyline whose stations are ``bulge`` above ``terrain +
+    clearance`` keeps the clearance between them too (each chord lies above the terrain's
+    chord raised by the bulge); likewise the ceiling with ``sag``.  Zero on a terrain that is
+    linear between stations.
+    """
+    xy = np.asarray(xy_m, dtype=float)
+    h = np.asarray(terrain_m, dtype=float)
+    n = h.size
+    if xy.shape != (2, n) or n < 2:
+        raise ValueError(f"trajectory: xy_m, terrain_m: expected shapes (2, n), (n,) with n >= 2, got {xy.shape}, {h.shape}")
+    seg = np.hypot(*np.diff(xy, axis=1))
+    pieces = 2 * np.maximum(1, np.ceil(seg / (2.0 * step_m))).astype(np.intp)
+    owner = np.repeat(np.arange(n - 1), pieces - 1)
+    start = np.concatenate(([0], np.cumsum(pieces - 1)[:-1]))
+    f = (np.arange(owner.size) - start[owner] + 1) / pieces[owner]
+    pts = xy[:, owner] + f * (xy[:, owner + 1] - xy[:, owner])
+    # h_a + f (h_b - h_a) is exact where h_a == h_b: a level terrain has no bulge at all.
+    r = np.asarray(terrain.height_m(pts), dtype=float) - (h[owner] + f * (h[owner + 1] - h[owner]))
+    # One run [0, r..., 0] per segment (its ends are on the chord), end to end.
+    first = np.concatenate(([0], np.cumsum(pieces + 1)[:-1]))
+    full = np.zeros(int((pieces + 1).sum()))
+    full[first[owner] + np.arange(owner.size) - start[owner] + 1] = r
+    step = np.abs(np.diff(full))
+    step[first[1:] - 1] = 0.0  # from one run's last sample to the next run's first
+    rise = np.maximum.reduceat(step, first)
+    bulge_seg = np.maximum(0.0, np.maximum.reduceat(full, first) + 0.5 * rise)
+    sag_seg = np.maximum(0.0, np.maximum.reduceat(-full, first) + 0.5 * rise)
+
+    def per_station(v: NDArray) -> NDArray[np.float64]:
+        return np.maximum(np.concatenate((v[:1], v)), np.concatenate((v, v[-1:])))
+
+    bulge, sag = per_station(bulge_seg), per_station(sag_seg)
+    return bulge, sag
 
 
 # --------------------------------------------------------------------------- the smooth curve
@@ -668,9 +740,14 @@ def lift_path(
     ``threats`` the field whose risk ``∫ f dt`` is reported; ``max_bank_deg``
     the vehicle's bank limit (degrees) the dynamics are flagged against, or
     None.  Steps: stations on the path (:class:`TrajectoryOptions`), terrain
-    heights, the exact envelope (:func:`altitude_profile`), the smooth corrected
-    profile (:func:`smooth_profile`), re-timing (:func:`constant_speed_times`,
-    eq. (24)), risk and curvature.
+    heights and what the terrain does between stations (:func:`between_stations`),
+    the exact envelope (:func:`altitude_profile`) with the clearance raised by the
+    bulge and the ceiling lowered by the sag at each station and the gradients
+    :data:`GRADIENT_MARGIN` inside the limits, the smooth corrected profile
+    (:func:`smooth_profile`), re-timing (:func:`constant_speed_times`, eq. (24)),
+    risk and curvature.  The flown polyline then keeps the clearance and ceiling
+    along every segment (at the samples of :func:`between_stations`), not only at
+    the stations.
 
     Raises :class:`~gcsplan.errors.InfeasibleError` when the altitude limits
     cannot be met, :class:`~gcsplan.errors.OutOfTerrainError` when the path
@@ -702,12 +779,11 @@ def lift_path(
     c, d = max_climb_m_s / v, max_descent_m_s / v
     dense_xy, s, s_vertices = _densify(xy, options.min_samples, options.max_step_m)
     terrain_m = np.asarray(terrain.height_m(dense_xy), dtype=float)
-    envelope = altitude_profile(
-        s, terrain_m, clearance_m=clearance_m, ceiling_m=ceiling_m, max_climb_gradient=c, max_descent_gradient=d
-    )
-    z, method, corrected = smooth_profile(
-        s, envelope, terrain_m + ceiling_m, max_climb_gradient=c, max_descent_gradient=d, options=options
-    )
+    bulge, sag = between_stations(dense_xy, terrain_m, terrain)
+    envelope = altitude_profile(s, terrain_m, clearance_m=clearance_m + bulge, ceiling_m=ceiling_m - sag,
+                                max_climb_gradient=c, max_descent_gradient=d, gradient_margin=GRADIENT_MARGIN)
+    inside = {"max_climb_gradient": c * (1.0 - GRADIENT_MARGIN), "max_descent_gradient": d * (1.0 - GRADIENT_MARGIN)}
+    z, method, corrected = smooth_profile(s, envelope, terrain_m + ceiling_m - sag, options=options, **inside)
     xyz = np.vstack((dense_xy, z))
     t, length = constant_speed_times(xyz, v)
     kappa = np.interp(s, s_vertices, path_curvature(xy))

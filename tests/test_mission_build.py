@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from gcsplan import load_scenario
 from gcsplan.errors import PlanningError
 from gcsplan.geo import LocalFrame
-from gcsplan.mission.build import build_mission, simplify_trajectory
+from gcsplan.mission.build import POSITION_ERROR_M, build_mission, simplify_trajectory
+from gcsplan.mission.formats import waypoints
 from gcsplan.mission.items import MavCmd, MavFrame
+from gcsplan.mission.validate import validate_mission
+from gcsplan.pipeline import plan_mission
 from gcsplan.scenario import AltitudeFrame, AltitudePolicy, Autopilot, EndAction, MissionOptions
 from gcsplan.terrain import FlatTerrain, GridTerrain
+from gcsplan.threats import ThreatField
+from gcsplan.trajectory import TrajectoryOptions, lift_path
+
+ROOT = Path(__file__).resolve().parent.parent
 
 FRAME = LocalFrame(origin_lat_deg=36.5, origin_lon_deg=-84.3)
 
@@ -211,3 +220,106 @@ def test_capacity_is_enforced_with_a_clear_message():
         build(max_items=5)
     msg = str(info.value)
     assert msg.startswith("mission: ") and "exceed the vehicle's capacity of 5 (mission.max_items)" in msg
+
+
+# --------------------------------------------------------------------------- planned scenarios
+
+
+SCENARIOS = {
+    "ridge-valley": (ROOT / "examples" / "ridge-valley.toml", 40),
+    "demo": (ROOT / "gcsplan" / "data" / "demo.toml", 40),
+    "seed-example": (ROOT / "examples" / "seed-example.toml", 16),
+}
+
+
+@pytest.fixture(scope="module")
+def planned():
+    """Each scenario planned once through the whole pipeline."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            scenario = load_scenario(SCENARIOS[name][0])
+            cache[name] = (scenario, plan_mission(scenario))
+        return cache[name]
+
+    return get
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_planned_missions_pass_the_validator_with_few_items(name, planned):
+    scenario, result = planned(name)
+    mission = result.built.mission
+    assert validate_mission(mission, scenario) == ()
+    # The .waypoints file rounds positions to 1e-10 degree; the legs keep their limits through it.
+    assert validate_mission(waypoints.loads(waypoints.dumps(mission)), scenario) == ()
+    assert len(mission.items) <= SCENARIOS[name][1]
+    simp = result.built.simplification
+    tol = scenario.mission.tolerance_m
+    assert simp.max_horizontal_deviation_m <= tol + 1e-6 and simp.max_vertical_deviation_m <= tol + 1e-6
+
+
+def steep_ridge():
+    """Flanks at exactly the climb gradient 4/25 and the descent gradient 3/25 of a vehicle at
+    25 m/s, with a ripple across them that the bilinear cells bend between stations."""
+    x = np.arange(-2000.0, 4000.0 + 1, 25.0)
+    y = np.arange(-1000.0, 1000.0 + 1, 25.0)
+    gx, gy = np.meshgrid(x, y)
+    h = 0.16 * np.clip(gx, 0.0, 1500.0) - 0.12 * np.clip(gx - 2000.0, 0.0, 2000.0)
+    h = h + 8.0 * np.sin(gy / 90.0) * np.sin(gx / 70.0)
+    return GridTerrain(x_m=x, y_m=y, heights_m=h)
+
+
+@pytest.mark.parametrize("smoothing", ["none", "spline"])
+def test_a_climb_at_the_gradient_limit_over_a_flank_as_steep_does_not_dead_end(smoothing):
+    # A trajectory climbing at exactly the limit over terrain rising as steeply left no leg
+    # after the farthest one (its item at the edge of the band); lift_path now keeps the
+    # slopes a hair inside the limits and the clearance between stations, so the next station
+    # is always reachable.
+    terrain = steep_ridge()
+    path = np.array([[-1500.0, 3500.0], [-600.0, 700.0]])
+    traj = lift_path(path, terrain, speed_m_s=25.0, clearance_m=60.0, ceiling_m=400.0, max_climb_m_s=4.0,
+                     max_descent_m_s=3.0, threats=ThreatField(()), options=TrajectoryOptions(smoothing=smoothing))
+    c, d = traj.climb_gradient_limit, traj.descent_gradient_limit
+    grad = np.diff(traj.xyz_m[2]) / np.diff(traj.horizontal_distance_m)
+    assert grad.max() == pytest.approx(c, rel=2e-4) and -grad.min() == pytest.approx(d, rel=2e-4)
+    tol = 10.0
+    simp = simplify_trajectory(traj.xyz_m, terrain, clearance_m=60.0, tolerance_m=tol, ceiling_m=400.0,
+                               max_climb_gradient=c, max_descent_gradient=d)
+    h, v, clear = leg_report(traj.xyz_m, simp, terrain, step_m=0.1)
+    assert h <= tol + 1e-6 and v <= tol + 1e-6
+    # Checked every 0.5 m: a kink of the terrain at a cell's edge between samples takes a few mm.
+    assert clear >= 60.0 - 5e-3
+    legs = simp.xyz_m
+    run = np.hypot(*np.diff(legs[:2], axis=1)) - 2.0 * POSITION_ERROR_M
+    slope = np.diff(legs[2]) / run
+    assert slope.max() <= c and -slope.min() <= d
+    assert simp.indices.size <= 14
+
+
+def test_legs_keep_the_gradient_limits_the_trajectory_has(planned):
+    # Items raised to clear the terrain steepen the legs when nothing stops them.
+    scenario, result = planned("ridge-valley")
+    traj = result.trajectory
+    c, d = traj.climb_gradient_limit, traj.descent_gradient_limit
+    kw = dict(clearance_m=scenario.altitude.clearance_m, tolerance_m=scenario.mission.tolerance_m)
+    free = simplify_trajectory(traj.xyz_m, scenario.terrain, **kw)
+    bound = simplify_trajectory(traj.xyz_m, scenario.terrain, max_climb_gradient=c, max_descent_gradient=d, **kw)
+
+    def slopes(s):
+        return np.diff(s.xyz_m[2]) / np.hypot(*np.diff(s.xyz_m[:2], axis=1))
+
+    assert slopes(free).max() > c or -slopes(free).min() > d
+    assert slopes(bound).max() <= c and -slopes(bound).min() <= d
+
+
+def test_build_mission_reads_the_trajectorys_gradient_limits():
+    terrain = steep_ridge()
+    traj = lift_path(np.array([[-1500.0, 3500.0], [-600.0, 700.0]]), terrain, speed_m_s=25.0, clearance_m=60.0,
+                     ceiling_m=400.0, max_climb_m_s=4.0, max_descent_m_s=3.0, threats=ThreatField(()))
+    policy = AltitudePolicy(clearance_m=60.0, ceiling_m=400.0, frame=AltitudeFrame.AMSL)
+    built = build_mission(traj, terrain, FRAME, altitude=policy, options=opts(tolerance_m=10.0))
+    wps = [it for it in built.mission.items if it.command == MavCmd.NAV_WAYPOINT and it.frame == MavFrame.GLOBAL][1:]
+    x, y = FRAME.geodetic_to_enu(np.array([it.lat_deg for it in wps]), np.array([it.lon_deg for it in wps]))
+    rate = np.diff([it.z_m for it in wps]) * 25.0 / np.hypot(np.diff(x), np.diff(y))
+    assert rate.max() <= 4.0 and -rate.min() <= 3.0

@@ -8,14 +8,20 @@ station; near-optimal, exact when leg feasibility is monotone) such that every l
 - stays within ``tolerance_m`` of the planned trajectory horizontally (the distance from
   each station between the leg's ends to the leg),
 - and vertically (the leg's altitude against the station's, at the station's projection),
-- and keeps ``clearance_m`` above the terrain along the whole leg, checked every
-  ``check_step_m`` metres against the terrain model, not only at the items.
+- keeps ``clearance_m`` above the terrain (and below the ceiling) along the whole leg,
+  checked every ``check_step_m`` metres against the terrain model at the points a
+  validator with that step samples, not only at the items,
+- and climbs and descends within the vehicle's gradient limits, over the leg's length
+  less what rounding its ends in a mission file can take off it (:data:`POSITION_ERROR_M`).
 
 A waypoint's altitude may be raised above the trajectory by up to the vertical tolerance
 when that lets a leg clear the terrain: each leg's end altitude is the lowest value that
 satisfies its constraints (a 1D linear feasibility problem), so the mission stays as low as
-the trajectory.  :func:`build_mission` then adds home, takeoff, the speed command and the end
-action for the autopilot flavour, and converts altitudes to the mission's frame.
+the trajectory.  The search cannot dead-end on a trajectory that meets the limits along its
+own polyline, as :func:`gcsplan.trajectory.lift_path` makes it: from any item on or up to
+the tolerance above the trajectory, the leg to the next station is feasible.
+:func:`build_mission` then adds home, takeoff, the speed command and the end action for the
+autopilot flavour, and converts altitudes to the mission's frame.
 
 Points are ``(3, n)`` arrays: x east, y north (local metres), z metres AMSL.
 """
@@ -42,14 +48,29 @@ __all__ = [
     "simplify_trajectory",
     "build_mission",
     "mission_from_scenario",
+    "POSITION_ERROR_M",
 ]
 
 # Numerical slack of the feasibility tests, metres.
-_SLACK_M = 1e-6
+_SLACK_M = 1e-9
+
+# Terrain samples per check step along a leg.
+_REFINE = 4
+
+# Stations tried after the next one when the leg to the next one fails.
+_SCAN = 64
+
+POSITION_ERROR_M = 1e-5
+"""How far (m) an item's position may move when written to a mission file: 1e-10 degree of
+latitude is 1.1e-5 m, and rounding to it moves a point by at most ~7e-6 m."""
 
 
 class TrajectoryLike(Protocol):
-    """What mission building reads from a trajectory (see :class:`gcsplan.Trajectory`)."""
+    """What mission building reads from a trajectory (see :class:`gcsplan.Trajectory`).
+
+    :func:`build_mission` also reads ``climb_gradient_limit`` and ``descent_gradient_limit``
+    (dimensionless) when the trajectory has them, and bounds the legs' slopes by them.
+    """
 
     t_s: NDArray[np.float64]
     xyz_m: NDArray[np.float64]
@@ -65,7 +86,7 @@ class Simplification:
     ``xyz_m`` ``(3, k)`` their positions, z possibly raised (m AMSL); read-only arrays.
     ``max_horizontal_deviation_m``, ``max_vertical_deviation_m``: the largest deviation of
     the trajectory from the legs; ``min_leg_clearance_m``: the least height above terrain
-    along the legs (checked every ``check_step_m`` metres).
+    along the legs (checked every ``check_step_m`` metres, m).
     """
 
     indices: NDArray[np.intp]
@@ -92,6 +113,20 @@ class BuiltMission:
 
 
 @dataclass(frozen=True, slots=True)
+class _Limits:
+    """What every leg must meet (see :func:`simplify_trajectory`); gradients None for no limit."""
+
+    clearance_m: float
+    ceiling_m: Optional[float]
+    tol_h: float
+    tol_v: float
+    step_m: float
+    climb: Optional[float]
+    descent: Optional[float]
+    shrink_m: float
+
+
+@dataclass(frozen=True, slots=True)
 class _Leg:
     """Outcome of one leg test: feasible, the end altitude chosen, deviations, clearance."""
 
@@ -102,40 +137,59 @@ class _Leg:
     clearance: float = math.inf
 
 
-def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, clearance_m: float, tol_h: float,
-         tol_v: float, step_m: float) -> _Leg:
-    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j``."""
+def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits) -> _Leg:
+    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
+
+    The end altitude ``z_j`` is the lowest in the interval every constraint leaves, each one
+    linear in ``z_j``: the band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical
+    band at every station in between, the clearance (and ceiling) at the terrain samples, and
+    the gradient limits over the leg's horizontal length less ``shrink_m``.
+    """
     a, b = xyz[:2, i], xyz[:2, j]
     d = b - a
     length2 = float(d @ d)
     inner = xyz[:, i + 1 : j]
     if length2 == 0.0:
         return _Leg(ok=False)
+    length = math.sqrt(length2)
     # Horizontal: distance of the stations in between to the segment.
     u = np.clip(((inner[0] - a[0]) * d[0] + (inner[1] - a[1]) * d[1]) / length2, 0.0, 1.0)
     px, py = a[0] + u * d[0], a[1] + u * d[1]
     horizontal = float(np.max(np.hypot(inner[0] - px, inner[1] - py))) if inner.shape[1] else 0.0
-    if horizontal > tol_h + _SLACK_M:
+    if horizontal > lim.tol_h + _SLACK_M:
         return _Leg(ok=False)
-    # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0).
-    lo, hi = xyz[2, j] - tol_v, xyz[2, j] + tol_v
-    lo = max(lo, xyz[2, j])  # never below the trajectory at the item itself
+    # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
+    # never below the trajectory at the item itself.
+    lo, hi = xyz[2, j], xyz[2, j] + lim.tol_v
+    # Gradients over the length the leg may have once its ends are rounded.
+    run = max(0.0, length - lim.shrink_m)
+    if lim.climb is not None:
+        hi = min(hi, z_i + lim.climb * run)
+    if lim.descent is not None:
+        lo = max(lo, z_i - lim.descent * run)
+    if lo > hi + _SLACK_M:
+        return _Leg(ok=False)
     pos = u > 1e-12
     if np.any(pos):
         uu, zz = u[pos], inner[2, pos]
-        lo = max(lo, float(np.max((zz - tol_v - z_i * (1.0 - uu)) / uu)))
-        hi = min(hi, float(np.min((zz + tol_v - z_i * (1.0 - uu)) / uu)))
-    # Clearance along the whole leg.
-    n = max(2, int(math.ceil(math.sqrt(length2) / step_m)) + 1)
-    t = np.linspace(0.0, 1.0, n)[1:]
+        lo = max(lo, float(np.max((zz - lim.tol_v - z_i * (1.0 - uu)) / uu)))
+        hi = min(hi, float(np.min((zz + lim.tol_v - z_i * (1.0 - uu)) / uu)))
+        if lo > hi + _SLACK_M:
+            return _Leg(ok=False)
+    # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
+    # and _REFINE - 1 more between each two (the terrain can kink between them).
+    n = max(2, int(math.ceil(length / lim.step_m)) + 1)
+    t = np.linspace(0.0, 1.0, _REFINE * (n - 1) + 1)[1:]
     try:
         ground = terrain.height_m(np.vstack((a[0] + t * d[0], a[1] + t * d[1])))
     except OutOfTerrainError:
         return _Leg(ok=False)
-    lo = max(lo, float(np.max((ground + clearance_m - z_i * (1.0 - t)) / t)))
+    lo = max(lo, float(np.max((ground + lim.clearance_m - z_i * (1.0 - t)) / t)))
+    if lim.ceiling_m is not None:
+        hi = min(hi, float(np.min((ground + lim.ceiling_m - z_i * (1.0 - t)) / t)))
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
-    z_j = min(lo, hi) if lo > hi else lo
+    z_j = min(lo, hi)
     zl = z_i * (1.0 - t) + z_j * t
     clearance = float(np.min(zl - ground))
     vertical = float(np.max(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]))) if inner.shape[1] else 0.0
@@ -146,25 +200,45 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, clearance_m
 def simplify_trajectory(
     xyz_m: NDArray[np.float64], terrain: Terrain, *, clearance_m: float, tolerance_m: float,
     vertical_tolerance_m: Optional[float] = None, check_step_m: Optional[float] = None,
+    max_climb_gradient: Optional[float] = None, max_descent_gradient: Optional[float] = None,
+    ceiling_m: Optional[float] = None, position_error_m: float = POSITION_ERROR_M,
 ) -> Simplification:
     """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
 
     ``tolerance_m`` bounds the horizontal deviation, ``vertical_tolerance_m`` (default the
-    same) the vertical one; ``check_step_m`` (default ``min(tolerance_m, 30 m)``) is the
-    spacing of the terrain checks along legs.  Raises :class:`PlanningError` naming the
-    station when no leg from it is feasible (the trajectory itself too close to the terrain
-    between two stations).
+    same) the vertical one; ``check_step_m`` (default ``min(tolerance_m, 2 m)``, the
+    validator's step) is the spacing of the terrain checks along legs.  ``max_climb_gradient``
+    and ``max_descent_gradient`` (dimensionless, ``max_climb_m_s / V``; None for no limit)
+    bound each leg's slope ``Δz / L`` over its horizontal length ``L`` shortened by twice
+    ``position_error_m``, how far each item may move when its position is written to a file;
+    ``ceiling_m`` (m above terrain, None for none) bounds the legs from above.
+
+    When the trajectory itself meets these limits along its polyline (as
+    :func:`gcsplan.trajectory.lift_path` makes it), a leg to the next station always exists
+    (from an item on or above the trajectory, within the band) and the search cannot dead-end.
+    Raises :class:`PlanningError` naming the station when no leg from it is feasible.
     """
     xyz = np.asarray(xyz_m, dtype=float)
     if xyz.ndim != 2 or xyz.shape[0] != 3 or xyz.shape[1] < 2:
         raise ValueError(f"mission: xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
     tol_h = float(tolerance_m)
     tol_v = tol_h if vertical_tolerance_m is None else float(vertical_tolerance_m)
-    step = float(check_step_m) if check_step_m is not None else min(tol_h, 30.0)
+    step = float(check_step_m) if check_step_m is not None else min(tol_h, 2.0)
     for name, v in (("tolerance_m", tol_h), ("vertical_tolerance_m", tol_v), ("check_step_m", step)):
         if not (math.isfinite(v) and v > 0.0):
             raise ValueError(f"mission: {name}: must be > 0, got {v!r}")
-    n = xyz.shape[1]
+    for name, g in (("max_climb_gradient", max_climb_gradient), ("max_descent_gradient", max_descent_gradient)):
+        if g is not None and not (math.isfinite(g) and g > 0.0):
+            raise ValueError(f"mission: {name}: must be > 0 or None, got {g!r}")
+    if ceiling_m is not None and not math.isfinite(ceiling_m):
+        raise ValueError(f"mission: ceiling_m: must be finite or None, got {ceiling_m!r}")
+    if not (math.isfinite(position_error_m) and position_error_m >= 0.0):
+        raise ValueError(f"mission: position_error_m: must be >= 0, got {position_error_m!r}")
+    lim = _Limits(clearance_m=float(clearance_m), ceiling_m=None if ceiling_m is None else float(ceiling_m),
+                  tol_h=tol_h, tol_v=tol_v, step_m=step,
+                  climb=None if max_climb_gradient is None else float(max_climb_gradient),
+                  descent=None if max_descent_gradient is None else float(max_descent_gradient),
+                  shrink_m=2.0 * float(position_error_m))
     # Drop repeated stations: a zero-length leg has no direction.
     keep = np.concatenate(([True], np.hypot(*np.diff(xyz[:2], axis=1)) > 0.0))
     keep[-1] = True
@@ -173,7 +247,7 @@ def simplify_trajectory(
     m = pts.shape[1]
 
     def test(i: int, j: int, z_i: float) -> _Leg:
-        return _leg(pts, i, j, z_i, terrain, clearance_m, tol_h, tol_v, step)
+        return _leg(pts, i, j, z_i, terrain, lim)
 
     chosen = [0]
     zs = [float(pts[2, 0])]
@@ -182,25 +256,32 @@ def simplify_trajectory(
     i = 0
     while i < m - 1:
         z_i = zs[-1]
+        # The next station is always feasible on a trajectory that meets the limits between
+        # stations; a few more are tried for one that does not quite (rounding, short steps).
         best_j, best = i + 1, test(i, i + 1, z_i)
+        for j in range(i + 2, min(i + 1 + _SCAN, m)):
+            if best.ok:
+                break
+            best_j, best = j, test(i, j, z_i)
         if not best.ok:
+            steep = lim.climb is not None or lim.descent is not None
             raise PlanningError(
                 f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
-                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m: the trajectory is too close"
-                " to the terrain between its samples"
+                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m"
+                + (" and the gradient limits: the trajectory is too close to the terrain, or too steep,"
+                   if steep else ": the trajectory is too close to the terrain")
+                + " between its samples"
             )
         # Exponential search for an infeasible reach, then binary search for the farthest feasible one.
         span = 1
         lo_j = best_j
         hi_j = None
-        while True:
+        while lo_j < m - 1:
             span *= 2
-            j = min(i + span, m - 1)
+            j = min(lo_j + span, m - 1)
             r = test(i, j, z_i)
             if r.ok:
                 lo_j, best_j, best = j, j, r
-                if j == m - 1:
-                    break
             else:
                 hi_j = j
                 break
@@ -243,12 +324,19 @@ def build_mission(
     (default: the terrain at the start); ``options`` the flavour, tolerance, capacity, takeoff
     altitude (m above home) and end action; ``clearance_m`` defaults to ``altitude.clearance_m``.
     ArduPilot missions start with the home item (seq 0, current); PX4 has no home item and no
-    terrain frame (altitudes are converted to AMSL, and a note says so).  Raises
+    terrain frame (altitudes are converted to AMSL, and a note says so).  The legs stay below
+    ``altitude.ceiling_m`` and, when the trajectory has ``climb_gradient_limit`` and
+    ``descent_gradient_limit``, within them (:func:`simplify_trajectory`).  Raises
     :class:`PlanningError` when the mission needs more items than ``options.max_items``.
     """
     xyz = np.asarray(trajectory.xyz_m, dtype=float)
     clearance = altitude.clearance_m if clearance_m is None else float(clearance_m)
-    simp = simplify_trajectory(xyz, terrain, clearance_m=clearance, tolerance_m=options.tolerance_m)
+    simp = simplify_trajectory(
+        xyz, terrain, clearance_m=clearance, tolerance_m=options.tolerance_m,
+        max_climb_gradient=getattr(trajectory, "climb_gradient_limit", None),
+        max_descent_gradient=getattr(trajectory, "descent_gradient_limit", None),
+        ceiling_m=altitude.ceiling_m,
+    )
     notes: list[str] = []
     alt_frame = AltitudeFrame(altitude.frame)
     if options.autopilot is Autopilot.PX4 and alt_frame is AltitudeFrame.TERRAIN:
