@@ -188,3 +188,27 @@ def test_upload_to_nobody_fails_with_one_line_and_exit_1(tmp_path, capsys):
 def test_upload_needs_a_mission_or_clear(capsys):
     assert main(["upload", "--connect", "udpout:127.0.0.1:9"]) == 2
     assert capsys.readouterr().err == "gcsplan: error: gcsplan upload: MISSION is required (or --clear)\n"
+
+
+def test_upload_from_the_command_line_to_mavsdks_mission_server(tmp_path, capsys):
+    from sitl_fixtures.mavsdk_peer import MavsdkMissionServer, mavsdk_unavailable_reason
+
+    reason = mavsdk_unavailable_reason()
+    if reason:
+        pytest.skip(reason)
+    out = tmp_path / "out"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    with MavsdkMissionServer() as server:
+        assert main(["upload", str(out / "mission.plan"), "--connect", server.url, "--verify"]) == 0
+        text = capsys.readouterr().out
+        assert server.wait_for_mission(1, timeout_s=5.0)
+        result, items = server.incoming[-1]
+        assert len(items) == 13
+        assert "13 items accepted" in text and "verify: 13 items match" in text
+        # MAVSDK's peer is a GENERIC autopilot: the download is a PX4-style mission without a
+        # known home, which a .plan cannot hold (plannedHomePosition): use .waypoints.
+        back = tmp_path / "back.waypoints"
+        assert main(["download", "--connect", server.url, "--out", str(back), "--json"]) == 0
+        assert '"items": 13' in capsys.readouterr().out
+        assert len(back.read_text().splitlines()) == 14
