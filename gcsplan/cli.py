@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -95,14 +96,19 @@ def _run_pipeline(scenario_path, args: argparse.Namespace, *, scenario=None):
     from .pipeline import plan_mission
     from .scenario import load_scenario
 
+    stages = _Stages(args.verbose)
     scenario = load_scenario(scenario_path) if scenario is None else scenario
+    stages.log("load scenario")
     progress = _Progress("sweep", not args.quiet)
     try:
-        return plan_mission(scenario, progress=progress)
+        result = plan_mission(scenario, progress=progress)
     except InfeasibleError as exc:
         raise InfeasibleError(f"{scenario.source}: {exc}") from None
     finally:
         progress.close()
+    for name, seconds in result.timings_s:
+        stages.log(name, seconds)
+    return result
 
 
 def _report(result, written: list[Path], args: argparse.Namespace) -> None:
@@ -138,7 +144,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         print(json.dumps(summary["sweep"], indent=2) if args.json else sweep_table(plan))
         return EXIT_OK
     result = _run_pipeline(args.scenario, args)
+    stages = _Stages(args.verbose)
     written = _write_outputs(result, Path(args.out), args.plot)
+    stages.log("write files")
     _report(result, written, args)
     return EXIT_OK
 
@@ -147,7 +155,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
     result = _run_pipeline(None, args, scenario=load_scenario(default_scenario_path()))
+    stages = _Stages(args.verbose)
     written = _write_outputs(result, Path(args.out), not args.no_plot)
+    stages.log("write files and plots")
     _report(result, written, args)
     return EXIT_OK
 
@@ -232,13 +242,16 @@ def _cmd_upload(args: argparse.Namespace) -> int:
         return EXIT_OK
     if not args.mission:
         raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
+    stages = _Stages(args.verbose)
     mission = read_mission(args.mission)
     progress = _Progress("upload", not args.quiet and not args.json)
     with open_connection(args.connect, options) as link:
+        stages.log("connect (heartbeat)")
         try:
             uploaded = upload_mission(link, mission, options, progress)
         finally:
             progress.close()
+        stages.log("upload")
         verified = None
         if args.verify:
             progress = _Progress("verify", not args.quiet and not args.json)
@@ -246,6 +259,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
                 verified = verify_mission(link, mission, options, progress, opaque_id=uploaded.opaque_id)
             finally:
                 progress.close()
+            stages.log("verify")
     if args.json:
         print(_as_json({"upload": uploaded, "verify": verified}))
     elif not args.quiet:
@@ -289,6 +303,26 @@ def _link_arguments(p: argparse.ArgumentParser) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print a machine-readable result on stdout")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors, no progress")
+    p.add_argument("--verbose", action="store_true", help="log each stage with its timing on stderr")
+
+
+class _Stages:
+    """``--verbose``: one stderr line per stage, ``gcsplan: STAGE: SECONDS s``."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+
+    def log(self, stage: str, seconds: float | None = None) -> None:
+        if not self.enabled:
+            return
+        if seconds is None:
+            now = time.perf_counter()
+            seconds, self.t0 = now - self.t0, now
+        print(f"gcsplan: {stage}: {seconds:.3f} s", file=sys.stderr)
+
+    def reset(self) -> None:
+        self.t0 = time.perf_counter()
 
 
 def build_parser() -> argparse.ArgumentParser:

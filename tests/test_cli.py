@@ -212,3 +212,14 @@ def test_upload_from_the_command_line_to_mavsdks_mission_server(tmp_path, capsys
         assert main(["download", "--connect", server.url, "--out", str(back), "--json"]) == 0
         assert '"items": 13' in capsys.readouterr().out
         assert len(back.read_text().splitlines()) == 14
+
+
+def test_verbose_logs_each_stage_with_its_timing(tmp_path, capsys):
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(tmp_path / "o"), "--quiet",
+                 "--verbose"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    stages = [line.split(": ")[1] for line in err]
+    assert stages[0] == "load scenario" and "plan" in stages and "trajectory" in stages and "mission" in stages
+    assert stages[-1] == "write files"
+    for line in err:
+        assert line.startswith("gcsplan: ") and line.endswith(" s") and float(line.split(": ")[2][:-2]) >= 0.0
