@@ -92,12 +92,12 @@ def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
     return written
 
 
-def _run_pipeline(scenario_path, args: argparse.Namespace, *, scenario=None):
+def _run_pipeline(scenario_path, args: argparse.Namespace):
     from .pipeline import plan_mission
     from .scenario import load_scenario
 
     stages = _Stages(args.verbose)
-    scenario = load_scenario(scenario_path) if scenario is None else scenario
+    scenario = load_scenario(scenario_path)
     stages.log("load scenario")
     progress = _Progress("sweep", not args.quiet)
     try:
@@ -152,9 +152,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
-
-    result = _run_pipeline(None, args, scenario=load_scenario(default_scenario_path()))
+    result = _run_pipeline(default_scenario_path(), args)
     stages = _Stages(args.verbose)
     written = _write_outputs(result, Path(args.out), not args.no_plot)
     stages.log("write files and plots")

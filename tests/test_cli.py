@@ -223,3 +223,18 @@ def test_verbose_logs_each_stage_with_its_timing(tmp_path, capsys):
     assert stages[-1] == "write files"
     for line in err:
         assert line.startswith("gcsplan: ") and line.endswith(" s") and float(line.split(": ")[2][:-2]) >= 0.0
+
+
+def test_output_files_get_the_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    from gcsplan.atomicio import write_text_atomic
+
+    old = os.umask(0o022)
+    try:
+        path = write_text_atomic(tmp_path / "a.txt", "x\n")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644
+    assert path.read_text() == "x\n"
