@@ -21,7 +21,6 @@ from .errors import (
     LinkError,
     LinkTimeoutError,
     MissionFormatError,
-    NotAvailableError,
     OutOfTerrainError,
     PlanningError,
     ScenarioError,
@@ -114,7 +113,6 @@ __all__ = [
     "InfeasibleError",
     "LinkError",
     "LinkTimeoutError",
-    "NotAvailableError",
     # geodesy
     "LocalFrame",
     "geodesic_distance_m",

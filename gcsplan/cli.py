@@ -3,7 +3,7 @@
 ``main(argv) -> int`` is the whole program.  Every error reaches one funnel
 that prints ``gcsplan: error: <message>`` on stderr and returns 2 for bad input
 (:class:`~gcsplan.errors.InputError`, infeasible limits, bad arguments) or 1 for any other failure
-(planning, link, a command not available yet).  Set ``GCSPLAN_DEBUG=1`` to get
+(planning, link, validation violations).  Set ``GCSPLAN_DEBUG=1`` to get
 the traceback of an unexpected error instead.
 """
 

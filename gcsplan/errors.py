@@ -10,13 +10,13 @@ Every error gcsplan raises on purpose derives from :class:`GcsplanError`::
     │   └── MissionFormatError                a mission file that cannot be read or written
     ├── PlanningError                         no admissible, converged plan
     │   └── InfeasibleError (also ValueError) limits that no path can meet
-    ├── LinkError                             a MAVLink transfer that failed
-    │   └── LinkTimeoutError (also TimeoutError)
-    └── NotAvailableError                     a command that this version does not provide yet
+    └── LinkError                             a MAVLink transfer that failed
+        └── LinkTimeoutError (also TimeoutError)
 
 Messages are one line, ``<where>: <field>: <reason>``, e.g.
 ``scenario.toml: threats[2].b: must be > 0, got -5.0``.  The command line maps
-:class:`InputError` to exit status 2 and every other :class:`GcsplanError` to 1.
+:class:`InputError` and :class:`InfeasibleError` to exit status 2 and every other
+:class:`GcsplanError` to 1.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ __all__ = [
     "InfeasibleError",
     "LinkError",
     "LinkTimeoutError",
-    "NotAvailableError",
 ]
 
 
@@ -74,7 +73,3 @@ class LinkError(GcsplanError):
 
 class LinkTimeoutError(LinkError, TimeoutError):
     """The vehicle did not answer within the timeout and retries."""
-
-
-class NotAvailableError(GcsplanError):
-    """A command or feature that this version of gcsplan does not provide yet."""
