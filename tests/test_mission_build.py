@@ -226,9 +226,10 @@ def test_capacity_is_enforced_with_a_clear_message():
 
 
 SCENARIOS = {
-    "ridge-valley": (ROOT / "examples" / "ridge-valley.toml", 40),
-    "demo": (ROOT / "gcsplan" / "data" / "demo.toml", 40),
-    "seed-example": (ROOT / "examples" / "seed-example.toml", 16),
+    # Item counts measured: 32, 32 and 13 (home, takeoff, speed, waypoints, RTL).
+    "ridge-valley": (ROOT / "examples" / "ridge-valley.toml", 36),
+    "demo": (ROOT / "gcsplan" / "data" / "demo.toml", 36),
+    "seed-example": (ROOT / "examples" / "seed-example.toml", 15),
 }
 
 
@@ -270,8 +271,9 @@ def steep_ridge():
     return GridTerrain(x_m=x, y_m=y, heights_m=h)
 
 
+@pytest.mark.parametrize("lookahead", [True, False])
 @pytest.mark.parametrize("smoothing", ["none", "spline"])
-def test_a_climb_at_the_gradient_limit_over_a_flank_as_steep_does_not_dead_end(smoothing):
+def test_a_climb_at_the_gradient_limit_over_a_flank_as_steep_does_not_dead_end(smoothing, lookahead):
     # A trajectory climbing at exactly the limit over terrain rising as steeply left no leg
     # after the farthest one (its item at the edge of the band); lift_path now keeps the
     # slopes a hair inside the limits and the clearance between stations, so the next station
@@ -285,15 +287,15 @@ def test_a_climb_at_the_gradient_limit_over_a_flank_as_steep_does_not_dead_end(s
     assert grad.max() == pytest.approx(c, rel=2e-4) and -grad.min() == pytest.approx(d, rel=2e-4)
     tol = 10.0
     simp = simplify_trajectory(traj.xyz_m, terrain, clearance_m=60.0, tolerance_m=tol, ceiling_m=400.0,
-                               max_climb_gradient=c, max_descent_gradient=d)
+                               max_climb_gradient=c, max_descent_gradient=d, lookahead=lookahead)
     h, v, clear = leg_report(traj.xyz_m, simp, terrain, step_m=0.1)
     assert h <= tol + 1e-6 and v <= tol + 1e-6
     # Checked every 0.5 m: a kink of the terrain at a cell's edge between samples takes a few mm.
     assert clear >= 60.0 - 5e-3
     legs = simp.xyz_m
     run = np.hypot(*np.diff(legs[:2], axis=1)) - 2.0 * POSITION_ERROR_M
-    slope = np.diff(legs[2]) / run
-    assert slope.max() <= c and -slope.min() <= d
+    slope = np.diff(legs[2]) / run  # at the limit to the last bits of the subtraction
+    assert slope.max() <= c * (1 + 1e-12) and -slope.min() <= d * (1 + 1e-12)
     assert simp.indices.size <= 14
 
 
@@ -310,7 +312,7 @@ def test_legs_keep_the_gradient_limits_the_trajectory_has(planned):
         return np.diff(s.xyz_m[2]) / np.hypot(*np.diff(s.xyz_m[:2], axis=1))
 
     assert slopes(free).max() > c or -slopes(free).min() > d
-    assert slopes(bound).max() <= c and -slopes(bound).min() <= d
+    assert slopes(bound).max() <= c * (1 + 1e-12) and -slopes(bound).min() <= d * (1 + 1e-12)
 
 
 def test_build_mission_reads_the_trajectorys_gradient_limits():

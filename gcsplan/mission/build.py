@@ -3,7 +3,9 @@
 The autopilot flies straight legs between consecutive NAV_WAYPOINT items, its altitude
 linear along each leg.  :func:`simplify_trajectory` picks as few trajectory stations as
 waypoints as it can (greedy farthest reach, exponential then binary search over the next
-station; near-optimal, exact when leg feasibility is monotone) such that every leg
+station, with one leg of lookahead: of the farthest leg, it with its item raised, and two
+shorter legs, the one whose next leg reaches farthest; near-optimal, not proven optimal)
+such that every leg
 
 - stays within ``tolerance_m`` of the planned trajectory horizontally (the distance from
   each station between the leg's ends to the leg),
@@ -137,13 +139,14 @@ class _Leg:
     clearance: float = math.inf
 
 
-def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits) -> _Leg:
+def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0) -> _Leg:
     """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
 
     The end altitude ``z_j`` is the lowest in the interval every constraint leaves, each one
     linear in ``z_j``: the band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical
     band at every station in between, the clearance (and ceiling) at the terrain samples, and
-    the gradient limits over the leg's horizontal length less ``shrink_m``.
+    the gradient limits over the leg's horizontal length less ``shrink_m``; ``lift`` in
+    [0, 1] picks a higher one instead, that fraction of the way up the interval.
     """
     a, b = xyz[:2, i], xyz[:2, j]
     d = b - a
@@ -189,7 +192,7 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
         hi = min(hi, float(np.min((ground + lim.ceiling_m - z_i * (1.0 - t)) / t)))
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
-    z_j = min(lo, hi)
+    z_j = min(lo, hi) + lift * max(0.0, hi - lo)
     zl = z_i * (1.0 - t) + z_j * t
     clearance = float(np.min(zl - ground))
     vertical = float(np.max(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]))) if inner.shape[1] else 0.0
@@ -201,7 +204,7 @@ def simplify_trajectory(
     xyz_m: NDArray[np.float64], terrain: Terrain, *, clearance_m: float, tolerance_m: float,
     vertical_tolerance_m: Optional[float] = None, check_step_m: Optional[float] = None,
     max_climb_gradient: Optional[float] = None, max_descent_gradient: Optional[float] = None,
-    ceiling_m: Optional[float] = None, position_error_m: float = POSITION_ERROR_M,
+    ceiling_m: Optional[float] = None, position_error_m: float = POSITION_ERROR_M, lookahead: bool = True,
 ) -> Simplification:
     """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
 
@@ -211,7 +214,9 @@ def simplify_trajectory(
     and ``max_descent_gradient`` (dimensionless, ``max_climb_m_s / V``; None for no limit)
     bound each leg's slope ``Δz / L`` over its horizontal length ``L`` shortened by twice
     ``position_error_m``, how far each item may move when its position is written to a file;
-    ``ceiling_m`` (m above terrain, None for none) bounds the legs from above.
+    ``ceiling_m`` (m above terrain, None for none) bounds the legs from above.  ``lookahead``
+    (default True) weighs each leg by how far the next one reaches (module docstring); False
+    takes the farthest leg with its item as low as it can be, several times faster.
 
     When the trajectory itself meets these limits along its polyline (as
     :func:`gcsplan.trajectory.lift_path` makes it), a leg to the next station always exists
@@ -246,16 +251,16 @@ def simplify_trajectory(
     pts = xyz[:, station]
     m = pts.shape[1]
 
-    def test(i: int, j: int, z_i: float) -> _Leg:
-        return _leg(pts, i, j, z_i, terrain, lim)
+    def test(i: int, j: int, z_i: float, lift: float = 0.0) -> _Leg:
+        return _leg(pts, i, j, z_i, terrain, lim, lift)
 
-    chosen = [0]
-    zs = [float(pts[2, 0])]
-    h_dev = v_dev = 0.0
-    min_clear = math.inf
-    i = 0
-    while i < m - 1:
-        z_i = zs[-1]
+    reached: dict[tuple[int, float], tuple[int, _Leg]] = {}
+
+    def reach(i: int, z_i: float) -> tuple[int, _Leg]:
+        """The farthest station a leg from station ``i`` at ``z_i`` reaches, and that leg."""
+        key = (i, z_i)
+        if key in reached:
+            return reached[key]
         # The next station is always feasible on a trajectory that meets the limits between
         # stations; a few more are tried for one that does not quite (rounding, short steps).
         best_j, best = i + 1, test(i, i + 1, z_i)
@@ -264,14 +269,8 @@ def simplify_trajectory(
                 break
             best_j, best = j, test(i, j, z_i)
         if not best.ok:
-            steep = lim.climb is not None or lim.descent is not None
-            raise PlanningError(
-                f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
-                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m"
-                + (" and the gradient limits: the trajectory is too close to the terrain, or too steep,"
-                   if steep else ": the trajectory is too close to the terrain")
-                + " between its samples"
-            )
+            reached[key] = (i, best)
+            return reached[key]
         # Exponential search for an infeasible reach, then binary search for the farthest feasible one.
         span = 1
         lo_j = best_j
@@ -293,6 +292,39 @@ def simplify_trajectory(
                     lo_j, best_j, best = mid, mid, r
                 else:
                     hi_j = mid
+        reached[key] = (best_j, best)
+        return reached[key]
+
+    chosen = [0]
+    zs = [float(pts[2, 0])]
+    h_dev = v_dev = 0.0
+    min_clear = math.inf
+    i = 0
+    while i < m - 1:
+        z_i = zs[-1]
+        best_j, best = reach(i, z_i)
+        if best_j == i:
+            steep = lim.climb is not None or lim.descent is not None
+            raise PlanningError(
+                f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
+                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m"
+                + (" and the gradient limits: the trajectory is too close to the terrain, or too steep,"
+                   if steep else ": the trajectory is too close to the terrain")
+                + " between its samples"
+            )
+        if lookahead and best_j < m - 1:
+            # The farthest leg may leave its item where the next leg reaches little (at the edge
+            # of its band): among it, it with its item higher, and two shorter legs, take the one
+            # whose next leg reaches farthest (ties to the earlier candidate).
+            span = best_j - i
+            options = [best, test(i, best_j, z_i, 0.5), test(i, best_j, z_i, 1.0)]
+            ends = [best_j, best_j, best_j]
+            for j in sorted({best_j - span // 8, best_j - span // 4} - {best_j, i}, reverse=True):
+                options.append(test(i, j, z_i))
+                ends.append(j)
+            score = [reach(j, r.z_end)[0] if r.ok else -1 for j, r in zip(ends, options)]
+            k = int(np.argmax(score))
+            best_j, best = ends[k], options[k]
         chosen.append(best_j)
         zs.append(best.z_end)
         h_dev = max(h_dev, best.horizontal)
