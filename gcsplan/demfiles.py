@@ -403,7 +403,8 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
     values: list[tuple[float, float, float]] = []
     line_of: list[int] = []
     for row in rows:
-        if not any(cell.strip() for cell in row):
+        # Only a truly blank line is skipped; a row of empty fields (",,") is an error below.
+        if not row or (len(row) == 1 and not row[0].strip()):
             continue
         lineno = rows.line_num
         if len(row) != 3:

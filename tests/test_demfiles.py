@@ -454,3 +454,9 @@ def test_asc_literal_nan_is_an_error_not_a_void():
     with pytest.raises(TerrainDataError) as info:
         parse_asc(text, "dem.asc", geographic=False)
     assert str(info.value) == "dem.asc:7: row 1, column 2: must be finite, got nan"
+
+
+def test_csv_row_of_empty_fields_is_an_error_not_a_blank_line():
+    with pytest.raises(TerrainDataError) as info:
+        parse_height_csv("x,y,h\n0,0,1\n , , \n1,0,2\n0,1,3\n", "pts.csv")
+    assert str(info.value) == "pts.csv:3: x: not a number: ''"
