@@ -19,7 +19,17 @@ over ``Ṽ`` (the seed's Fig. 2) is then traced by continuation from each class'
 Every BVP solve is kept as a :class:`SweepSample`; a sample is converged only when
 ``solve_bvp`` converged, the terminal miss ``|x(1) - B|`` is within the tolerance, the
 Hamiltonian is constant along the path and the path stays inside the planning area.  Only
-converged samples are ever chosen.  Points are ``(2, n)`` arrays in metres.
+converged samples are ever chosen.
+
+The planning area is a state constraint that no extremal of (20)-(23) respects: where a class's
+best path rides along the area's edge, its BVP solutions leave the area and are rejected.  So
+when some BVP solve of a class left the area, or none of its solves converged inside an area,
+the class is also refined by :func:`~gcsplan.planner.polish.polish_path` (a dense polyline with
+the area as box bounds, started from the class's grid path), first coarsely, then, for the
+polished classes within 2 % of the best known value, to the final resolution; the polished path
+replaces the class's BVP optimum when its line integral is lower.  A chosen polished path is
+reported as its own polyline (its ``line_integral_of_polyline``, terminal miss 0).  The sweep
+table stays BVP-only.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ from .globalinit import (
     strong_threat_centres,
     winding_signature,
 )
+from .polish import PolishedPath, polish_path, touches_area
 from .problem import PlanningProblem, admissible_speed_range, fastest_speed, length_bounds
 
 __all__ = [
@@ -61,6 +72,12 @@ _GRID_SLACK = 0.03
 # Relative spread of the Hamiltonian (19) along a solution above which it is not an extremal.
 _SPREAD_LIMIT = 1e-3
 
+# Segments of the coarse and of the final polish of a class held by the planning area.
+_POLISH_COARSE_SEGMENTS = 50
+_POLISH_SEGMENTS = 400
+# Coarsely polished classes within this factor of the best known value are polished finely.
+_POLISH_KEEP = 1.02
+
 
 class ActiveBound:
     """Names of the constraint that decides the chosen path's length (``PathPlan.active_bound``).
@@ -69,8 +86,10 @@ class ActiveBound:
     ``search_limit``: neither bounds the length below ``PlannerOptions.length_limit_factor``
     times ``|AB|``, and that limit binds (a slowly decaying field, such as the seed's 1/r²
     threats, rewards paths that wander far away); ``min_length``: ``V1 T1``; ``straight``: the
-    straight segment, the shortest path there is, is the best (``H = +inf``); ``none``: the
-    free optimum (``H = 0``) lies inside the range.
+    straight segment, the shortest path there is, is the best (``H = +inf``); ``area``: no length
+    bound binds and the path touches the edge of the planning area (a polished path that rides
+    along it, see the module docstring); ``none``: the free optimum (``H = 0``) lies inside the
+    range and the area.
     """
 
     MAX_LENGTH = "max_length"
@@ -78,6 +97,7 @@ class ActiveBound:
     SEARCH_LIMIT = "search_limit"
     MIN_LENGTH = "min_length"
     STRAIGHT = "straight"
+    AREA = "area"
     NONE = "none"
 
 
@@ -247,6 +267,7 @@ class _State:
     miss_m: float
     converged: bool
     reason: str
+    left_area: bool = False
 
     def sample(self, candidate: int) -> SweepSample:
         return SweepSample(
@@ -284,13 +305,15 @@ def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
         reasons.append(f"terminal miss {miss:.3g} m exceeds {opts.terminal_tolerance_m:.3g} m")
     if not sol.multiplier_spread <= _SPREAD_LIMIT:
         reasons.append(f"Hamiltonian varies by {sol.multiplier_spread:.2g} (not an extremal)")
+    left = False
     if problem.area_m is not None:
         x0, x1, y0, y1 = problem.area_m
         slack = 1e-9 * max(x1 - x0, y1 - y0)
-        if np.any((xy[0] < x0 - slack) | (xy[0] > x1 + slack) | (xy[1] < y0 - slack) | (xy[1] > y1 + slack)):
+        left = bool(np.any((xy[0] < x0 - slack) | (xy[0] > x1 + slack) | (xy[1] < y0 - slack) | (xy[1] > y1 + slack)))
+        if left:
             reasons.append("leaves the planning area")
     return _State(sol=sol, length_m=length, product=product, miss_m=miss, converged=not reasons,
-                  reason="; ".join(reasons))
+                  reason="; ".join(reasons), left_area=left)
 
 
 def _fixed(ctx: _Context, s: NDArray, y: NDArray, length_m: float, max_nodes: Optional[int] = None) -> _State:
@@ -516,6 +539,82 @@ def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi
     )
 
 
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _ClassBest:
+    """The best path of one homotopy class (internal): a BVP solve or a polished polyline.
+
+    ``state`` the class's converged BVP optimum (the sweep starts from it), or ``None``;
+    ``polished`` the polished polyline when it is the better, else ``None``; ``product`` the
+    line integral of whichever path is the class's best.
+    """
+
+    state: Optional[_State]
+    polished: Optional[PolishedPath]
+    product: float
+    length_m: float
+    multiplier_per_s: float
+    miss_m: float
+    guess: GridPath
+    signature: tuple[int, ...]
+
+
+def _keep_better(optima: list[_ClassBest], new: _ClassBest) -> None:
+    """Add ``new`` to ``optima``, or, when its class is there already, keep the better path.
+
+    A BVP state of the class is kept for the sweep whichever path wins.
+    """
+    k = next((i for i, o in enumerate(optima) if o.signature == new.signature), None)
+    if k is None:
+        optima.append(new)
+        return
+    old = optima[k]
+    win, lose = (new, old) if new.product < old.product else (old, new)
+    state = win.state if win.state is not None else lose.state
+    optima[k] = _ClassBest(state=state, polished=win.polished, product=win.product, length_m=win.length_m,
+                           multiplier_per_s=win.multiplier_per_s, miss_m=win.miss_m, guess=win.guess,
+                           signature=win.signature)
+
+
+def _polish_held(ctx: _Context, held: list[tuple[GridPath, Optional[_State]]], centres: NDArray[np.float64],
+                 known: list[float]) -> list[_ClassBest]:
+    """The classes the planning area holds, polished inside it (module docstring).
+
+    ``held`` the class's grid path and its BVP optimum inside the area (or ``None``); ``known``
+    the line integrals of the BVP optima.  Every class is polished coarsely from its grid path;
+    those within ``_POLISH_KEEP`` of the best known value, one per signature, to
+    ``_POLISH_SEGMENTS`` segments.  Results longer or shorter than the admissible range are dropped.
+    """
+    problem = ctx.problem
+    field, area, span = problem.threats, problem.area_m, (ctx.lo, ctx.hi)
+    tol = 1e-6 * problem.chord_m
+    coarse = []
+    for guess, st in held:
+        mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
+        done = polish_path(field, _smooth(guess.path_m), area_m=area, length_range_m=span, multiplier_per_s=mult,
+                           segments=_POLISH_COARSE_SEGMENTS)
+        if done.length_violation_m <= tol:
+            coarse.append((done, guess))
+    if not coarse:
+        return []
+    best_known = min(known + [c.line_integral for c, _g in coarse])
+    out: list[_ClassBest] = []
+    for done, guess in sorted(coarse, key=lambda item: item[0].line_integral):
+        if done.line_integral > _POLISH_KEEP * best_known:
+            break
+        sig = winding_signature(done.path_m, centres)
+        if any(o.signature == sig for o in out):
+            continue
+        fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
+                           multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
+                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS)
+        if fine.length_violation_m > tol:
+            continue
+        out.append(_ClassBest(state=None, polished=fine, product=line_integral_of_polyline(field, fine.path_m),
+                              length_m=fine.length_m, multiplier_per_s=fine.multiplier_per_s, miss_m=0.0,
+                              guess=guess, signature=winding_signature(fine.path_m, centres)))
+    return out
+
+
 def _search_box(problem: PlanningProblem, hi: float) -> tuple[float, float, float, float]:
     """The grid's box: every point a path of length ``hi`` can reach, inside the planning area."""
     box = reachable_box(problem.start_m, problem.goal_m, hi)
@@ -570,22 +669,25 @@ def plan_path(
     classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi * (1.0 + _GRID_SLACK), centres)
 
     tried: list[_State] = []
-    optima: list[tuple[_State, GridPath, tuple[int, ...]]] = []
+    optima: list[_ClassBest] = []
+    held: list[tuple[GridPath, Optional[_State]]] = []
     cutoff = options.class_cost_ratio * min((g.line_integral for g, _ in classes), default=0.0)
     for guess, _sig in classes:
         if guess.line_integral > cutoff:
             continue
+        first = len(tried)
         st = _optimum_of_class(ctx, guess, tried)
+        if problem.area_m is not None and (st is None or any(t.left_area for t in tried[first:])):
+            held.append((guess, st))
         if st is None:
             continue
         sig = winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)
-        if any(sig == o[2] for o in optima):
-            # Two seeds fell into the same class: keep the better.
-            k = next(i for i, o in enumerate(optima) if o[2] == sig)
-            if st.product < optima[k][0].product:
-                optima[k] = (st, guess, sig)
-            continue
-        optima.append((st, guess, sig))
+        _keep_better(optima, _ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
+                                        multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m,
+                                        guess=guess, signature=sig))
+    if held:
+        for best in _polish_held(ctx, held, centres, [o.product for o in optima]):
+            _keep_better(optima, best)
     # Only the straight segment has the length |AB|; the BVP cannot reach it (H -> inf), so it is
     # evaluated directly: it wins when even the shortest detour costs more (a threat behind A).
     straight = None
@@ -599,18 +701,23 @@ def plan_path(
             f"planner: no candidate converged: {len(tried)} BVP solves from {len(classes)} grid paths; "
             + "; ".join(reasons[:4])
         )
-    optima.sort(key=lambda o: o[0].product)
+    optima.sort(key=lambda o: o.product)
 
     candidates = []
-    for i, (st, guess, sig) in enumerate(optima):
-        path = st.sol.path_m(np.linspace(0.0, 1.0, 401))
-        path.setflags(write=False)
+    for i, o in enumerate(optima):
+        if o.polished is not None:
+            path = o.polished.path_m
+            converged, reason = o.polished.converged, "" if o.polished.converged else f"polish: {o.polished.message}"
+        else:
+            path = o.state.sol.path_m(np.linspace(0.0, 1.0, 401))
+            path.setflags(write=False)
+            converged, reason = True, ""
         candidates.append(Candidate(
-            index=i, signature=sig, path_m=path, path_length_m=st.length_m, line_integral=st.product,
-            terminal_miss_m=st.miss_m, multiplier_per_s=st.sol.multiplier_per_s,
-            grid_line_integral=guess.line_integral, converged=True, reason="",
+            index=i, signature=o.signature, path_m=path, path_length_m=o.length_m, line_integral=o.product,
+            terminal_miss_m=o.miss_m, multiplier_per_s=o.multiplier_per_s,
+            grid_line_integral=o.guess.line_integral, converged=converged, reason=reason,
         ))
-    straight_wins = straight is not None and (not optima or straight[1] < optima[0][0].product)
+    straight_wins = straight is not None and (not optima or straight[1] < optima[0].product)
     if straight_wins:
         seg, value = straight
         seg.setflags(write=False)
@@ -623,8 +730,9 @@ def plan_path(
                       for i, c in enumerate(candidates)]
 
     sweep: list[SweepSample] = []
-    lengths = _sweep_lengths(ctx, [o[0].length_m for o in optima])
-    total = len(optima) * lengths.size
+    starts = [(i, o.state) for i, o in enumerate(optima) if o.state is not None]
+    lengths = _sweep_lengths(ctx, [st.length_m for _i, st in starts])
+    total = len(starts) * lengths.size
     done = 0
 
     def step(k: int) -> None:
@@ -634,7 +742,7 @@ def plan_path(
             progress(min(done, total), total)
 
     shift = 1 if straight_wins else 0
-    for i, (st, _g, _s) in enumerate(optima):
+    for i, st in starts:
         sweep.append(st.sample(i + shift))
         sweep.extend(t.sample(i + shift) for t in _trace(ctx, st, lengths, tried, step))
     if progress is not None:
@@ -645,15 +753,17 @@ def plan_path(
         c = candidates[0]
         return _assemble(problem, options, c.path_m, c.path_length_m, c.line_integral, 0.0, math.inf, lo, hi,
                          ActiveBound.STRAIGHT, sweep, candidates, 0)
-    best, _g, _s = optima[0]
+    best = optima[0]
     rel = 1e-6 * best.length_m
-    mult = best.sol.multiplier_per_s
+    mult = best.multiplier_per_s
+    path = best.polished.path_m if best.polished is not None else _dense_path(ctx, best.state)
     if abs(best.length_m - hi) <= rel and mult > 0.0:
         bound = {"max_length": ActiveBound.MAX_LENGTH, "speed_time": ActiveBound.SPEED_TIME}.get(upper_name, upper_name)
     elif abs(best.length_m - lo) <= rel and lo > problem.chord_m and mult < 0.0:
         bound = ActiveBound.MIN_LENGTH
+    elif problem.area_m is not None and touches_area(path, problem.area_m):
+        bound = ActiveBound.AREA
     else:
         bound = ActiveBound.NONE
-    path = _dense_path(ctx, best)
     return _assemble(problem, options, path, best.length_m, best.product, best.miss_m, mult, lo, hi, bound,
                      sweep, candidates, 0)

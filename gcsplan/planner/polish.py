@@ -1,0 +1,298 @@
+"""Local refinement inside the planning area: a dense polyline optimised under box bounds.
+
+The BVP (20)-(23) describes unconstrained extremals only.  Where the best path of a homotopy
+class rides along the edge of the planning area (a state constraint ``x(s) ∈ area``), no
+solution of (20)-(23) represents it: the extremal through that basin leaves the area and is
+rejected.  This module refines such a class directly, as a polyline
+``P = (p_0 = A, p_1, ..., p_M = B)`` whose interior vertices are the variables and the area
+their box bounds (L-BFGS-B's bounds: every iterate, hence the result, lies inside exactly).
+It minimises::
+
+    Φ(P) = J(P) + μ R(P) + ψ_hi(L(P) - L_max) + ψ_lo(L_min - L(P))
+
+``J(P) = Σ_k |d_k| Σ_q w_q f(p_k + t_q d_k)``, ``d_k = p_{k+1} - p_k``
+    the line integral ``∫ f dl`` of the polyline (the seed's ``Ṽ J_aux``), by ``q``-point
+    Gauss-Legendre on each segment, with its analytic gradient (:func:`polyline_integral_and_gradient`);
+``R(P) = Σ_k (|d_k| - L/M)²``
+    the spread of the segment lengths; its gradient vanishes at every evenly spaced polyline, so
+    it removes the tangential freedom of the vertices (a flat direction of ``J`` that stalls
+    L-BFGS-B) without pulling an evenly spaced path off its course; ``μ = 0.1 J M / L²``;
+``ψ(g) = (max(0, y + ρ g)² - y²) / (2ρ)``
+    the augmented Lagrangian of the length bounds ``L_min <= L(P) <= L_max`` (the admissible
+    ``Ṽ`` of :func:`~gcsplan.planner.problem.length_bounds`); ``y`` converges to the multiplier
+    ``H`` of (19) (``-dJ/dL``, per second) and starts from the class's own.
+
+Coarse to fine: ``M`` doubles from ``coarsest_segments`` to ``segments``; each level starts from the
+previous one resampled at uniform arc length (:func:`resample_polyline`).  The result is an
+admissible path whose value is its own polyline integral: an upper bound of the continuum
+optimum of its class, above it by ``O(1/M²)``.
+
+Points are ``(2, n)`` arrays in metres; an area is ``(x_min, x_max, y_min, y_max)`` in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from ..threats import ThreatField
+
+__all__ = [
+    "PolishedPath",
+    "polyline_integral_and_gradient",
+    "resample_polyline",
+    "touches_area",
+    "polish_path",
+]
+
+Box = tuple[float, float, float, float]
+
+# Weight of the spacing regulariser R, in units of J M / L² (see the module docstring).
+_SPACING_WEIGHT = 0.1
+# Outer iterations of the augmented Lagrangian per level.
+_OUTER = 25
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class PolishedPath:
+    """The outcome of :func:`polish_path`.
+
+    ``path_m`` ``(2, M + 1)`` metres (read-only), A first and B last, inside the area;
+    ``line_integral`` its Gauss-Legendre ``∫ f dl`` (hazard·m); ``length_m`` its length;
+    ``multiplier_per_s`` the length multiplier ``y`` (``> 0`` when ``L_max`` binds, ``< 0`` when
+    ``L_min`` does, else 0); ``length_violation_m`` how far the length lies outside
+    ``[L_min, L_max]`` (0 when admissible); ``converged`` whether the last level met its
+    tolerances, ``message`` L-BFGS-B's or the augmented Lagrangian's word on it.
+    """
+
+    path_m: NDArray[np.float64]
+    line_integral: float
+    length_m: float
+    multiplier_per_s: float
+    length_violation_m: float
+    converged: bool
+    message: str
+
+
+def _gauss_legendre(points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Nodes ``t`` in ``[0, 1]`` and weights (summing to 1) of ``points``-point Gauss-Legendre."""
+    t, w = np.polynomial.legendre.leggauss(points)
+    return 0.5 * (t + 1.0), 0.5 * w
+
+
+def polyline_integral_and_gradient(
+    field: ThreatField, path_m: NDArray[np.float64], points: int = 3,
+) -> tuple[float, NDArray[np.float64]]:
+    """``J = ∫ f dl`` along the polyline ``path_m`` ``(2, n)`` and ``dJ/dpath_m`` ``(2, n)``.
+
+    ``points``-point Gauss-Legendre per segment.  For a segment ``a -> b`` with ``d = b - a``,
+    ``e = d / |d|`` and ``F = Σ_q w_q f(a + t_q d)``, ``J_k = |d| F`` and::
+
+        dJ_k/da = |d| Σ_q w_q (1 - t_q) ∇f_q - F e,     dJ_k/db = |d| Σ_q w_q t_q ∇f_q + F e.
+    """
+    p = np.asarray(path_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
+        raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
+    t, w = _gauss_legendre(points)
+    a, d = p[:, :-1], np.diff(p, axis=1)
+    m = d.shape[1]
+    pts = a[:, :, None] + d[:, :, None] * t[None, None, :]
+    f, g = field.value_and_gradient(pts.reshape(2, -1))
+    f = f.reshape(m, points)
+    g = g.reshape(2, m, points)
+    seg = np.hypot(d[0], d[1])
+    mean = f @ w
+    e = d / np.where(seg > 0.0, seg, 1.0)
+    grad = np.zeros_like(p)
+    grad[:, :-1] += seg * (g @ (w * (1.0 - t))) - mean * e
+    grad[:, 1:] += seg * (g @ (w * t)) + mean * e
+    return float(np.dot(mean, seg)), grad
+
+
+def resample_polyline(path_m: NDArray[np.float64], segments: int) -> NDArray[np.float64]:
+    """The polyline ``path_m`` ``(2, n)`` resampled at ``segments + 1`` points of uniform arc length.
+
+    The ends are kept exactly; the result ``(2, segments + 1)`` lies on the input polyline, so it
+    stays inside any convex region (the area) that holds the input.
+    """
+    p = np.asarray(path_m, dtype=float)
+    step = np.hypot(*np.diff(p, axis=1))
+    keep = np.concatenate(([True], step > 0.0))
+    p = p[:, keep]
+    if p.shape[1] < 2:
+        raise ValueError("planner: path_m: a polyline of zero length cannot be resampled")
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=1)))))
+    s = np.linspace(0.0, arc[-1], segments + 1)
+    out = np.vstack((np.interp(s, arc, p[0]), np.interp(s, arc, p[1])))
+    out[:, 0], out[:, -1] = p[:, 0], p[:, -1]
+    return out
+
+
+def touches_area(path_m: NDArray[np.float64], area_m: Box, rtol: float = 1e-7) -> bool:
+    """Whether a vertex of ``path_m`` ``(2, n)`` lies on the edge of ``area_m`` (to ``rtol`` of its size).
+
+    The end points A and B do not count: they are fixed, not held by the area.
+    """
+    x0, x1, y0, y1 = area_m
+    tol = rtol * max(x1 - x0, y1 - y0)
+    x, y = path_m[0, 1:-1], path_m[1, 1:-1]
+    return bool(np.any((x <= x0 + tol) | (x >= x1 - tol) | (y <= y0 + tol) | (y >= y1 - tol)))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _Level:
+    """The fixed data of one level's objective, in the scaled variables ``u = (x - origin) / ℓ``."""
+
+    field: ThreatField
+    start_m: NDArray[np.float64]
+    goal_m: NDArray[np.float64]
+    origin_m: NDArray[np.float64]
+    scale_m: float
+    value_scale: float
+    spacing_weight: float
+    length_range_m: tuple[float, float]
+    gauss_points: int
+
+
+def _vertices(level: _Level, u: NDArray[np.float64]) -> NDArray[np.float64]:
+    inner = level.origin_m[:, None] + level.scale_m * u.reshape(2, -1)
+    return np.hstack((level.start_m[:, None], inner, level.goal_m[:, None]))
+
+
+def _length(path_m: NDArray[np.float64]) -> float:
+    return float(np.hypot(*np.diff(path_m, axis=1)).sum())
+
+
+def _objective(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float):
+    """``Φ / value_scale`` and its gradient in ``u`` (module docstring)."""
+    p = _vertices(level, u)
+    value, grad = polyline_integral_and_gradient(level.field, p, level.gauss_points)
+    d = np.diff(p, axis=1)
+    seg = np.hypot(d[0], d[1])
+    e = d / np.where(seg > 0.0, seg, 1.0)
+    length = float(seg.sum())
+    mean = length / seg.size
+    # R = Σ (|d_k| - L/M)²: dR/dd_k = 2 (|d_k| - L/M) e_k (the L/M terms cancel in the sum).
+    dev = seg - mean
+    value += level.spacing_weight * float(dev @ dev)
+    coef = 2.0 * level.spacing_weight * dev
+    # The length multipliers: dψ/dL = max(0, y + ρ g) (upper), -max(0, y + ρ g) (lower).
+    lo, hi = level.length_range_m
+    if math.isfinite(hi):
+        s = max(0.0, y_hi + rho * (length - hi))
+        value += (s * s - y_hi * y_hi) / (2.0 * rho)
+        coef = coef + s
+    if lo > 0.0:
+        s = max(0.0, y_lo + rho * (lo - length))
+        value += (s * s - y_lo * y_lo) / (2.0 * rho)
+        coef = coef - s
+    dseg = coef * e
+    grad[:, :-1] -= dseg
+    grad[:, 1:] += dseg
+    factor = level.scale_m / level.value_scale
+    return value / level.value_scale, (grad[:, 1:-1] * factor).ravel()
+
+
+def _bounds(level: _Level, area_m: Optional[Box], inner: int) -> Optional[list[tuple[float, float]]]:
+    if area_m is None:
+        return None
+    x0, x1, y0, y1 = area_m
+    o, s = level.origin_m, level.scale_m
+    bx = ((x0 - o[0]) / s, (x1 - o[0]) / s)
+    by = ((y0 - o[1]) / s, (y1 - o[1]) / s)
+    return [bx] * inner + [by] * inner
+
+
+def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Optional[Box], multiplier: float,
+                 max_iterations: int) -> tuple[NDArray[np.float64], float, float, bool, str]:
+    """One level: the augmented Lagrangian over L-BFGS-B; returns path, multiplier, violation, ok, message."""
+    inner = path_m.shape[1] - 2
+    u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
+    bounds = _bounds(level, area_m, inner)
+    if bounds is not None:
+        u = np.clip(u, [b[0] for b in bounds], [b[1] for b in bounds])
+    lo, hi = level.length_range_m
+    bounded = math.isfinite(hi) or lo > 0.0
+    y_hi, y_lo = max(multiplier, 0.0), max(-multiplier, 0.0)
+    rho = 100.0 * level.value_scale / level.scale_m**2
+    tol = 1e-8 * level.scale_m
+    previous = math.inf
+    message = "augmented Lagrangian: no convergence"
+    for _ in range(_OUTER if bounded else 1):
+        res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": max_iterations, "maxcor": 20, "ftol": 1e-10, "gtol": 1e-7})
+        u = res.x
+        length = _length(_vertices(level, u))
+        g_hi, g_lo = length - hi, lo - length
+        # Residual with complementarity, max(g, -y/ρ): zero at a KKT point of the length bounds.
+        residual = max(abs(max(g_hi, -y_hi / rho)) if math.isfinite(hi) else 0.0,
+                       abs(max(g_lo, -y_lo / rho)) if lo > 0.0 else 0.0)
+        if math.isfinite(hi):
+            y_hi = max(0.0, y_hi + rho * g_hi)
+        if lo > 0.0:
+            y_lo = max(0.0, y_lo + rho * g_lo)
+        message = f"L-BFGS-B: {res.message}"
+        if residual <= tol:
+            break
+        if residual > 0.25 * previous:
+            rho *= 10.0
+        previous = residual
+    path = _vertices(level, u)
+    length = _length(path)
+    violation = max(length - hi, lo - length, 0.0)
+    ok = violation <= tol and (res.success or "ABNORMAL" in str(res.message))
+    return path, y_hi - y_lo, violation, ok, message
+
+
+def polish_path(
+    field: ThreatField, path_m: NDArray[np.float64], *, area_m: Optional[Box],
+    length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
+    segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
+) -> PolishedPath:
+    """The best polyline near ``path_m`` ``(2, n)`` (A first, B last) inside ``area_m`` (module docstring).
+
+    ``length_range_m`` ``(L_min, L_max)`` metres (``L_max`` may be ``inf``; ``L_min <= |AB|``
+    does not constrain); ``multiplier_per_s`` the starting length multiplier (``H`` of (19));
+    ``segments`` the final number of segments, reached by doubling from ``coarsest_segments``;
+    ``gauss_points`` per segment; ``max_iterations`` of L-BFGS-B per inner solve.  Points of
+    ``path_m`` outside the area are moved to its nearest point first.  Non-convergence is reported
+    in the result, not raised.
+    """
+    p = np.asarray(path_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
+        raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
+    if not (isinstance(segments, int) and isinstance(coarsest_segments, int) and 2 <= coarsest_segments <= segments):
+        raise ValueError(f"planner: segments: expected integers 2 <= coarsest_segments <= segments, got "
+                         f"{coarsest_segments!r}, {segments!r}")
+    a, b = p[:, 0].copy(), p[:, -1].copy()
+    chord = float(np.hypot(*(b - a)))
+    if not chord > 0.0:
+        raise ValueError("planner: path_m: its ends must differ")
+    if area_m is not None:
+        x0, x1, y0, y1 = area_m
+        p = np.vstack((np.clip(p[0], x0, x1), np.clip(p[1], y0, y1)))
+        p[:, 0], p[:, -1] = a, b
+    lo, hi = (float(v) for v in length_range_m)
+    lo = lo if lo > chord * (1.0 + 1e-12) else 0.0
+    levels = [segments]
+    while levels[-1] >= 2 * coarsest_segments:
+        levels.append(levels[-1] // 2)
+    multiplier = float(multiplier_per_s) if math.isfinite(multiplier_per_s) else 0.0
+    value0 = polyline_integral_and_gradient(field, resample_polyline(p, levels[-1]), gauss_points)[0]
+    scale = max(value0, 1e-12 * chord * max(abs(multiplier), 1e-300), 1e-300)
+    violation, ok, message = 0.0, False, ""
+    for m in reversed(levels):
+        p = resample_polyline(p, m)
+        level = _Level(field=field, start_m=a, goal_m=b, origin_m=0.5 * (a + b), scale_m=chord, value_scale=scale,
+                       spacing_weight=_SPACING_WEIGHT * scale * m / max(_length(p), chord) ** 2,
+                       length_range_m=(lo, hi), gauss_points=gauss_points)
+        p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations)
+    p.setflags(write=False)
+    value = polyline_integral_and_gradient(field, p, gauss_points)[0]
+    return PolishedPath(path_m=p, line_integral=value, length_m=_length(p), multiplier_per_s=multiplier,
+                        length_violation_m=violation, converged=ok, message=message)
