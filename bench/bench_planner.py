@@ -7,9 +7,9 @@ within 0.1 %, and the ratio.  The baseline is given its best chance: for a lengt
 it runs with the length multiplier λ that gcsplan found, and is asked for the same value of
 the Lagrangian ``∫ (f + λ) dl`` (a user of fast marching alone would also have to search for
 λ, one solve per step, so the ratio is a lower bound).  A case with a planning area compares
-the free problem (λ = 0) in the same box; gcsplan keeps paths inside the area only by
-rejecting BVP solutions that leave it, so there it may stop at a worse local optimum (the
-printed values show it).
+the free problem (λ = 0) in the same box; there gcsplan's optimum rides along the area's edge
+(bound ``area``), found by the polyline polish of :mod:`gcsplan.planner.polish` since no BVP
+extremal stays inside, and its sweep table stays BVP-only (most of its samples leave the area).
 
 Cases: the seed's example (length bound 14.561 active) and a 100-threat field over a 20 km
 square, once with the square as the planning area and no length bound, once with a 30 km

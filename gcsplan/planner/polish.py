@@ -284,7 +284,7 @@ def polish_path(
         levels.append(levels[-1] // 2)
     multiplier = float(multiplier_per_s) if math.isfinite(multiplier_per_s) else 0.0
     value0 = polyline_integral_and_gradient(field, resample_polyline(p, levels[-1]), gauss_points)[0]
-    scale = max(value0, 1e-12 * chord * max(abs(multiplier), 1e-300), 1e-300)
+    scale = value0 if value0 > 0.0 else 1.0  # a zero field: any positive scale
     violation, ok, message = 0.0, False, ""
     for m in reversed(levels):
         p = resample_polyline(p, m)

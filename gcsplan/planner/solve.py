@@ -176,7 +176,9 @@ class Candidate:
 
     ``signature``: winding numbers about the strong threats (see
     :func:`~gcsplan.planner.globalinit.winding_signature`); ``path_m`` ``(2, n)`` metres,
-    read-only; ``grid_line_integral`` the grid estimate the class was seeded with.
+    read-only; ``grid_line_integral`` the grid estimate the class was seeded with.  A class the
+    planning area holds may be represented by its polished polyline (terminal miss 0,
+    ``converged`` L-BFGS-B's verdict, see :func:`~gcsplan.planner.polish.polish_path`).
     """
 
     index: int
