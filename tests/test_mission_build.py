@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,25 +21,11 @@ from gcsplan.terrain import FlatTerrain, GridTerrain
 from gcsplan.threats import ThreatField
 from gcsplan.trajectory import TrajectoryOptions, lift_path
 
+from mission_samples import Track  # a stand-in trajectory: stations at constant speed
+
 ROOT = Path(__file__).resolve().parent.parent
 
 FRAME = LocalFrame(origin_lat_deg=36.5, origin_lon_deg=-84.3)
-
-
-@dataclass(frozen=True)
-class Track:
-    """A stand-in trajectory: stations (3, n), times and distances at constant speed."""
-
-    xyz_m: np.ndarray
-    speed_m_s: float = 20.0
-
-    @property
-    def distance_m(self):
-        return np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(self.xyz_m, axis=1), axis=0))))
-
-    @property
-    def t_s(self):
-        return self.distance_m / self.speed_m_s
 
 
 def arc(radius_m=1000.0, angle_rad=math.pi, n=4001, z=100.0):
