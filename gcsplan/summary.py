@@ -14,7 +14,7 @@ from .planner.solve import PathPlan
 if TYPE_CHECKING:
     from .pipeline import MissionPlan
 
-__all__ = ["plan_summary", "mission_summary", "sweep_table", "human_summary", "mission_human_summary"]
+__all__ = ["plan_summary", "mission_summary", "sweep_table", "mission_human_summary"]
 
 
 def _num(value: float) -> float | None:
@@ -70,19 +70,6 @@ def sweep_table(plan: PathPlan) -> str:
             f"{s.specified_speed_m:12.6g} {s.candidate:5d} {s.j_aux:10.5g} {s.product:10.5g} {s.terminal_miss_m:9.2g}  {status}{mark}"
         )
     return "\n".join(rows)
-
-
-def human_summary(plan: PathPlan) -> str:
-    """A few lines for the terminal: the chosen path's length, speed, time, risk and success."""
-    return "\n".join((
-        f"path length        {plan.path_length_m:.6g} m  (admissible {plan.length_range_m[0]:.6g} .. "
-        f"{plan.length_range_m[1]:.6g} m, bound: {plan.active_bound})",
-        f"line integral      {plan.line_integral:.6g}  (J_aux {plan.j_aux:.6g} per s)",
-        f"speed, time        {plan.speed_m_s:.6g} m/s, {plan.flight_time_s:.6g} s",
-        f"risk J             {plan.risk:.6g}  (success probability {plan.success_probability:.4f})",
-        f"candidates         {len(plan.candidates)} homotopy classes, {sum(s.converged for s in plan.sweep)}"
-        f"/{len(plan.sweep)} sweep solves converged",
-    ))
 
 
 def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, Any]:
