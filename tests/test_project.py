@@ -65,3 +65,16 @@ def test_readme_has_the_two_setup_commands_and_ci_runs_the_second():
 def test_python_dash_m_runs_the_cli():
     out = subprocess.run([sys.executable, "-m", "gcsplan", "--version"], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == f"gcsplan {gcsplan.__version__}"
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    text = (ROOT / "README.md").read_text()
+    block = re.findall(r"```python\n(.+?)\n```", text, re.S)[0]
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)
+    assert (tmp_path / "mission.plan").stat().st_size > 0
+    assert namespace["plan"].line_integral > 0.0 and len(namespace["result"].built.mission.items) > 5
