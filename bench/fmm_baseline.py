@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import skfmm
@@ -46,6 +47,8 @@ __all__ = [
     "fmm_solve",
     "fmm_line_integral",
     "fmm_cells_to_target",
+    "FmmBounded",
+    "fmm_bounded",
     "seed_field",
     "random_threat_field",
 ]
@@ -151,12 +154,14 @@ def _trace(grad_t: NDArray, box: Box, hx: float, hy: float, a: NDArray, b: NDArr
 
 def fmm_solve(
     field: ThreatField, start_m: ArrayLike, goal_m: ArrayLike, box_m: Box, cells: int, multiplier: float = 0.0, *,
-    order: int = 2,
+    order: int = 2, grid_cache: Optional[dict] = None,
 ) -> FmmResult:
     """The fast-marching optimum of ``∫ (f + multiplier) dl`` from ``start_m`` to ``goal_m`` (``(2,)``) in ``box_m``.
 
     ``cells``: cells along the longer side of the box (square-ish cells); ``order``: scikit-fmm's
-    stencil order, 1 or 2.  See the module docstring for the two values returned.
+    stencil order, 1 or 2.  ``grid_cache``: a dict kept between calls on the same field, box and
+    grid (a search over ``multiplier``): f is evaluated on the grid once, and the calls after
+    the first are timed without it.  See the module docstring for the two values returned.
     """
     t_start = time.perf_counter()
     a = np.asarray(start_m, dtype=float)
@@ -176,7 +181,14 @@ def fmm_solve(
     ny = max(8, int(round((y1 - y0) / cell)))
     hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
     gx, gy = np.meshgrid(np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1), indexing="ij")
-    cost = field.value(np.stack([gx.ravel(), gy.ravel()])).reshape(gx.shape) + multiplier
+    key = (id(field), (x0, x1, y0, y1), nx, ny)
+    if grid_cache is not None and grid_cache.get("key") == key:
+        rate = grid_cache["rate"]
+    else:
+        rate = field.value(np.stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+        if grid_cache is not None:
+            grid_cache.update(key=key, rate=rate)
+    cost = rate + multiplier
     if not np.all(cost > 0.0):
         raise ValueError("field: f + multiplier must be > 0 on the whole grid for a finite speed 1/(f + multiplier)")
     radius = _SOURCE_RADIUS_CELLS * max(hx, hy)
@@ -230,6 +242,81 @@ def fmm_cells_to_target(
             return FmmConvergence(cells=n, seconds=r.seconds, total_seconds=total, line_integral=r.line_integral,
                                   target=float(target), rtol=rtol, met=met, history=tuple(history))
         n *= 2
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FmmBounded:
+    """The best traced path of length ``<= max_length_m`` found by a search on ``λ`` at one grid.
+
+    ``result``: that solve (``None`` if no solve met the bound); ``solves``: fast-marching runs
+    made; ``seconds``: all of them.  ``met``: ``result`` reached the target (when one was given).
+    ``history``: after each solve, ``(seconds so far, line integral of the best feasible path so
+    far or inf)``.
+    """
+
+    result: Optional[FmmResult]
+    solves: int
+    seconds: float
+    met: bool
+    history: tuple[tuple[float, float], ...]
+
+
+def fmm_bounded(
+    field: ThreatField, start_m: ArrayLike, goal_m: ArrayLike, box_m: Box, cells: int, max_length_m: float, *,
+    target: Optional[float] = None, rtol: float = 1e-3, first_multiplier: Optional[float] = None,
+    max_solves: int = 30,
+) -> FmmBounded:
+    """The length-bounded problem by fast marching alone: search ``λ`` until the traced path is short enough.
+
+    The length of the traced geodesic of ``(f + λ)|dx|`` falls as ``λ`` grows; a path of
+    length ``<= max_length_m`` is feasible, and the cheapest feasible one is kept.  The search:
+    ``λ = 0`` (or ``first_multiplier``, e.g. the multiplier another solver found), a bracket by
+    factors of 4, then geometric bisection, stopping after ``max_solves`` solves, or as soon as
+    a feasible path's line integral is within ``rtol`` of ``target`` (a stop a user without the
+    answer could not make: this is the baseline's best case).  f is evaluated on the grid once
+    for the whole search.
+    """
+    total, solves, best = 0.0, 0, None
+    cache: dict = {}
+    history: list[tuple[float, float]] = []
+
+    def run(lam: float) -> FmmResult:
+        nonlocal total, solves, best
+        r = fmm_solve(field, start_m, goal_m, box_m, cells, lam, grid_cache=cache)
+        total += r.seconds
+        solves += 1
+        if r.traced and r.length_m <= max_length_m and (best is None or r.line_integral < best.line_integral):
+            best = r
+        history.append((total, math.inf if best is None else best.line_integral))
+        return r
+
+    def done() -> bool:
+        return best is not None and target is not None and abs(best.line_integral - target) <= rtol * abs(target)
+
+    def feasible(r: FmmResult) -> bool:
+        return r.traced and r.length_m <= max_length_m
+
+    lam0 = 0.0 if first_multiplier is None else max(float(first_multiplier), 0.0)
+    r = run(lam0)
+    if feasible(r):
+        if lam0 == 0.0:
+            return FmmBounded(result=best, solves=solves, seconds=total, met=done(), history=tuple(history))
+        lo, hi = 0.0, lam0
+    else:
+        a, b = np.asarray(start_m, float), np.asarray(goal_m, float)
+        scale = float(np.max(field.value(np.column_stack((a, b, 0.5 * (a + b)))))) or 1.0
+        lo, hi = lam0, max(4.0 * lam0, 1e-2 * scale)
+        r = run(hi)
+        while not feasible(r) and solves < max_solves:
+            lo, hi = hi, 4.0 * hi
+            r = run(hi)
+    while not done() and solves < max_solves:
+        mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
+        if feasible(run(mid)):
+            hi = mid
+        else:
+            lo = mid
+    return FmmBounded(result=best, solves=solves, seconds=total, met=done(), history=tuple(history))
 
 
 # --------------------------------------------------------------------------- benchmark fields

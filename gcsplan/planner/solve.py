@@ -677,6 +677,11 @@ def plan_path(
     for guess, _sig in classes:
         if guess.line_integral > cutoff:
             continue
+        if problem.area_m is not None and touches_area(guess.path_m, problem.area_m):
+            # The grid geodesic runs along the area's edge: the class's extremals would leave the
+            # area (measured: most of the planning time of such cases), so it is polished only.
+            held.append((guess, None))
+            continue
         first = len(tried)
         st = _optimum_of_class(ctx, guess, tried)
         if problem.area_m is not None and (st is None or any(t.left_area for t in tried[first:])):
