@@ -22,9 +22,10 @@ Hamiltonian is constant along the path and the path stays inside the planning ar
 converged samples are ever chosen.
 
 The planning area is a state constraint that no extremal of (20)-(23) respects: where a class's
-best path rides along the area's edge, its BVP solutions leave the area and are rejected.  So
-when some BVP solve of a class left the area, or none of its solves converged inside an area,
-the class is also refined by :func:`~gcsplan.planner.polish.polish_path` (a dense polyline with
+best path rides along the area's edge, its BVP solutions leave the area and are rejected.  So a
+class whose grid geodesic already runs along the area's edge is not given to the BVP at all,
+and when some BVP solve of a class left the area, or none of its solves converged inside an
+area, the class is also refined by :func:`~gcsplan.planner.polish.polish_path` (a dense polyline with
 the area as box bounds, started from the class's grid path), first coarsely, then, for the
 polished classes within 2 % of the best known value, to the final resolution; the polished path
 replaces the class's BVP optimum when its line integral is lower.  A chosen polished path is
