@@ -177,28 +177,40 @@ def grid_shortest_path(
 
 def length_constrained_grid_path(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 8,
+    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 8, multiplier_hint: Optional[float] = None,
 ) -> Optional[GridPath]:
     """The grid geodesic of ``(f + λ)|dx|`` with the least ``λ >= 0`` whose length is ``<= max_length_m``.
 
     Lagrangian relaxation of the length-constrained problem: ``λ = 0`` if the free optimum is
-    short enough, else a geometric bracket and bisection on ``λ`` (``iterations`` steps).
+    short enough, else a geometric bracket and bisection on ``λ`` (``iterations`` steps).  The
+    bracket grows by factors of 4 from ``1e-2`` times the largest edge rate, or by factors of 2
+    from ``multiplier_hint`` (per second; e.g. the ``λ`` of a neighbouring homotopy class).
     Returns the shortest path found if no ``λ`` meets the bound (grid too coarse for it).
     """
     search = _Search(graph, start_m, goal_m, blocked)
     free = search.path(0.0)
     if free is None or free.length_m <= max_length_m:
         return free
-    scale = max(float(np.max(graph.mean_rate)), 1e-300)
-    lo, hi = 0.0, 1e-2 * scale
+    hinted = multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0
+    factor = 2.0 if hinted else 4.0
+    lo = 0.0
+    hi = float(multiplier_hint) if hinted else 1e-2 * max(float(np.max(graph.mean_rate)), 1e-300)
     best = search.path(hi)
-    for _ in range(40):
-        if best.length_m <= max_length_m:
-            break
-        lo, hi = hi, hi * 4.0
-        best = search.path(hi)
+    if best.length_m <= max_length_m:
+        for _ in range(40):
+            p = search.path(hi / factor)
+            if p.length_m > max_length_m:
+                lo = hi / factor
+                break
+            hi, best = hi / factor, p
     else:
-        return best
+        for _ in range(40):
+            lo, hi = hi, hi * factor
+            best = search.path(hi)
+            if best.length_m <= max_length_m:
+                break
+        else:
+            return best
     for _ in range(iterations):
         mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
         p = search.path(mid)
@@ -305,6 +317,9 @@ def homotopy_grid_paths(
     normal = np.array([-d[1], d[0]])
     found: dict[tuple[int, ...], GridPath] = {}
     trials = [length_constrained_grid_path(graph, start_m, goal_m, max_length_m)]
+    # The forced classes start their λ search at the free class's λ, with fewer bisection steps:
+    # the BVP meets the bound exactly, the grid only has to find the class's basin.
+    hint = trials[0].multiplier_per_s if trials[0] is not None else None
     k = centres_m.shape[1]
     cuts = [[cut_edges(graph, centres_m[:, i], sign * normal) for sign in (1.0, -1.0)] for i in range(k)]
     for choice in range(2**k if k else 0):
@@ -312,7 +327,8 @@ def homotopy_grid_paths(
         for i in range(k):
             blocked |= cuts[i][(choice >> i) & 1]
         # A start or goal sitting on a cut disconnects them: that class is left out.
-        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked))
+        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked, iterations=5,
+                                                   multiplier_hint=hint))
     for p in trials:
         if p is None or p.length_m > max_length_m * (1.0 + 1e-9):
             continue
