@@ -341,6 +341,40 @@ def _restart(state: _State, length_m: float) -> tuple[NDArray, NDArray]:
     return np.array(state.sol.s), y
 
 
+def _stretched(ctx: _Context, state: _State, length_m: float) -> tuple[NDArray, NDArray]:
+    """A guess for ``length_m`` from ``state``: its path with the offsets from the chord AB scaled to that length.
+
+    Unlike :func:`_restart` the guess has the target length, so ``u' = v̂ φ/|φ|`` holds on it;
+    ``φ`` comes from :func:`~gcsplan.planner.bvp.initial_state` with the state's ``H``.  Measured
+    on the seed's example: continuation towards ``|AB|`` (``H`` growing from 0.3 to 5) fails on
+    the mesh limit from :func:`_restart`'s guess and converges in one solve from this one.
+    """
+    problem, scaling = ctx.problem, ctx.scaling
+    nodes = int(min(max(state.sol.s.size, 61), 400))
+    path = state.sol.path_m(np.linspace(0.0, 1.0, 4 * nodes))
+    a, b = problem.start_m, problem.goal_m
+    d = b - a
+    t = ((path - a[:, None]).T @ d) / float(d @ d)
+    base = a[:, None] + d[:, None] * t[None, :]
+    offset = path - base
+
+    def length(alpha: float) -> float:
+        return float(np.hypot(*np.diff(base + alpha * offset, axis=1)).sum())
+
+    lo, hi = 0.0, 1.0
+    while length(hi) < length_m and hi < 1e6:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if length(mid) < length_m:
+            lo = mid
+        else:
+            hi = mid
+    guess = base + 0.5 * (lo + hi) * offset
+    mult = state.sol.multiplier_per_s if math.isfinite(state.sol.multiplier_per_s) else 0.0
+    return initial_state(guess, mult / scaling.rate_per_s, length_m / scaling.length_m, problem.threats, scaling, nodes)
+
+
 def _smooth(path_m: NDArray[np.float64], points: int = 201, width: int = 7) -> NDArray[np.float64]:
     """A grid path resampled at uniform arc length and smoothed by a moving average (ends fixed)."""
     seg = np.hypot(*np.diff(path_m, axis=1))
@@ -365,19 +399,19 @@ def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
     A failed step is retried from intermediate lengths (up to ``halvings`` halvings); the
     result is the solve at ``target`` (converged or not).  Every solve goes to ``tried``.
     """
-    st = _fixed(ctx, *_restart(start, target), target, max_nodes)
+    st = _fixed(ctx, *_stretched(ctx, start, target), target, max_nodes)
     tried.append(st)
     step = start
     for _ in range(halvings):
         if st.converged:
             break
         mid = 0.5 * (step.length_m + target)
-        inter = _fixed(ctx, *_restart(step, mid), mid, max_nodes)
+        inter = _fixed(ctx, *_stretched(ctx, step, mid), mid, max_nodes)
         tried.append(inter)
         if not inter.converged:
             break
         step = inter
-        st = _fixed(ctx, *_restart(step, target), target, max_nodes)
+        st = _fixed(ctx, *_stretched(ctx, step, target), target, max_nodes)
         tried.append(st)
     return st
 
