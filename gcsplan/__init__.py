@@ -44,6 +44,7 @@ from .link import (
     upload_mission,
     verify_mission,
 )
+from .pipeline import MissionPlan, plan_mission
 from .planner import (
     ActiveBound,
     Candidate,
@@ -152,6 +153,9 @@ __all__ = [
     "ActiveBound",
     "plan_path",
     "problem_from_scenario",
+    # the whole pipeline: 2D plan, 3D trajectory, mission
+    "MissionPlan",
+    "plan_mission",
     # trajectory
     "ProfileSmoothing",
     "TrajectoryOptions",

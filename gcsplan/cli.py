@@ -36,6 +36,17 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: {message}")
 
 
+def _count(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 class _Progress:
     """A one-line progress indicator on stderr, silent unless stderr is a terminal."""
 
@@ -92,6 +103,13 @@ def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
     return written
 
 
+def _planner_options(args: argparse.Namespace):
+    from .planner import PlannerOptions
+
+    points = getattr(args, "sweep_points", None)
+    return PlannerOptions() if points is None else PlannerOptions(sweep_points=points)
+
+
 def _run_pipeline(scenario_path, args: argparse.Namespace):
     from .pipeline import plan_mission
     from .scenario import load_scenario
@@ -101,7 +119,7 @@ def _run_pipeline(scenario_path, args: argparse.Namespace):
     stages.log("load scenario")
     progress = _Progress("sweep", not args.quiet)
     try:
-        result = plan_mission(scenario, progress=progress)
+        result = plan_mission(scenario, planner_options=_planner_options(args), progress=progress)
     except InfeasibleError as exc:
         raise InfeasibleError(f"{scenario.source}: {exc}") from None
     finally:
@@ -135,7 +153,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         progress = _Progress("sweep", not args.quiet)
         try:
-            plan = plan_path(problem_from_scenario(scenario), progress=progress)
+            plan = plan_path(problem_from_scenario(scenario), _planner_options(args), progress=progress)
         except InfeasibleError as exc:
             raise InfeasibleError(f"{scenario.source}: {exc}") from None
         finally:
@@ -337,6 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="gcsplan-out", help="output directory (default: gcsplan-out)")
     p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table, write nothing")
     p.add_argument("--plot", action="store_true", help="also write the plots (PNG) and report.html")
+    p.add_argument("--sweep-points", metavar="N", type=_count, default=None,
+                   help="specified speeds in the sweep table (default 8; 0: only each class's optimum)")
     _common(p)
     p.set_defaults(func=_cmd_plan)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -142,6 +143,24 @@ def test_plan_sweep_only_prints_the_table_and_writes_nothing(tmp_path, capsys):
     marked = [line for line in lines if line.endswith("<- minimum")]
     assert len(marked) == 1 and marked[0].split()[0] == "14.561"
     assert not out.exists()
+
+
+@pytest.mark.parametrize("points", [0, 3])
+def test_plan_sweep_points_sets_the_table_length(points, capsys):
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--sweep-only", "--sweep-points", str(points), "--json"]) == 0
+    sweep = json.loads(capsys.readouterr().out)
+    speeds = sorted({round(row["specified_speed"], 9) for row in sweep})
+    # The seed's two classes, each at its optimum (the bound 14.561) and at the N samples.
+    assert len(speeds) == max(points, 1) and speeds[-1] == pytest.approx(14.561)
+    assert len(sweep) == 2 * len(speeds) and all(row["converged"] for row in sweep)
+
+
+@pytest.mark.parametrize("text", ["-1", "x"])
+def test_plan_sweep_points_must_be_a_count(text, tmp_path, capsys):
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--sweep-points", text, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gcsplan: error: gcsplan plan: argument --sweep-points: expected an integer >= 0, got ")
+    assert err.count("\n") == 1 and not (tmp_path / "o").exists()
 
 
 def test_plan_infeasible_limits_exit_2_naming_the_numbers(tmp_path, capsys):

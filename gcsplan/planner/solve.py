@@ -503,10 +503,12 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
            progress: Optional[Callable[[int], None]] = None) -> list[_State]:
     """Continuation of one class from its optimum ``start`` outward to each of ``lengths``.
 
-    The sweep's solves get a smaller mesh limit and fewer step halvings than the optima: a
-    table entry may fail (and says why), the chosen path may not.
+    The sweep's solves get fewer step halvings than the optima and a mesh limit between 1000
+    nodes and ``max_nodes``: a table entry may fail (and says why), the chosen path may not.
     """
-    nodes = min(ctx.options.max_nodes, 1000)
+    # At least half again the mesh the class's optimum needed (measured: a 100-threat field's
+    # optima need ~1500 nodes, and every sample failed on a fixed limit of 1000).
+    nodes = min(ctx.options.max_nodes, max(1000, 3 * start.sol.s.size // 2))
     out: list[_State] = []
     tol = 1e-9 * start.length_m
     above = [v for v in lengths if v > start.length_m + tol]
