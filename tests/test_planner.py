@@ -179,6 +179,20 @@ def test_seed_sweep_shows_decreasing_products_and_several_local_optima(seed_plan
         assert s.converged == (s.reason == "")
 
 
+def test_seed_sweep_converges_down_to_near_the_straight_segment(seed_plan):
+    from reference_optimum import reference_optimum
+
+    sweep = seed_plan.sweep
+    assert all(s.converged for s in sweep), [s.reason for s in sweep if not s.converged]
+    chord = seed_plan.problem.chord_m
+    shortest = min(sweep, key=lambda s: (s.specified_speed_m, s.product))
+    assert shortest.specified_speed_m < 1.1 * chord
+    # The product falls with the length here, so the best path of length <= Ṽ has length Ṽ.
+    ref = reference_optimum(seed_plan.problem.threats, seed_plan.problem.start_m, seed_plan.problem.goal_m,
+                            shortest.specified_speed_m)
+    assert shortest.product == pytest.approx(ref.extrapolated_line_integral, rel=1e-4)
+
+
 def test_reported_path_polyline_has_the_reported_line_integral(seed_plan):
     p = seed_plan
     value = line_integral_of_polyline(p.problem.threats, p.path_m, samples_per_segment=16)
