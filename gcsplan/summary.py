@@ -69,6 +69,13 @@ def sweep_table(plan: PathPlan) -> str:
         rows.append(
             f"{s.specified_speed_m:12.6g} {s.candidate:5d} {s.j_aux:10.5g} {s.product:10.5g} {s.terminal_miss_m:9.2g}  {status}{mark}"
         )
+    if not plan.sweep:
+        # Only two plans have no BVP solve at all: the straight segment (a zero field, or nothing
+        # converged but the segment), and classes all held by the planning area (polished).
+        straight = plan.active_bound == "straight" or plan.line_integral == 0.0
+        why = "the straight segment is the answer" if straight else (
+            "every class refined runs along the planning area's edge and was polished as a polyline")
+        rows.append(f"(no BVP solves: {why})")
     return "\n".join(rows)
 
 

@@ -95,6 +95,9 @@ def test_zero_field_gives_the_straight_segment():
     assert plan.line_integral == 0.0 and plan.risk == 0.0 and plan.success_probability == 1.0
     assert np.allclose(plan.path_m[:, [0, -1]], [[1.0, 4.0], [2.0, 6.0]])
     assert plan.speed_m_s == 4.0 and plan.flight_time_s == pytest.approx(1.25)
+    from gcsplan.summary import sweep_table
+
+    assert plan.sweep == () and sweep_table(plan).splitlines()[-1] == "(no BVP solves: the straight segment is the answer)"
 
 
 def test_constant_field_gives_the_straight_segment_and_c_times_length():

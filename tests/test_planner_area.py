@@ -142,6 +142,16 @@ def test_optimum_along_the_edge_of_a_narrow_area_matches_the_reference():
     check_polyline_report(plan)
 
 
+def test_a_plan_held_by_the_area_says_why_its_sweep_is_empty():
+    from gcsplan.summary import sweep_table
+
+    # The grid path already rides the edge, so no BVP is tried for its class.
+    plan = plan_path(edge_problem(), PlannerOptions(sweep_points=4))
+    assert plan.sweep == () and plan.active_bound == ActiveBound.AREA
+    assert sweep_table(plan).splitlines()[-1] == (
+        "(no BVP solves: every class refined runs along the planning area's edge and was polished as a polyline)")
+
+
 def test_free_optimum_leaves_the_narrow_area_so_the_area_changes_the_plan():
     # Without the area the best path passes the threat far above the box: the constraint binds.
     free = plan_path(edge_problem(area_m=None), PlannerOptions(sweep_points=0))
