@@ -32,6 +32,7 @@ Points are ``(2, n)`` arrays in metres; an area is ``(x_min, x_max, y_min, y_max
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -79,10 +80,14 @@ class PolishedPath:
     message: str
 
 
+@functools.lru_cache(maxsize=16)
 def _gauss_legendre(points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Nodes ``t`` in ``[0, 1]`` and weights (summing to 1) of ``points``-point Gauss-Legendre."""
+    """Nodes ``t`` in ``[0, 1]`` and weights (summing to 1) of ``points``-point Gauss-Legendre (read-only, cached)."""
     t, w = np.polynomial.legendre.leggauss(points)
-    return 0.5 * (t + 1.0), 0.5 * w
+    t, w = 0.5 * (t + 1.0), 0.5 * w
+    t.setflags(write=False)
+    w.setflags(write=False)
+    return t, w
 
 
 def polyline_integral_and_gradient(
