@@ -393,25 +393,30 @@ def _smooth(path_m: NDArray[np.float64], points: int = 201, width: int = 7) -> N
 
 
 def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
-              max_nodes: Optional[int] = None, halvings: int = 4) -> _State:
+              max_nodes: Optional[int] = None, halvings: int = 4, stretch: bool = False) -> _State:
     """Continuation from the converged ``start`` to the length ``target``.
 
     A failed step is retried from intermediate lengths (up to ``halvings`` halvings); the
     result is the solve at ``target`` (converged or not).  Every solve goes to ``tried``.
+    Guesses come from :func:`_restart`, or with ``stretch`` from :func:`_stretched` (the
+    sweep's long steps towards ``|AB|``; measured on a 100-threat field, the short steps of a
+    class's optimum to its bound take 2.0 s of solves from :func:`_restart`, 3.1 s from
+    :func:`_stretched`, for the same optimum).
     """
-    st = _fixed(ctx, *_stretched(ctx, start, target), target, max_nodes)
+    guess = _stretched if stretch else (lambda _ctx, state, length: _restart(state, length))
+    st = _fixed(ctx, *guess(ctx, start, target), target, max_nodes)
     tried.append(st)
     step = start
     for _ in range(halvings):
         if st.converged:
             break
         mid = 0.5 * (step.length_m + target)
-        inter = _fixed(ctx, *_stretched(ctx, step, mid), mid, max_nodes)
+        inter = _fixed(ctx, *guess(ctx, step, mid), mid, max_nodes)
         tried.append(inter)
         if not inter.converged:
             break
         step = inter
-        st = _fixed(ctx, *_stretched(ctx, step, target), target, max_nodes)
+        st = _fixed(ctx, *guess(ctx, step, target), target, max_nodes)
         tried.append(st)
     return st
 
@@ -517,7 +522,7 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
         prev = start
         for v in branch:
             scratch: list[_State] = []
-            st = _continue(ctx, prev, v, scratch, nodes, halvings=3)
+            st = _continue(ctx, prev, v, scratch, nodes, halvings=3, stretch=True)
             tried.extend(scratch)
             out.append(st)
             if progress is not None:
