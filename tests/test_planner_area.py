@@ -169,7 +169,11 @@ def test_length_bound_and_area_together_match_the_reference():
     assert plan.path_length_m == pytest.approx(bound, rel=1e-5)
     assert plan.active_bound == ActiveBound.MAX_LENGTH
     assert inside(plan.path_m, EDGE_AREA)
-    check_polyline_report(plan)
+    # The bounded optimum stays off the edge, so the polished polyline is handed to the BVP,
+    # whose extremal (exact, not O(1/M^2) above the optimum) replaces it.
+    assert 0.0 < plan.terminal_miss_m <= 1e-3 and plan.line_integral <= best * (1.0 + 1e-6)
+    value = line_integral_of_polyline(plan.problem.threats, plan.path_m, samples_per_segment=64)
+    assert value == pytest.approx(plan.line_integral, rel=1e-4)
 
 
 def test_an_area_that_does_not_bind_leaves_the_bvp_plan_unchanged():

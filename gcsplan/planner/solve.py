@@ -619,31 +619,69 @@ def _keep_better(optima: list[_ClassBest], new: _ClassBest) -> None:
                            signature=win.signature)
 
 
-def _polish_held(ctx: _Context, held: list[tuple[GridPath, Optional[_State]]], centres: NDArray[np.float64],
-                 known: list[float]) -> list[_ClassBest]:
-    """The classes the planning area holds, polished inside it (module docstring).
+def _coarse_polish(ctx: _Context, guess: GridPath, st: Optional[_State]) -> Optional[tuple[PolishedPath, float]]:
+    """The class's grid path polished at ``_POLISH_COARSE_SEGMENTS`` segments, with its exact value.
 
-    ``held`` the class's grid path and its BVP optimum inside the area (or ``None``); ``known``
-    the line integrals of the BVP optima.  Every class is polished coarsely from its grid path;
-    those within ``_POLISH_KEEP`` of the best known value, one per signature, to
-    ``_POLISH_SEGMENTS`` segments.  Results longer or shorter than the admissible range are dropped.
+    The value is the line integral of the polyline itself (32 samples per segment: the
+    polish's own 3-point quadrature misses threats smaller than a coarse segment); ``None``
+    when the result breaks the length range.
+    """
+    problem = ctx.problem
+    mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
+    done = polish_path(problem.threats, _smooth(guess.path_m), area_m=problem.area_m, length_range_m=(ctx.lo, ctx.hi),
+                       multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS)
+    if done.length_violation_m > 1e-6 * problem.chord_m:
+        return None
+    return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
+
+
+def _bvp_from_polyline(ctx: _Context, done: PolishedPath, tried: list[_State]) -> Optional[_State]:
+    """The BVP started from a polished polyline: at the bound its length sits on, else free (``H = 0``).
+
+    ``None`` unless it converged inside the admissible lengths (and the area).
+    """
+    problem, scaling, lo, hi = ctx.problem, ctx.scaling, ctx.lo, ctx.hi
+    nodes = int(min(max(2 * done.path_m.shape[1] - 1, 61), 801))
+    s0, y0 = initial_state(done.path_m, done.multiplier_per_s / scaling.rate_per_s, done.length_m / scaling.length_m,
+                           problem.threats, scaling, nodes)
+    rel = 1e-6 * done.length_m
+    if math.isfinite(hi) and abs(done.length_m - hi) <= rel:
+        st = _fixed(ctx, s0, y0, hi)
+    elif lo > problem.chord_m and abs(done.length_m - lo) <= rel:
+        st = _fixed(ctx, s0, y0, lo)
+    else:
+        st = _free(ctx, s0, y0, done.length_m)
+    tried.append(st)
+    ok = st.converged and lo * (1 - 1e-9) <= st.length_m <= hi * (1 + 1e-9)
+    return st if ok else None
+
+
+def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, Optional[_State], Optional[tuple[PolishedPath, float]]]],
+                    centres: NDArray[np.float64], known: list[float], tried: list[_State]) -> list[_ClassBest]:
+    """Classes the BVP did not settle, polished (module docstring).
+
+    ``todo``: the class's grid path, its BVP optimum (or ``None``) and its coarse polish if
+    already made; ``known`` the line integrals of the BVP optima.  Every class is polished
+    coarsely from its grid path; those within ``_POLISH_KEEP`` of the best known value, one per
+    signature, to ``_POLISH_SEGMENTS`` segments.  A finely polished path that does not touch the
+    planning area's edge is then handed to the BVP (:func:`_bvp_from_polyline`), whose solution
+    replaces it when it is no worse (it is exact where the polyline is ``O(1/M²)`` above the
+    optimum).  Results outside the admissible lengths are dropped.
     """
     problem = ctx.problem
     field, area, span = problem.threats, problem.area_m, (ctx.lo, ctx.hi)
     tol = 1e-6 * problem.chord_m
     coarse = []
-    for guess, st in held:
-        mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
-        done = polish_path(field, _smooth(guess.path_m), area_m=area, length_range_m=span, multiplier_per_s=mult,
-                           segments=_POLISH_COARSE_SEGMENTS)
-        if done.length_violation_m <= tol:
-            coarse.append((done, guess))
+    for guess, st, made in todo:
+        made = made if made is not None else _coarse_polish(ctx, guess, st)
+        if made is not None:
+            coarse.append((made[0], made[1], guess))
     if not coarse:
         return []
-    best_known = min(known + [c.line_integral for c, _g in coarse])
+    best_known = min(known + [value for _d, value, _g in coarse])
     out: list[_ClassBest] = []
-    for done, guess in sorted(coarse, key=lambda item: item[0].line_integral):
-        if done.line_integral > _POLISH_KEEP * best_known:
+    for done, value, guess in sorted(coarse, key=lambda item: item[1]):
+        if value > _POLISH_KEEP * best_known:
             break
         sig = winding_signature(done.path_m, centres)
         if any(o.signature == sig for o in out):
@@ -653,7 +691,14 @@ def _polish_held(ctx: _Context, held: list[tuple[GridPath, Optional[_State]]], c
                            coarsest_segments=2 * _POLISH_COARSE_SEGMENTS)
         if fine.length_violation_m > tol:
             continue
-        out.append(_ClassBest(state=None, polished=fine, product=line_integral_of_polyline(field, fine.path_m),
+        product = line_integral_of_polyline(field, fine.path_m)
+        st = None if area is not None and touches_area(fine.path_m, area) else _bvp_from_polyline(ctx, fine, tried)
+        if st is not None and st.product <= product * (1.0 + 1e-9):
+            out.append(_ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
+                                  multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
+                                  signature=winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)))
+            continue
+        out.append(_ClassBest(state=None, polished=fine, product=product,
                               length_m=fine.length_m, multiplier_per_s=fine.multiplier_per_s, miss_m=0.0,
                               guess=guess, signature=winding_signature(fine.path_m, centres)))
     return out
@@ -714,28 +759,45 @@ def plan_path(
 
     tried: list[_State] = []
     optima: list[_ClassBest] = []
-    held: list[tuple[GridPath, Optional[_State]]] = []
-    cutoff = options.class_cost_ratio * min((g.line_integral for g, _ in classes), default=0.0)
+    todo: list[tuple[GridPath, Optional[_State], Optional[tuple[PolishedPath, float]]]] = []
+    best_grid = min((g.line_integral for g, _ in classes), default=0.0)
+    exact_end = options.terminal_weight is None
+    cutoff = options.class_cost_ratio * best_grid
     for guess, _sig in classes:
         if guess.line_integral > cutoff:
             continue
         if problem.area_m is not None and touches_area(guess.path_m, problem.area_m):
             # The grid geodesic runs along the area's edge: the class's extremals would leave the
             # area (measured: most of the planning time of such cases), so it is polished only.
-            held.append((guess, None))
+            todo.append((guess, None, None))
             continue
         first = len(tried)
         st = _optimum_of_class(ctx, guess, tried)
-        if problem.area_m is not None and (st is None or any(t.left_area for t in tried[first:])):
-            held.append((guess, st))
+        left = problem.area_m is not None and any(t.left_area for t in tried[first:])
+        if left or (st is None and (problem.area_m is not None or exact_end)):
+            # An extremal left the area, or none converged (a field too fine for the mesh limit):
+            # the polish refines the class.
+            todo.append((guess, st, None))
         if st is None:
             continue
         sig = winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)
         _keep_better(optima, _ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
                                         multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m,
                                         guess=guess, signature=sig))
-    if held:
-        for best in _polish_held(ctx, held, centres, [o.product for o in optima]):
+    # A check on the BVP: the best grid classes polished coarsely.  A polyline is a path, so one
+    # cheaper than every BVP optimum proves that the BVP left the global basin (measured: 300
+    # threats of 100-300 m, where the continuation to the bound ended in a basin 3.9 % worse).
+    # With the seed's penalised end condition (21) the planner is the seed's method alone.
+    best_bvp = min((o.product for o in optima), default=math.inf)
+    queued = {id(g) for g, _st, _c in todo}
+    for guess, _sig in classes:
+        if not exact_end or guess.line_integral > _POLISH_KEEP * best_grid or id(guess) in queued:
+            continue
+        made = _coarse_polish(ctx, guess, None)
+        if made is not None and made[1] < best_bvp * (1.0 - 1e-6):
+            todo.append((guess, None, made))
+    if todo:
+        for best in _polish_classes(ctx, todo, centres, [o.product for o in optima], tried):
             _keep_better(optima, best)
     # Only the straight segment has the length |AB|; the BVP cannot reach it (H -> inf), so it is
     # evaluated directly: it wins when even the shortest detour costs more (a threat behind A).
