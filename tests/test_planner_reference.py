@@ -111,3 +111,25 @@ def test_hundred_threats_over_20_km_with_a_length_bound():
     plan = plan_path(problem(field, a, b, bound, speeds=(15.0, 25.0)), PlannerOptions(sweep_points=0))
     ref = reference_optimum(field, a, b, bound)
     check(plan, ref)
+
+
+def test_a_fine_field_of_300_small_threats_matches_the_reference():
+    # Threats of 100-300 m across a 28 km route: the BVP extremals need more mesh than the limit
+    # or end in a worse basin when continued to the bound; the polish check rescues the plan
+    # (before it, every BVP failed here and the straight segment, 66 % worse, was chosen).
+    rng = np.random.default_rng(1)
+    threats = []
+    for i in range(300):
+        x, y = rng.uniform(0.0, 20e3, 2)
+        r = rng.uniform(100.0, 300.0)
+        if i % 2 == 0:
+            threats.append(GaussianThreat(x_m=x, y_m=y, alpha=rng.uniform(0.5, 2.0), beta=r**-2, gamma=r**-2))
+        else:
+            threats.append(RationalSmoothThreat(x_m=x, y_m=y, a=rng.uniform(0.5, 2.0), b=1.0, c=r**-2, d=r**-2, n=1))
+    field = ThreatField(tuple(threats))
+    a, b = np.array([1000.0, 1000.0]), np.array([19000.0, 19000.0])
+    plan = plan_path(problem(field, a, b, 28e3, speeds=(15.0, 25.0)), PlannerOptions(sweep_points=0))
+    ref = reference_optimum(field, a, b, 28e3)
+    check(plan, ref)
+    assert plan.active_bound == ActiveBound.MAX_LENGTH
+    assert plan.path_length_m == pytest.approx(28e3, rel=1e-6)
