@@ -3,7 +3,7 @@
 :mod:`~gcsplan.planner.problem` holds the problem and its admissible lengths,
 :mod:`~gcsplan.planner.bvp` the maximum-principle BVP (20)-(23),
 :mod:`~gcsplan.planner.globalinit` the grid geodesics and homotopy classes that start it,
-:mod:`~gcsplan.planner.polish` the polyline refinement of the classes the planning area holds,
+:mod:`~gcsplan.planner.polish` the polyline refinement of the classes the BVP does not settle,
 :mod:`~gcsplan.planner.solve` Proposition 1's sweep and the choice of the path.
 """
 

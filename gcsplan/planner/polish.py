@@ -1,9 +1,11 @@
-"""Local refinement inside the planning area: a dense polyline optimised under box bounds.
+"""Local refinement as a dense polyline, optimised under box bounds (the planning area).
 
 The BVP (20)-(23) describes unconstrained extremals only.  Where the best path of a homotopy
 class rides along the edge of the planning area (a state constraint ``x(s) ∈ area``), no
 solution of (20)-(23) represents it: the extremal through that basin leaves the area and is
-rejected.  This module refines such a class directly, as a polyline
+rejected.  (The planner also uses it where the BVP does not converge in a field finer than
+its mesh limit, and as a check that the BVP stayed in the global basin: see
+:mod:`gcsplan.planner.solve`.)  This module refines such a class directly, as a polyline
 ``P = (p_0 = A, p_1, ..., p_M = B)`` whose interior vertices are the variables and the area
 their box bounds (L-BFGS-B's bounds: every iterate, hence the result, lies inside exactly).
 It minimises::

@@ -21,15 +21,25 @@ Every BVP solve is kept as a :class:`SweepSample`; a sample is converged only wh
 Hamiltonian is constant along the path and the path stays inside the planning area.  Only
 converged samples are ever chosen.
 
-The planning area is a state constraint that no extremal of (20)-(23) respects: where a class's
-best path rides along the area's edge, its BVP solutions leave the area and are rejected.  So a
-class whose grid geodesic already runs along the area's edge is not given to the BVP at all,
-and when some BVP solve of a class left the area, or none of its solves converged inside an
-area, the class is also refined by :func:`~gcsplan.planner.polish.polish_path` (a dense polyline with
-the area as box bounds, started from the class's grid path), first coarsely, then, for the
-polished classes within 2 % of the best known value, to the final resolution; the polished path
-replaces the class's BVP optimum when its line integral is lower.  A chosen polished path is
-reported as its own polyline (its ``line_integral_of_polyline``, terminal miss 0).  The sweep
+The polish, :func:`~gcsplan.planner.polish.polish_path` (a dense polyline, the area as box
+bounds, the length range by an augmented Lagrangian), refines the classes the BVP does not
+settle:
+
+* the planning area is a state constraint that no extremal of (20)-(23) respects: where a
+  class's best path rides along the area's edge its BVP solutions leave the area and are
+  rejected.  A class whose grid geodesic already runs along the edge is not given to the BVP
+  at all; one whose solves left the area is polished as well;
+* a class none of whose solves converged (a field finer than the mesh limit resolves);
+* a check on the BVP: the classes within 2 % of the best grid value are polished coarsely, and
+  when such a polyline (a path: its exact line integral is achievable) is cheaper than every
+  BVP optimum, the BVP has left the global basin and that class is refined too.
+
+Each is polished coarsely from its grid path; those within 2 % of the best known value to the
+final resolution.  A polished path off the area's edge is handed back to the BVP (at the bound
+its length sits on, else free), whose extremal replaces it when it is no worse; otherwise the
+polished path stands for its class, and, when chosen, is reported as its own polyline (its
+``line_integral_of_polyline``, terminal miss 0).  With the seed's penalised end condition
+(``terminal_weight``) only the area's classes are polished: the planner is the seed's method.  The sweep
 table stays BVP-only.  Points are ``(2, n)`` arrays in metres.
 """
 
