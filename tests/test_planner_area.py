@@ -171,7 +171,8 @@ def test_length_bound_and_area_together_match_the_reference():
     assert inside(plan.path_m, EDGE_AREA)
     # The bounded optimum stays off the edge, so the polished polyline is handed to the BVP,
     # whose extremal (exact, not O(1/M^2) above the optimum) replaces it.
-    assert 0.0 < plan.terminal_miss_m <= 1e-3 and plan.line_integral <= best * (1.0 + 1e-6)
+    assert plan.terminal_miss_m <= 1e-3 and plan.line_integral <= best * (1.0 + 1e-6)
+    assert any(smp.converged and smp.product == plan.line_integral for smp in plan.sweep)  # a BVP solve
     value = line_integral_of_polyline(plan.problem.threats, plan.path_m, samples_per_segment=64)
     assert value == pytest.approx(plan.line_integral, rel=1e-4)
 
