@@ -1,11 +1,38 @@
-"""The whole planning pipeline on a loaded scenario: 2D path, 3D trajectory, mission (no I/O).
+"""The whole planning pipeline on a loaded scenario: 2D path, speed, 3D trajectory, mission (no I/O).
 
-:func:`plan_mission` chains :func:`gcsplan.plan_path`, :func:`gcsplan.trajectory_from_plan`
-and :func:`gcsplan.mission.build.mission_from_scenario`.  One coupling the separate stages do
-not see: the planner bounds the 2D length, but the vehicle flies the 3D trajectory, which is
-longer (climbs and descents).  When the 3D length exceeds ``route.max_length`` or the 3D flight
-time exceeds ``T2``, the 2D bound is tightened by the ratio of the 2D to the 3D length and the
-path planned again (at most a few times, each recorded in ``notes``).
+:func:`plan_mission` chains :func:`gcsplan.plan_path`, the speed choice, the lift
+(:mod:`gcsplan.trajectory`) and :func:`gcsplan.mission.build.mission_from_scenario`, and couples
+what the separate stages do not see:
+
+1. **Home and takeoff.**  The home altitude and the takeoff climb-out are judged over the
+   terrain around the start (:func:`gcsplan.mission.takeoff.check_takeoff`): an underground home
+   or a climb-out into the terrain is an :class:`~gcsplan.errors.InfeasibleError` naming
+   ``altitude.home_amsl_m`` or ``mission.takeoff_alt_m``.
+2. **The speed.**  The planner picks the fastest admissible speed (Proposition 1: the risk of a
+   fixed path is ``∫ f dl / V``), but the vertical limits are gradients ``max_climb_m_s / V`` and
+   ``max_descent_m_s / V``, so a path unflyable at that speed may be flyable slower.  The speed
+   flown is the fastest flyable admissible speed of the chosen path
+   (:func:`gcsplan.feasibility.fastest_flyable_speed`, bisection to 0.01 m/s), which also
+   minimises the 3D risk of that path; :class:`SpeedChoice` records which limit held it down and
+   where.  When only a speed below ``Ṽ / T2`` flies the path (its length needs more time than
+   ``T2`` allows at that speed), the 2D path is planned again with the speed range capped there,
+   so its length bound ``V T2`` shrinks with it.
+3. **The 3D length.**  The planner bounds the 2D length, but the vehicle flies the 3D trajectory,
+   which is longer (climbs and descents).  When the 3D length exceeds ``route.max_length`` or
+   ``V T2``, the 2D bound is tightened by the ratio of the 2D to the 3D length and the path
+   planned again (at most ``max_replans`` times).
+4. **Another path.**  When no admissible speed makes the chosen path flyable, the planner's other
+   homotopy classes are tried in order of risk; then the path is planned again with each
+   unflyable stretch made costly: a gaussian threat centred on the terrain that forces the
+   profile above the ceiling, as wide as the stretch and as strong as the whole path's risk
+   (times 4 each round, at most ``max_detours`` rounds).  The chosen path's figures are then
+   those of the scenario's own field (:meth:`~gcsplan.planner.PathPlan.rated_on`).
+5. **Nothing flies.**  The error names the risk-optimal path's first unflyable stretch (distance
+   along the path and position) and the smallest change of each single limit that makes that
+   path flyable (:func:`gcsplan.feasibility.limit_changes`).
+
+Every fallback is recorded in ``MissionPlan.notes``.  The extra work is paid only when the
+first trajectory is infeasible.
 """
 
 from __future__ import annotations
@@ -13,30 +40,77 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
+import numpy as np
+
+from .errors import InfeasibleError
+from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
 from .mission.build import BuiltMission, mission_from_scenario
+from .mission.takeoff import TakeoffCheck, check_takeoff
 from .planner import ActiveBound, PathPlan, PlannerOptions, PlanningProblem, plan_path, problem_from_scenario
+from .planner.problem import admissible_speed_range
 from .scenario import Scenario
-from .trajectory import Trajectory, TrajectoryOptions, trajectory_from_plan
+from .threats import GaussianThreat, ThreatField
+from .trajectory import (
+    AltitudeShortfall,
+    PathStations,
+    Trajectory,
+    TrajectoryOptions,
+    lift_stations,
+    path_stations,
+)
 
-__all__ = ["MissionPlan", "plan_mission"]
+__all__ = ["MissionPlan", "SpeedChoice", "plan_mission", "check_home_and_takeoff"]
+
+# Each detour round multiplies the strength of the unflyable stretches' penalties by this.
+_DETOUR_GROWTH = 4.0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SpeedChoice:
+    """How the speed flown was chosen for the chosen path.
+
+    ``speed_m_s`` the speed (m/s); ``feasible_range_m_s`` the admissible speeds at which the path
+    is flyable, ``(slowest admissible, fastest flyable)``; ``limited_by`` what holds the speed
+    down: ``"max_speed"`` (the top of ``vehicle.speed_m_s``), ``"min_flight_time"`` (``Ṽ / T1``),
+    or the terrain: ``"climb"`` / ``"descent"`` (the stretch just above the speed needs a
+    steeper climb or descent) or ``"band"`` (ceiling below clearance); ``limited_at_m`` the
+    horizontal distance along the path (m) of that stretch's worst point, None when it is not
+    the terrain; ``evaluations`` the envelopes the search computed.
+    """
+
+    speed_m_s: float
+    feasible_range_m_s: tuple[float, float]
+    limited_by: str
+    limited_at_m: Optional[float]
+    evaluations: int
+
+    @property
+    def description(self) -> str:
+        """E.g. ``"descent at 12.6 km"`` or ``"max_speed"``."""
+        if self.limited_at_m is None:
+            return self.limited_by
+        return f"{self.limited_by} at {self.limited_at_m / 1000.0:.1f} km"
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class MissionPlan:
-    """Everything one scenario produced: the 2D plan, the trajectory, the mission.
+    """Everything one scenario produced: the 2D plan, the speed, the trajectory, the mission.
 
-    ``problem`` is the 2D problem the chosen plan solved (its length bound may be tighter
-    than the scenario's, see the module docstring); ``notes`` what was adjusted and why;
-    ``timings_s`` the wall time of each stage, seconds; ``active_bound`` the scenario limit
-    that decides the length (``plan.active_bound`` in the scenario's terms: a bound tightened
-    for the 3D length is reported as the limit it stands for).
+    ``problem`` is the 2D problem the chosen plan solved (its length bound or speed range may be
+    tighter than the scenario's, see the module docstring); ``plan`` the chosen path at the speed
+    flown; ``speed`` how that speed was chosen; ``takeoff`` the home and climb-out check;
+    ``notes`` what was adjusted and why; ``timings_s`` the wall time of each stage, seconds;
+    ``active_bound`` the scenario limit that decides the length (``plan.active_bound`` in the
+    scenario's terms: a bound tightened for the 3D length is reported as the limit it stands for).
     """
 
     scenario: Scenario
     problem: PlanningProblem
     plan: PathPlan
+    speed: SpeedChoice
+    takeoff: TakeoffCheck
     trajectory: Trajectory
     built: BuiltMission
     notes: tuple[str, ...]
@@ -50,42 +124,285 @@ def _length_limit_3d(scenario: Scenario, speed_m_s: float) -> float:
     return min(limit, speed_m_s * scenario.vehicle.flight_time_max_s)
 
 
+def _limits(scenario: Scenario) -> AltitudeLimits:
+    return AltitudeLimits(clearance_m=scenario.altitude.clearance_m, ceiling_m=scenario.altitude.ceiling_m,
+                          max_climb_m_s=scenario.vehicle.max_climb_m_s,
+                          max_descent_m_s=scenario.vehicle.max_descent_m_s)
+
+
+def _where(scenario: Scenario, stations: PathStations, index: int) -> str:
+    x, y = (float(v) for v in stations.xy_m[:, index])
+    lat, lon = (float(v) for v in scenario.frame.enu_to_geodetic(x, y))
+    return f"({lat:.5f}, {lon:.5f})"
+
+
+def check_home_and_takeoff(scenario: Scenario, speed_m_s: float) -> TakeoffCheck:
+    """The home and takeoff climb-out of ``scenario`` at ``speed_m_s`` (m/s), raising when unsafe.
+
+    The home altitude is ``altitude.home_amsl_m`` (default: the terrain at the start); the
+    climb-out gradient is ``vehicle.max_climb_m_s / speed_m_s``.  Raises
+    :class:`~gcsplan.errors.InfeasibleError` naming ``altitude.home_amsl_m`` (an underground
+    home) or ``mission.takeoff_alt_m`` (a climb-out into the terrain, with the takeoff
+    altitude or climb rate that would clear it).
+    """
+    start = np.asarray(scenario.start_xy_m, dtype=float)
+    ground = float(scenario.terrain.height_m(start))
+    home = ground if scenario.altitude.home_amsl_m is None else float(scenario.altitude.home_amsl_m)
+    gradient = scenario.vehicle.max_climb_m_s / speed_m_s
+    check = check_takeoff(scenario.terrain, start, home_amsl_m=home, takeoff_alt_m=scenario.mission.takeoff_alt_m,
+                          climb_gradient=gradient)
+    if not check.home_ok:
+        raise InfeasibleError(
+            f"altitude.home_amsl_m: the home at {home:.1f} m AMSL lies {ground - home:.1f} m below the terrain"
+            f" at the start ({ground:.1f} m AMSL); give the home's true altitude, at least {ground:.1f} m"
+        )
+    if not check.climb_ok:
+        x, y = check.worst_xy_m
+        lat, lon = (float(v) for v in scenario.frame.enu_to_geodetic(x, y))
+        fixes = []
+        if check.max_takeoff_alt_m is not None:
+            fixes.append(f"mission.takeoff_alt_m <= {check.max_takeoff_alt_m:.1f}")
+        if check.min_climb_gradient is not None:
+            rate = math.floor(check.min_climb_gradient * speed_m_s * 10.0 + 1e-9) / 10.0 + 0.1
+            fixes.append(f"vehicle.max_climb_m_s >= {rate:.1f}")
+        fix = "; " + " or ".join(fixes) + " clears it" if fixes else ""
+        raise InfeasibleError(
+            f"mission.takeoff_alt_m: the climb-out to {check.takeoff_alt_m:g} m above home (climb gradient"
+            f" {gradient:.4g}, {check.radius_m:.0f} m from home in any direction) meets terrain of"
+            f" {check.worst_terrain_m:.1f} m AMSL {check.worst_distance_m:.0f} m from home ({lat:.5f}, {lon:.5f}),"
+            f" {-check.min_height_m:.1f} m above the climb{fix}"
+        )
+    return check
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _Flight:
+    plan: PathPlan
+    problem: PlanningProblem
+    trajectory: Trajectory
+    speed: SpeedChoice
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _Unflyable:
+    plan: PathPlan
+    stations: PathStations
+    search: SpeedSearch
+
+    @property
+    def shortfall(self) -> AltitudeShortfall:
+        """The first unflyable stretch at the slowest speed searched (an unflyable search always has one)."""
+        found = self.search.check.shortfall
+        if found is None:
+            raise RuntimeError("pipeline: an unflyable path without a shortfall")
+        return found
+
+
+class _Run:
+    """The state of one :func:`plan_mission` call: timings, notes, options."""
+
+    def __init__(self, scenario: Scenario, planner_options: PlannerOptions, trajectory_options: TrajectoryOptions,
+                 progress: Optional[Callable[[int, int], None]], max_replans: int):
+        self.scenario = scenario
+        self.planner_options = planner_options
+        self.trajectory_options = trajectory_options
+        self.progress = progress
+        self.max_replans = max_replans
+        self.limits = _limits(scenario)
+        self.timings: list[tuple[str, float]] = []
+        self.notes: list[str] = []
+        self.tightened = False  # a 2D length bound was tightened for the 3D length
+
+    def timed(self, name: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        t0 = time.perf_counter()
+        out = fn(*args, **kw)
+        self.timings.append((name, time.perf_counter() - t0))
+        return out
+
+    def plan(self, problem: PlanningProblem, penalties: tuple[GaussianThreat, ...] = ()) -> PathPlan:
+        """The 2D plan of ``problem``, on its field plus ``penalties`` when there are any."""
+        if not penalties:
+            return self.timed("plan", plan_path, problem, self.planner_options, self.progress)
+        costly = replace(problem, threats=ThreatField(problem.threats.sources + penalties))
+        return self.timed("plan", plan_path, costly, self.planner_options, self.progress).rated_on(problem)
+
+    def stations(self, plan: PathPlan) -> PathStations:
+        return self.timed("trajectory", path_stations, plan.path_m, self.scenario.terrain,
+                          options=self.trajectory_options)
+
+    def lift(self, stations: PathStations, speed_m_s: float) -> Trajectory:
+        sc = self.scenario
+        return self.timed(
+            "trajectory", lift_stations, stations, speed_m_s=speed_m_s, clearance_m=sc.altitude.clearance_m,
+            ceiling_m=sc.altitude.ceiling_m, max_climb_m_s=sc.vehicle.max_climb_m_s,
+            max_descent_m_s=sc.vehicle.max_descent_m_s, threats=sc.threats, max_bank_deg=sc.vehicle.max_bank_deg,
+            options=self.trajectory_options,
+        )
+
+    def search(self, stations: PathStations, low: float, high: float) -> SpeedSearch:
+        return self.timed("speed", fastest_flyable_speed, stations, self.limits, low, high)
+
+    def fly(self, plan: PathPlan, penalties: tuple[GaussianThreat, ...] = ()) -> _Flight | _Unflyable:
+        """The fastest flyable flight of ``plan`` (re-planned for the speed and the 3D length), or why none flies."""
+        sc = self.scenario
+        v1, v2 = sc.vehicle.speed_min_m_s, sc.vehicle.speed_max_m_s
+        problem = plan.problem
+        for attempt in range(self.max_replans + 1):
+            stations = self.stations(plan)
+            low = admissible_speed_range(problem, plan.path_length_m)[0]
+            found = self.search(stations, low, plan.speed_m_s)
+            if not found.flyable:
+                slower = self.search(stations, v1, low) if low > v1 * (1.0 + 1e-9) else None
+                if slower is None or not slower.flyable or attempt == self.max_replans:
+                    return _Unflyable(plan=plan, stations=stations, search=found)
+                cap = float(slower.speed_m_s)  # type: ignore[arg-type]
+                self.notes.append(
+                    f"the path ({plan.path_length_m:.6g} m) is flyable only below {low:.4g} m/s, too slow to fly"
+                    f" it within {sc.vehicle.flight_time_max_s:.6g} s; planned again for speeds up to {cap:.4g} m/s"
+                )
+                problem = replace(problem, speed_range_m_s=(v1, cap))
+                plan = self.plan(problem, penalties)
+                continue
+            speed = float(found.speed_m_s)  # type: ignore[arg-type]
+            flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
+            traj = self.lift(stations, speed)
+            choice = _speed_choice(flown, found, v2)
+            limit = _length_limit_3d(sc, speed)
+            if traj.length_3d_m <= limit * (1.0 + 1e-6) or attempt == self.max_replans:
+                return _Flight(plan=flown, problem=problem, trajectory=traj, speed=choice)
+            # The 3D/2D length ratio barely changes with the bound: one step usually suffices.
+            bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-5)
+            self.notes.append(
+                f"the 3D trajectory ({traj.length_3d_m:.6g} m, {traj.flight_time_s:.6g} s) exceeded the length or time"
+                f" limit; 2D length bound tightened to {bound:.6g} m and the path planned again"
+            )
+            self.tightened = True
+            problem = replace(problem, max_length_m=bound)
+            if speed < v2 * (1.0 - 1e-12):
+                problem = replace(problem, speed_range_m_s=(v1, speed))
+            plan = self.plan(problem, penalties)
+        raise AssertionError("unreachable")  # pragma: no cover - the loop returns on its last attempt
+
+
+def _speed_choice(plan: PathPlan, found: SpeedSearch, v2: float) -> SpeedChoice:
+    speed = float(found.speed_m_s)  # type: ignore[arg-type]
+    low = found.range_m_s[0]
+    if found.limiting is not None:
+        by, at = str(found.limiting.kind), found.limiting.distance_m
+    elif speed >= v2 * (1.0 - 1e-12):
+        by, at = "max_speed", None
+    else:
+        by, at = "min_flight_time", None
+    return SpeedChoice(speed_m_s=speed, feasible_range_m_s=(low, speed), limited_by=by, limited_at_m=at,
+                       evaluations=found.evaluations)
+
+
+def _penalty(fail: _Unflyable, strength: float, chord_m: float) -> GaussianThreat:
+    """A gaussian threat over the terrain that makes ``fail``'s unflyable stretch unflyable: centred on the
+    station whose terrain forces the profile above the ceiling, as wide as the stretch (at least 3 % of
+    ``|AB|``), with a line integral across it of ``strength`` (hazard·m)."""
+    sf = fail.shortfall
+    width = max(abs(sf.distance_m - sf.source_distance_m), 0.03 * chord_m)
+    beta = 1.0 / (2.0 * width * width)
+    alpha = strength / (width * math.sqrt(2.0 * math.pi))
+    x, y = (float(v) for v in fail.stations.xy_m[:, sf.source_index])
+    return GaussianThreat(x_m=x, y_m=y, alpha=alpha, beta=beta, gamma=beta)
+
+
+def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int) -> InfeasibleError:
+    """The error when no path flies: where the risk-optimal path fails, what was tried, what would fix it."""
+    sc = run.scenario
+    sf = first.shortfall
+    speed = first.search.range_m_s[0]
+    changes: tuple[LimitChange, ...] = limit_changes(
+        first.stations, run.limits, speed, min_speed_m_s=sc.vehicle.speed_min_m_s,
+        max_time_s=sc.vehicle.flight_time_max_s, max_length_m=math.inf if sc.max_length_m is None else sc.max_length_m,
+    )
+    if changes:
+        fix = "any one of these makes it flyable: " + ", ".join(str(c) for c in changes)
+    else:
+        fix = "no change of a single limit makes it flyable"
+    paths = f"{tried} other path{'' if tried == 1 else 's'}"
+    replans = f"{rounds} re-plan{'' if rounds == 1 else 's'} around the unflyable stretches"
+    return InfeasibleError(
+        f"{sf.message} {_where(sc, first.stations, sf.index)}, even at the slowest admissible speed"
+        f" {speed:.4g} m/s; {paths} and {replans} found nothing flyable; {fix}"
+    )
+
+
+def _check_home(scenario: Scenario) -> None:
+    """Raise (as :func:`check_home_and_takeoff`) when the home lies below the terrain at the start."""
+    if scenario.altitude.home_amsl_m is None:
+        return
+    ground = float(scenario.terrain.height_m(np.asarray(scenario.start_xy_m, dtype=float)))
+    if scenario.altitude.home_amsl_m < ground:
+        check_home_and_takeoff(scenario, scenario.vehicle.speed_min_m_s)
+
+
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
-    progress: Optional[Callable[[int, int], None]] = None, max_replans: int = 3,
+    progress: Optional[Callable[[int, int], None]] = None, max_replans: int = 3, max_detours: int = 3,
 ) -> MissionPlan:
-    """Plan ``scenario`` end to end (module docstring).  Raises what the stages raise."""
-    timings: list[tuple[str, float]] = []
-    notes: list[str] = []
+    """Plan ``scenario`` end to end (module docstring).  Raises what the stages raise.
+
+    ``max_replans`` bounds the re-plans for the speed and the 3D length of one path,
+    ``max_detours`` the rounds of re-planning around unflyable stretches.
+    """
+    run = _Run(scenario, planner_options, trajectory_options, progress, max_replans)
     problem = problem_from_scenario(scenario)
-
-    def timed(name: str, fn, *args, **kw):
-        t0 = time.perf_counter()
-        out = fn(*args, **kw)
-        timings.append((name, time.perf_counter() - t0))
-        return out
-
-    plan = timed("plan", plan_path, problem, planner_options, progress)
-    traj = timed("trajectory", trajectory_from_plan, plan, scenario, options=trajectory_options)
-    for _ in range(max_replans):
-        limit = _length_limit_3d(scenario, plan.speed_m_s)
-        if traj.length_3d_m <= limit * (1.0 + 1e-6):
-            break
-        # The 3D/2D length ratio barely changes with the bound: one step usually suffices.
-        bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-5)
-        notes.append(
-            f"the 3D trajectory ({traj.length_3d_m:.6g} m, {traj.flight_time_s:.6g} s) exceeded the length or time"
-            f" limit; 2D length bound tightened to {bound:.6g} m and the path planned again"
+    _check_home(scenario)  # before any planning; the climb-out is judged at the speed flown
+    best = run.plan(problem)
+    outcome = run.fly(best)
+    if isinstance(outcome, _Unflyable):
+        first = outcome
+        why = first.shortfall.message.removeprefix("trajectory: altitude: ")
+        tried = 0
+        for cand in sorted(best.candidates, key=lambda c: c.line_integral):
+            if cand.index == best.chosen:
+                continue
+            tried += 1
+            other = run.fly(best.with_candidate(cand.index))
+            if isinstance(other, _Flight):
+                run.notes.append(
+                    f"the risk-optimal path is unflyable at every admissible speed ({why}); flying homotopy class"
+                    f" {cand.index} instead (line integral {cand.line_integral:.6g}, best {best.line_integral:.6g})"
+                )
+                outcome = other
+                break
+        rounds = 0
+        penalties: tuple[GaussianThreat, ...] = ()
+        last: _Flight | _Unflyable = outcome
+        strength = max(best.line_integral, 1e-12)
+        while isinstance(outcome, _Unflyable) and isinstance(last, _Unflyable) and rounds < max_detours:
+            rounds += 1
+            penalties = penalties + (_penalty(last, strength, problem.chord_m),)
+            strength *= _DETOUR_GROWTH
+            last = run.fly(run.plan(problem, penalties), penalties)
+            if isinstance(last, _Flight):
+                run.notes.append(
+                    f"the risk-optimal path is unflyable at every admissible speed ({why}); planned again with"
+                    f" {len(penalties)} unflyable stretch{'es' if len(penalties) != 1 else ''} made costly"
+                    f" (line integral {last.plan.line_integral:.6g}, best {best.line_integral:.6g});"
+                    " the sweep table is not kept"
+                )
+                outcome = last
+        if isinstance(outcome, _Unflyable):
+            raise _nothing_flies(run, first, tried, rounds)
+    flight = outcome
+    takeoff = check_home_and_takeoff(scenario, flight.speed.speed_m_s)
+    if flight.speed.limited_at_m is not None:
+        run.notes.append(
+            f"speed {flight.speed.speed_m_s:.4g} m/s, the fastest flyable (limited by {flight.speed.description});"
+            f" the planner's fastest admissible speed was {best.speed_m_s:.4g} m/s"
         )
-        problem = replace(problem, max_length_m=bound)
-        plan = timed("plan", plan_path, problem, planner_options, progress)
-        traj = timed("trajectory", trajectory_from_plan, plan, scenario, options=trajectory_options)
-    built = timed("mission", mission_from_scenario, traj, scenario)
+    built = run.timed("mission", mission_from_scenario, flight.trajectory, scenario)
+    plan = flight.plan
     bound = plan.active_bound
-    if notes and bound == ActiveBound.MAX_LENGTH:
+    if run.tightened and bound == ActiveBound.MAX_LENGTH:
         by_time = plan.speed_m_s * scenario.vehicle.flight_time_max_s
         user = math.inf if scenario.max_length_m is None else scenario.max_length_m
         bound = ActiveBound.SPEED_TIME if by_time < user else ActiveBound.MAX_LENGTH
-    return MissionPlan(scenario=scenario, problem=problem, plan=plan, trajectory=traj, built=built,
-                       notes=tuple(notes), timings_s=tuple(timings), active_bound=bound)
+    return MissionPlan(scenario=scenario, problem=flight.problem, plan=plan, speed=flight.speed, takeoff=takeoff,
+                       trajectory=flight.trajectory, built=built, notes=tuple(run.notes),
+                       timings_s=tuple(run.timings), active_bound=bound)

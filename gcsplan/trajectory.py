@@ -90,6 +90,13 @@ __all__ = [
     "path_curvature",
     "risk_along",
     "lift_path",
+    "ShortfallKind",
+    "AltitudeShortfall",
+    "ProfileCheck",
+    "PathStations",
+    "path_stations",
+    "check_profile",
+    "lift_stations",
     "trajectory_from_plan",
     "trajectory_csv",
     "trajectory_summary",
@@ -401,6 +408,131 @@ def lowest_profile(
     return _envelope(s, lower, c, d)[0]
 
 
+class ShortfallKind(StrEnum):
+    """Why an altitude profile cannot meet its ceiling somewhere.
+
+    ``climb``: a ridge ahead too steep to climb (the climb gradient holds the profile up before
+    it); ``descent``: terrain behind too high to descend from (the descent gradient holds it up
+    after it); ``band``: the ceiling lies below the clearance at a station.
+    """
+
+    CLIMB = "climb"
+    DESCENT = "descent"
+    BAND = "band"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AltitudeShortfall:
+    """Where and by how much the lowest admissible profile breaks the ceiling (one stretch of it).
+
+    ``kind`` a :class:`ShortfallKind`; ``index`` the station of the worst point of the first
+    stretch where the profile must rise above the ceiling, at ``distance_m`` along the path
+    (horizontal metres); ``source_index`` / ``source_distance_m`` the station whose terrain forces
+    it (the ridge ahead or the terrain behind; ``index`` itself for ``band``); ``needed_amsl_m``
+    the profile's altitude there and ``ceiling_amsl_m`` the ceiling (m AMSL), so ``excess_m`` is
+    their difference (> 0); ``terrain_m`` and ``ceiling_m`` the terrain (m AMSL) and the ceiling
+    above it (m) at the station, ``clearance_m`` the clearance asked there (m); ``gradient`` the
+    limiting climb or descent gradient (0 for ``band``).
+    """
+
+    kind: ShortfallKind
+    index: int
+    distance_m: float
+    source_index: int
+    source_distance_m: float
+    needed_amsl_m: float
+    ceiling_amsl_m: float
+    excess_m: float
+    terrain_m: float
+    ceiling_m: float
+    clearance_m: float
+    gradient: float
+
+    @property
+    def message(self) -> str:
+        """The one-line reason, ``trajectory: altitude: ...`` (what :func:`altitude_profile` raises)."""
+        if self.kind is ShortfallKind.BAND:
+            return (
+                f"trajectory: altitude: ceiling below clearance at {self.distance_m:.1f} m along the path:"
+                f" needs {self.needed_amsl_m:.1f} m AMSL (clearance {self.clearance_m:.1f} m over terrain"
+                f" {self.terrain_m:.1f} m), {self.excess_m:.1f} m above the ceiling {self.ceiling_amsl_m:.1f} m AMSL"
+                f" (ceiling {self.ceiling_m:.1f} m)"
+            )
+        if self.kind is ShortfallKind.CLIMB:
+            cause = f"ridge too steep to climb before {self.source_distance_m:.1f} m (climb gradient {self.gradient:.4g})"
+        else:
+            cause = f"terrain too high to descend from after {self.source_distance_m:.1f} m (descent gradient {self.gradient:.4g})"
+        return (
+            f"trajectory: altitude: {cause}: needs {self.needed_amsl_m:.1f} m AMSL at {self.distance_m:.1f} m along"
+            f" the path, {self.excess_m:.1f} m above the ceiling {self.ceiling_amsl_m:.1f} m AMSL"
+            f" (terrain {self.terrain_m:.1f} m + ceiling {self.ceiling_m:.1f} m)"
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class ProfileCheck:
+    """The lowest admissible profile of a path and whether it stays under the ceiling.
+
+    ``envelope_m`` (n,) the lowest profile (m AMSL) meeting the clearance and gradient limits
+    (it may break the ceiling); ``max_excess_m`` the largest ``envelope - ceiling`` over every
+    station (m; negative: the least room under the ceiling), so raising the ceiling or lowering
+    the clearance by more than it makes the profile admissible; ``shortfall`` the first stretch
+    that breaks the ceiling, or None when the profile is admissible; ``length_3d_m`` the 3D
+    length of the envelope's polyline (m).
+    """
+
+    envelope_m: NDArray[np.float64]
+    max_excess_m: float
+    shortfall: AltitudeShortfall | None
+    length_3d_m: float
+
+    @property
+    def ok(self) -> bool:
+        """True when the envelope meets every limit."""
+        return self.shortfall is None
+
+
+def _check_envelope(
+    s: NDArray, terrain: NDArray, clearance: NDArray, ceiling: NDArray, c: float, d: float,
+    c_named: float, d_named: float,
+) -> ProfileCheck:
+    """The envelope of validated arrays (n,) at gradients ``c``, ``d`` and its first shortfall.
+
+    ``c_named`` and ``d_named`` are the gradients the messages name (the limits without margin).
+    """
+    n = s.size
+    lower = terrain + clearance
+    upper = terrain + ceiling
+    inverted = ceiling < clearance
+    z, source = _envelope(s, lower, c, d)
+    excess = z - upper
+    max_excess = float(excess.max())
+    length = float(np.hypot(np.diff(s), np.diff(z)).sum())
+    shortfall = None
+    if inverted.any():
+        i = int(np.flatnonzero(inverted)[0])
+        shortfall = AltitudeShortfall(
+            kind=ShortfallKind.BAND, index=i, distance_m=float(s[i]), source_index=i, source_distance_m=float(s[i]),
+            needed_amsl_m=float(lower[i]), ceiling_amsl_m=float(upper[i]), excess_m=float(lower[i] - upper[i]),
+            terrain_m=float(terrain[i]), ceiling_m=float(ceiling[i]), clearance_m=float(clearance[i]), gradient=0.0,
+        )
+    else:
+        over = excess > _ROUNDING_M
+        if over.any():
+            first = int(np.flatnonzero(over)[0])
+            stop = first + int(np.argmin(over[first:])) if not over[first:].all() else n
+            i = first + int(np.argmax(excess[first:stop]))
+            j = int(source[i])
+            kind = ShortfallKind.CLIMB if j > i else ShortfallKind.DESCENT
+            shortfall = AltitudeShortfall(
+                kind=kind, index=i, distance_m=float(s[i]), source_index=j, source_distance_m=float(s[j]),
+                needed_amsl_m=float(z[i]), ceiling_amsl_m=float(upper[i]), excess_m=float(excess[i]),
+                terrain_m=float(terrain[i]), ceiling_m=float(ceiling[i]), clearance_m=float(clearance[i]),
+                gradient=c_named if kind is ShortfallKind.CLIMB else d_named,
+            )
+    return ProfileCheck(envelope_m=_readonly(z), max_excess_m=max_excess, shortfall=shortfall, length_3d_m=length)
+
+
 def altitude_profile(
     distance_m: ArrayLike,
     terrain_m: ArrayLike,
@@ -453,36 +585,10 @@ def altitude_profile(
     margin = float(gradient_margin)
     if not 0.0 <= margin < 1.0:
         raise ValueError(f"trajectory: gradient_margin: must be >= 0 and < 1, got {gradient_margin!r}")
-    lower = terrain + clearance
-    upper = terrain + ceiling
-
-    inverted = ceiling < clearance
-    if inverted.any():
-        i = int(np.flatnonzero(inverted)[0])
-        raise InfeasibleError(
-            f"trajectory: altitude: ceiling below clearance at {s[i]:.1f} m along the path:"
-            f" needs {lower[i]:.1f} m AMSL (clearance {clearance[i]:.1f} m over terrain {terrain[i]:.1f} m),"
-            f" {lower[i] - upper[i]:.1f} m above the ceiling {upper[i]:.1f} m AMSL (ceiling {ceiling[i]:.1f} m)"
-        )
-
-    z, source = _envelope(s, lower, c * (1.0 - margin), d * (1.0 - margin))
-    excess = z - upper
-    over = excess > _ROUNDING_M
-    if over.any():
-        first = int(np.flatnonzero(over)[0])
-        stop = first + int(np.argmin(over[first:])) if not over[first:].all() else n
-        i = first + int(np.argmax(excess[first:stop]))
-        j = int(source[i])
-        if j > i:
-            cause = f"ridge too steep to climb before {s[j]:.1f} m (climb gradient {c:.4g})"
-        else:
-            cause = f"terrain too high to descend from after {s[j]:.1f} m (descent gradient {d:.4g})"
-        raise InfeasibleError(
-            f"trajectory: altitude: {cause}: needs {z[i]:.1f} m AMSL at {s[i]:.1f} m along the path,"
-            f" {excess[i]:.1f} m above the ceiling {upper[i]:.1f} m AMSL"
-            f" (terrain {terrain[i]:.1f} m + ceiling {ceiling[i]:.1f} m)"
-        )
-    return z
+    check = _check_envelope(s, terrain, clearance, ceiling, c * (1.0 - margin), d * (1.0 - margin), c, d)
+    if check.shortfall is not None:
+        raise InfeasibleError(check.shortfall.message)
+    return check.envelope_m
 
 
 def between_stations(
@@ -719,6 +825,143 @@ def _densify(xy: NDArray, min_samples: int, max_step_m: float | None) -> tuple[N
     return dense, s, s_vertices
 
 
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class PathStations:
+    """A 2D path's stations and what the terrain does under them: everything of the lift that
+    does not depend on the speed (:func:`path_stations`).
+
+    ``vertices_m`` (2, m) the path's distinct vertices; ``vertex_distance_m`` (m,) their distance
+    along it; ``xy_m`` (2, n) the stations; ``distance_m`` (n,) horizontal distance along the path
+    (m); ``terrain_m`` (n,) terrain heights (m AMSL); ``bulge_m`` and ``sag_m`` (n,) how far the
+    terrain rises above / falls below the chord between stations (:func:`between_stations`).
+    Read-only arrays.
+    """
+
+    vertices_m: NDArray[np.float64]
+    vertex_distance_m: NDArray[np.float64]
+    xy_m: NDArray[np.float64]
+    distance_m: NDArray[np.float64]
+    terrain_m: NDArray[np.float64]
+    bulge_m: NDArray[np.float64]
+    sag_m: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        for name in ("vertices_m", "vertex_distance_m", "xy_m", "distance_m", "terrain_m", "bulge_m", "sag_m"):
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+
+    @property
+    def length_2d_m(self) -> float:
+        """The horizontal length of the path (m)."""
+        return float(self.distance_m[-1])
+
+
+def path_stations(path_m: ArrayLike, terrain: Terrain, *, options: TrajectoryOptions = TrajectoryOptions()) -> PathStations:
+    """The stations of the 2D path ``path_m`` (2, n) metres over ``terrain`` (step 1 of the module docstring).
+
+    Repeated points are dropped; each segment is subdivided evenly (``options.min_samples``,
+    ``options.max_step_m``).  Raises ``ValueError`` for a malformed path and
+    :class:`~gcsplan.errors.OutOfTerrainError` when it leaves the terrain data.
+    """
+    xy = np.asarray(path_m, dtype=float)
+    if xy.ndim != 2 or xy.shape[0] != 2 or xy.shape[1] < 2:
+        raise ValueError(f"trajectory: path_m: expected shape (2, n) with n >= 2, got {xy.shape}")
+    if not np.isfinite(xy).all():
+        i = int(np.flatnonzero(~np.isfinite(xy).all(axis=0))[0])
+        raise ValueError(f"trajectory: path_m[:, {i}]: must be finite, got ({xy[0, i]!r}, {xy[1, i]!r})")
+    # Repeated points carry no direction; keep the first of each run.
+    keep = np.concatenate(([True], (np.diff(xy, axis=1) != 0).any(axis=0)))
+    xy = xy[:, keep]
+    if xy.shape[1] < 2:
+        raise ValueError("trajectory: path_m: every point coincides with the first")
+    dense_xy, s, s_vertices = _densify(xy, options.min_samples, options.max_step_m)
+    terrain_m = np.asarray(terrain.height_m(dense_xy), dtype=float)
+    bulge, sag = between_stations(dense_xy, terrain_m, terrain)
+    return PathStations(vertices_m=xy, vertex_distance_m=s_vertices, xy_m=dense_xy, distance_m=s,
+                        terrain_m=terrain_m, bulge_m=bulge, sag_m=sag)
+
+
+def _check_limits(speed_m_s: float, max_climb_m_s: float, max_descent_m_s: float,
+                  clearance_m: float, ceiling_m: float) -> float:
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"trajectory: speed_m_s: must be finite and > 0, got {speed_m_s!r}")
+    for name, value in (("max_climb_m_s", max_climb_m_s), ("max_descent_m_s", max_descent_m_s)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"trajectory: {name}: must be finite and > 0, got {value!r}")
+    for name, value in (("clearance_m", clearance_m), ("ceiling_m", ceiling_m)):
+        if not math.isfinite(value):
+            raise ValueError(f"trajectory: {name}: must be finite, got {value!r}")
+    return v
+
+
+def check_profile(
+    stations: PathStations, *, speed_m_s: float, clearance_m: float, ceiling_m: float,
+    max_climb_m_s: float, max_descent_m_s: float,
+) -> ProfileCheck:
+    """Whether the path of ``stations`` can be flown at ``speed_m_s`` within the altitude limits.
+
+    The exact envelope :func:`lift_path` would fly (clearance raised by the bulge, ceiling lowered
+    by the sag, gradients ``max_climb_m_s / V`` and ``max_descent_m_s / V`` kept
+    :data:`GRADIENT_MARGIN` inside), reported as data instead of raised: a
+    :class:`ProfileCheck`.  Linear in the number of stations; at a lower speed the gradients are
+    steeper, so the check passes at every speed below one where it passes.
+    """
+    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m)
+    c, d = max_climb_m_s / v, max_descent_m_s / v
+    st = stations
+    return _check_envelope(st.distance_m, st.terrain_m, clearance_m + st.bulge_m, ceiling_m - st.sag_m,
+                           c * (1.0 - GRADIENT_MARGIN), d * (1.0 - GRADIENT_MARGIN), c, d)
+
+
+def lift_stations(
+    stations: PathStations,
+    *,
+    speed_m_s: float,
+    clearance_m: float,
+    ceiling_m: float,
+    max_climb_m_s: float,
+    max_descent_m_s: float,
+    threats: ThreatField,
+    max_bank_deg: float | None = None,
+    options: TrajectoryOptions = TrajectoryOptions(),
+) -> Trajectory:
+    """:func:`lift_path` on stations already computed by :func:`path_stations` (same arguments)."""
+    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m)
+    if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
+        raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
+    check = check_profile(stations, speed_m_s=v, clearance_m=clearance_m, ceiling_m=ceiling_m,
+                          max_climb_m_s=max_climb_m_s, max_descent_m_s=max_descent_m_s)
+    if check.shortfall is not None:
+        raise InfeasibleError(check.shortfall.message)
+    c, d = max_climb_m_s / v, max_descent_m_s / v
+    st = stations
+    s, terrain_m = st.distance_m, st.terrain_m
+    envelope = check.envelope_m
+    inside = {"max_climb_gradient": c * (1.0 - GRADIENT_MARGIN), "max_descent_gradient": d * (1.0 - GRADIENT_MARGIN)}
+    z, method, corrected = smooth_profile(s, envelope, terrain_m + ceiling_m - st.sag_m, options=options, **inside)
+    xyz = np.vstack((st.xy_m, z))
+    t, length = constant_speed_times(xyz, v)
+    kappa = np.interp(s, st.vertex_distance_m, path_curvature(st.vertices_m))
+    return Trajectory(
+        t_s=t,
+        xyz_m=xyz,
+        terrain_m=terrain_m,
+        distance_m=length,
+        horizontal_distance_m=s,
+        envelope_m=envelope,
+        curvature_per_m=kappa,
+        speed_m_s=v,
+        clearance_m=float(clearance_m),
+        ceiling_m=float(ceiling_m),
+        climb_gradient_limit=c,
+        descent_gradient_limit=d,
+        risk_3d=risk_along(threats, xyz, v),
+        bank_limit_deg=max_bank_deg,
+        profile_method=method,
+        corrected_samples=corrected,
+    )
+
+
 def lift_path(
     path_m: ArrayLike,
     terrain: Terrain,
@@ -739,9 +982,9 @@ def lift_path(
     gradient limits ``max_climb_m_s / V`` and ``max_descent_m_s / V``;
     ``threats`` the field whose risk ``∫ f dt`` is reported; ``max_bank_deg``
     the vehicle's bank limit (degrees) the dynamics are flagged against, or
-    None.  Steps: stations on the path (:class:`TrajectoryOptions`), terrain
+    None.  Steps: stations on the path (:func:`path_stations`), terrain
     heights and what the terrain does between stations (:func:`between_stations`),
-    the exact envelope (:func:`altitude_profile`) with the clearance raised by the
+    the exact envelope (:func:`check_profile`, :func:`altitude_profile`) with the clearance raised by the
     bulge and the ceiling lowered by the sag at each station and the gradients
     :data:`GRADIENT_MARGIN` inside the limits, the smooth corrected profile
     (:func:`smooth_profile`), re-timing (:func:`constant_speed_times`, eq. (24)),
@@ -753,58 +996,13 @@ def lift_path(
     cannot be met, :class:`~gcsplan.errors.OutOfTerrainError` when the path
     leaves the terrain data, ``ValueError`` for misuse.
     """
-    xy = np.asarray(path_m, dtype=float)
-    if xy.ndim != 2 or xy.shape[0] != 2 or xy.shape[1] < 2:
-        raise ValueError(f"trajectory: path_m: expected shape (2, n) with n >= 2, got {xy.shape}")
-    if not np.isfinite(xy).all():
-        i = int(np.flatnonzero(~np.isfinite(xy).all(axis=0))[0])
-        raise ValueError(f"trajectory: path_m[:, {i}]: must be finite, got ({xy[0, i]!r}, {xy[1, i]!r})")
-    v = float(speed_m_s)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"trajectory: speed_m_s: must be finite and > 0, got {speed_m_s!r}")
-    for name, value in (("max_climb_m_s", max_climb_m_s), ("max_descent_m_s", max_descent_m_s)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise ValueError(f"trajectory: {name}: must be finite and > 0, got {value!r}")
-    for name, value in (("clearance_m", clearance_m), ("ceiling_m", ceiling_m)):
-        if not math.isfinite(value):
-            raise ValueError(f"trajectory: {name}: must be finite, got {value!r}")
+    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m)
     if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
         raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
-    # Repeated points carry no direction; keep the first of each run.
-    keep = np.concatenate(([True], (np.diff(xy, axis=1) != 0).any(axis=0)))
-    xy = xy[:, keep]
-    if xy.shape[1] < 2:
-        raise ValueError("trajectory: path_m: every point coincides with the first")
-
-    c, d = max_climb_m_s / v, max_descent_m_s / v
-    dense_xy, s, s_vertices = _densify(xy, options.min_samples, options.max_step_m)
-    terrain_m = np.asarray(terrain.height_m(dense_xy), dtype=float)
-    bulge, sag = between_stations(dense_xy, terrain_m, terrain)
-    envelope = altitude_profile(s, terrain_m, clearance_m=clearance_m + bulge, ceiling_m=ceiling_m - sag,
-                                max_climb_gradient=c, max_descent_gradient=d, gradient_margin=GRADIENT_MARGIN)
-    inside = {"max_climb_gradient": c * (1.0 - GRADIENT_MARGIN), "max_descent_gradient": d * (1.0 - GRADIENT_MARGIN)}
-    z, method, corrected = smooth_profile(s, envelope, terrain_m + ceiling_m - sag, options=options, **inside)
-    xyz = np.vstack((dense_xy, z))
-    t, length = constant_speed_times(xyz, v)
-    kappa = np.interp(s, s_vertices, path_curvature(xy))
-    return Trajectory(
-        t_s=t,
-        xyz_m=xyz,
-        terrain_m=terrain_m,
-        distance_m=length,
-        horizontal_distance_m=s,
-        envelope_m=envelope,
-        curvature_per_m=kappa,
-        speed_m_s=v,
-        clearance_m=float(clearance_m),
-        ceiling_m=float(ceiling_m),
-        climb_gradient_limit=c,
-        descent_gradient_limit=d,
-        risk_3d=risk_along(threats, xyz, v),
-        bank_limit_deg=max_bank_deg,
-        profile_method=method,
-        corrected_samples=corrected,
-    )
+    stations = path_stations(path_m, terrain, options=options)
+    return lift_stations(stations, speed_m_s=v, clearance_m=clearance_m, ceiling_m=ceiling_m,
+                         max_climb_m_s=max_climb_m_s, max_descent_m_s=max_descent_m_s, threats=threats,
+                         max_bank_deg=max_bank_deg, options=options)
 
 
 def trajectory_from_plan(

@@ -46,7 +46,7 @@ table stays BVP-only.  Points are ``(2, n)`` arrays in metres.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
 
 import numpy as np
@@ -250,6 +250,58 @@ class PathPlan:
     def j_aux(self) -> float:
         """``J_aux`` of the chosen path, ``line_integral / path_length_m`` (per second)."""
         return self.line_integral / self.path_length_m
+
+    def at_speed(self, speed_m_s: float) -> "PathPlan":
+        """The same path flown at ``speed_m_s`` (m/s): ``T = Ṽ / V``, ``J = ∫ f dl / V``, ``P = exp(-J)``.
+
+        The speed must be admissible for the path's length (:func:`admissible_speed_range`);
+        slower than the fastest one is what the 3D limits may ask for (Proposition 1 picks the
+        fastest for the 2D problem).  Raises ``ValueError`` otherwise.
+        """
+        v = float(speed_m_s)
+        lo, hi = admissible_speed_range(self.problem, self.path_length_m)
+        if not (math.isfinite(v) and lo * (1.0 - 1e-9) <= v <= hi * (1.0 + 1e-9)):
+            raise ValueError(f"planner: speed_m_s: {v!r} is not admissible for {self.path_length_m:.6g} m; "
+                             f"needs V in [{lo:.6g}, {hi:.6g}] m/s")
+        risk = self.line_integral / v
+        return replace(self, speed_m_s=v, flight_time_s=self.path_length_m / v, risk=risk,
+                       success_probability=math.exp(-risk))
+
+    def rated_on(self, problem: PlanningProblem) -> "PathPlan":
+        """The chosen path with its figures on ``problem``'s threat field (a path planned on another field).
+
+        The line integral is computed on the polyline (:func:`line_integral_of_polyline`); the
+        sweep and the other candidates are dropped: they belong to the field they were solved on.
+        The speed is kept.
+        """
+        li = line_integral_of_polyline(problem.threats, self.path_m, samples_per_segment=16)
+        c = self.candidates[self.chosen]
+        cand = Candidate(index=0, signature=c.signature, path_m=self.path_m, path_length_m=self.path_length_m,
+                         line_integral=li, terminal_miss_m=self.terminal_miss_m, multiplier_per_s=self.multiplier_per_s,
+                         grid_line_integral=li, converged=c.converged, reason=c.reason)
+        risk = li / self.speed_m_s
+        return replace(self, problem=problem, line_integral=li, risk=risk, success_probability=math.exp(-risk),
+                       speed_risks=_speed_risks(problem, self.path_length_m, li), sweep=(), candidates=(cand,),
+                       chosen=0)
+
+    def with_candidate(self, index: int) -> "PathPlan":
+        """The plan with candidate ``index`` (another homotopy class) as the chosen path, at its fastest speed.
+
+        Its length bound is named as :func:`plan_path` names it.  Raises ``IndexError`` for an
+        unknown index.
+        """
+        c = self.candidates[index]
+        lo, hi = self.length_range_m
+        v = fastest_speed(self.problem, c.path_length_m)
+        risk = c.line_integral / v
+        return replace(
+            self, path_m=c.path_m, path_length_m=c.path_length_m, line_integral=c.line_integral,
+            terminal_miss_m=c.terminal_miss_m, multiplier_per_s=c.multiplier_per_s, speed_m_s=v,
+            flight_time_s=c.path_length_m / v, risk=risk, success_probability=math.exp(-risk),
+            active_bound=_bound_name(self.problem, c.path_m, c.path_length_m, c.multiplier_per_s, lo, hi,
+                                     _upper_name(self.problem, hi)),
+            speed_risks=_speed_risks(self.problem, c.path_length_m, c.line_integral), chosen=index,
+        )
 
 
 def line_integral_of_polyline(field, path_m: NDArray[np.float64], samples_per_segment: int = 8) -> float:
@@ -729,6 +781,27 @@ def _search_box(problem: PlanningProblem, hi: float) -> tuple[float, float, floa
     return box
 
 
+def _upper_name(problem: PlanningProblem, hi: float) -> str:
+    """The name of the upper length bound ``hi`` (m) of ``problem`` (as :func:`plan_path` finds it)."""
+    _lo, top, which = length_bounds(problem)
+    return which if abs(top - hi) <= 1e-12 * max(top, 1.0) else ActiveBound.SEARCH_LIMIT
+
+
+def _bound_name(problem: PlanningProblem, path: NDArray[np.float64], length: float, mult: float, lo: float,
+                hi: float, upper_name: str) -> str:
+    """The :class:`ActiveBound` of a path of ``length`` m with length multiplier ``mult`` (per s)."""
+    rel = 1e-6 * length
+    if math.isinf(mult):
+        return ActiveBound.STRAIGHT
+    if abs(length - hi) <= rel and mult > 0.0:
+        return {"max_length": ActiveBound.MAX_LENGTH, "speed_time": ActiveBound.SPEED_TIME}.get(upper_name, upper_name)
+    if abs(length - lo) <= rel and lo > problem.chord_m and mult < 0.0:
+        return ActiveBound.MIN_LENGTH
+    if problem.area_m is not None and touches_area(path, problem.area_m):
+        return ActiveBound.AREA
+    return ActiveBound.NONE
+
+
 def plan_path(
     problem: PlanningProblem, options: PlannerOptions = PlannerOptions(),
     progress: Optional[Callable[[int, int], None]] = None,
@@ -875,16 +948,8 @@ def plan_path(
         return _assemble(problem, options, c.path_m, c.path_length_m, c.line_integral, 0.0, math.inf, lo, hi,
                          ActiveBound.STRAIGHT, sweep, candidates, 0)
     best = optima[0]
-    rel = 1e-6 * best.length_m
     mult = best.multiplier_per_s
     path = best.polished.path_m if best.polished is not None else _dense_path(ctx, best.state)
-    if abs(best.length_m - hi) <= rel and mult > 0.0:
-        bound = {"max_length": ActiveBound.MAX_LENGTH, "speed_time": ActiveBound.SPEED_TIME}.get(upper_name, upper_name)
-    elif abs(best.length_m - lo) <= rel and lo > problem.chord_m and mult < 0.0:
-        bound = ActiveBound.MIN_LENGTH
-    elif problem.area_m is not None and touches_area(path, problem.area_m):
-        bound = ActiveBound.AREA
-    else:
-        bound = ActiveBound.NONE
+    bound = _bound_name(problem, path, best.length_m, mult, lo, hi, upper_name)
     return _assemble(problem, options, path, best.length_m, best.product, best.miss_m, mult, lo, hi, bound,
                      sweep, candidates, 0)
