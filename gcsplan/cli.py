@@ -202,13 +202,32 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_FAILURE if violations else EXIT_OK
 
 
-def _cmd_export(args: argparse.Namespace) -> int:
-    from .mission.formats import read_mission, write_mission
+def _drop_list(text: str) -> frozenset[str]:
+    """argparse type of ``export --drop``: a comma-separated subset of ``fence,rally``."""
+    from .mission.formats.convert import DROPPABLE
 
+    names = frozenset(part.strip() for part in text.split(",") if part.strip())
+    unknown = sorted(names - set(DROPPABLE))
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(DROPPABLE)}, got {text!r}")
+    return names
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .mission.formats import format_of, prepare_conversion, read_mission, write_mission
+
+    kind = format_of(args.to)
     mission = read_mission(args.mission)
-    path = write_mission(mission, args.to)
+    conversion = prepare_conversion(mission, kind, target=args.to, drop=args.drop or frozenset())
+    path = write_mission(conversion.mission, args.to)
+    for what in conversion.dropped:
+        print(f"gcsplan: note: {path}: dropped {what} of {args.mission} (--drop)", file=sys.stderr)
+    if not args.quiet:
+        for what in conversion.unrecorded:
+            print(f"gcsplan: note: {path}: does not record the {what}", file=sys.stderr)
     if args.json:
-        print(json.dumps({"from": args.mission, "to": str(path), "items": len(mission)}))
+        print(json.dumps({"from": args.mission, "to": str(path), "items": len(mission), "dropped": list(conversion.dropped),
+                          "unrecorded": list(conversion.unrecorded)}))
     elif not args.quiet:
         print(f"{args.mission}: wrote {len(mission)} items to {path}")
     return EXIT_OK
@@ -375,6 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="convert a mission file to another format")
     p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan)")
     p.add_argument("--to", metavar="FILE", required=True, help="output file (.waypoints, .plan or .geojson)")
+    p.add_argument("--drop", metavar="WHAT", type=_drop_list, default=None,
+                   help="leave out what the output cannot hold: fence, rally or fence,rally (said on stderr)")
     _common(p)
     p.set_defaults(func=_cmd_export)
 

@@ -57,7 +57,8 @@ def test_plan_structure_follows_qgroundcontrol():
     assert plan["geoFence"] == {"version": 2, "polygons": [], "circles": []}
     assert plan["rallyPoints"] == {"version": 2, "points": []}
     m = plan["mission"]
-    assert (m["version"], m["firmwareType"], m["vehicleType"], m["cruiseSpeed"], m["hoverSpeed"]) == (2, 3, 2, 19.73, 19.73)
+    # vehicleType: the mission's, 0 (generic) when unknown, never a guess
+    assert (m["version"], m["firmwareType"], m["vehicleType"], m["cruiseSpeed"], m["hoverSpeed"]) == (2, 3, 0, 19.73, 19.73)
     assert m["plannedHomePosition"] == [36.5912345, -84.2512345, 412.25]
     items = m["items"]
     assert len(items) == len(ardupilot_mission().items) - 1  # the home is plannedHomePosition, not an item
@@ -175,19 +176,15 @@ def test_do_jump_targets_are_doJumpIds_in_the_file_and_seqs_in_the_mission():
     assert str(info.value) == "m.plan: mission.items[4].params[0]: DO_JUMP target doJumpId 9.0 is not in the plan"
 
 
-def test_calculated_above_terrain_reads_as_amsl_with_a_note_and_fences_are_noted():
+def test_calculated_above_terrain_reads_as_amsl_with_a_note():
     plan = json.loads(qgc_plan.dumps(small_mission()))
     item = plan["mission"]["items"][2]
     item.update(frame=0, AltitudeMode=3, Altitude=60.0, AMSLAltAboveTerrain=None)
     item["params"][6] = 512.5
-    plan["geoFence"]["circles"] = [{"version": 1, "inclusion": True, "circle": {"center": [36.6, -84.2], "radius": 500}}]
-    plan["rallyPoints"]["points"] = [[36.6, -84.2, 50.0], [36.61, -84.2, 50.0]]
     got = qgc_plan.loads(json.dumps(plan), "m.plan")
     assert (got.items[3].frame, got.items[3].z_m) == (0, 512.5)
     assert got.notes == (
         "m.plan: mission.items[2]: AltitudeMode 3 (calculated above terrain) read as AMSL (frame 0), 512.5 m from params[6]",
-        "m.plan: geoFence: 0 polygon(s) and 1 circle(s) not read (gcsplan reads the mission only)",
-        "m.plan: rallyPoints: 2 point(s) not read (gcsplan reads the mission only)",
     )
 
 

@@ -4,7 +4,9 @@ A :class:`MissionItem` is one ``MISSION_ITEM_INT`` (common.xml): positions in WG
 (kept as floats, exact to the message's 1e-7 degree resolution), altitude ``z_m`` in metres
 in the item's frame, the seven parameters in the command's units.  A :class:`Mission` is the
 ordered items of one mission type for one autopilot flavour, with the home position and, for
-planned missions, each item's planned time and distance along the trajectory.
+planned missions, each item's planned time and distance along the trajectory.  A mission
+may also carry the vehicle's type and, as data (:mod:`gcsplan.geofence`), the geofence and
+rally points that go with it: a ``.plan`` file holds all three.
 """
 
 from __future__ import annotations
@@ -12,8 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Optional
 
+from ..geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from ..scenario import AltitudeFrame, Autopilot
 
 __all__ = [
@@ -21,6 +23,12 @@ __all__ = [
     "MavCmd",
     "MissionType",
     "MavAutopilot",
+    "MavType",
+    "GeoFence",
+    "FencePolygon",
+    "FenceCircle",
+    "FenceReturnPoint",
+    "RallyPoint",
     "MissionItem",
     "Mission",
     "FRAME_SYNONYMS",
@@ -62,6 +70,12 @@ class MavCmd(IntEnum):
     NAV_LAND = 21
     NAV_TAKEOFF = 22
     DO_CHANGE_SPEED = 178
+    NAV_FENCE_RETURN_POINT = 5000
+    NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+    NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+    NAV_FENCE_CIRCLE_INCLUSION = 5003
+    NAV_FENCE_CIRCLE_EXCLUSION = 5004
+    NAV_RALLY_POINT = 5100
 
 
 class MissionType(IntEnum):
@@ -79,6 +93,15 @@ class MavAutopilot(IntEnum):
     GENERIC = 0
     ARDUPILOTMEGA = 3
     PX4 = 12
+
+
+class MavType(IntEnum):
+    """MAV_TYPE values gcsplan names (a ``.plan``'s ``vehicleType``; any other number 0..255 is kept too)."""
+
+    GENERIC = 0
+    FIXED_WING = 1
+    QUADROTOR = 2
+    VTOL_FIXEDROTOR = 22  # separate lift and cruise rotors (standard VTOL, ArduPilot QuadPlane)
 
 
 _POSITION_COMMANDS = frozenset({16, 17, 18, 19, 21, 22, 31, 82, 84, 85})
@@ -199,6 +222,10 @@ class Mission:
     ``planned_time_s``, ``planned_distance_m``: for planned missions, one entry per item
     (NaN where an item has no place on the trajectory), else empty.  ``cruise_speed_m_s``:
     the planned speed (NaN if unknown).  ``notes``: warnings made while building (for reports).
+    ``vehicle_type``: the vehicle's MAV_TYPE (1 fixed wing, 2 quadrotor, 22 VTOL...), None if
+    unknown; ``hover_speed_m_s`` a multirotor's planned speed (a ``.plan``'s ``hoverSpeed``;
+    NaN: as ``cruise_speed_m_s``).  ``geofence`` and ``rally_points``: the fence and rally points that go with the
+    mission (empty: none); they are uploaded as their own mission types (1 and 2).
     """
 
     items: tuple[MissionItem, ...]
@@ -211,9 +238,24 @@ class Mission:
     planned_distance_m: tuple[float, ...] = ()
     notes: tuple[str, ...] = ()
     mission_type: int = int(MissionType.MISSION)
+    vehicle_type: int | None = None
+    hover_speed_m_s: float = math.nan
+    geofence: GeoFence = GeoFence()  # noqa: RUF009 - frozen, so one shared empty fence is safe
+    rally_points: tuple[RallyPoint, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "items", tuple(self.items))
+        object.__setattr__(self, "rally_points", tuple(self.rally_points))
+        vt = self.vehicle_type
+        if vt is not None and (isinstance(vt, bool) or not isinstance(vt, int) or not 0 <= vt <= 255):
+            raise ValueError(f"mission: vehicle_type: expected a MAV_TYPE number 0..255 or None, got {vt!r}")
+        if vt is not None:
+            object.__setattr__(self, "vehicle_type", int(vt))
+        if not isinstance(self.geofence, GeoFence):
+            raise TypeError(f"mission: geofence: expected GeoFence, got {type(self.geofence).__name__}")
+        for k, point in enumerate(self.rally_points):
+            if not isinstance(point, RallyPoint):
+                raise TypeError(f"mission: rally_points[{k}]: expected RallyPoint, got {type(point).__name__}")
         object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
         for name in ("planned_time_s", "planned_distance_m", "notes"):
             object.__setattr__(self, name, tuple(getattr(self, name)))

@@ -8,6 +8,11 @@ Each format is a module with ``dumps(mission, ...) -> str`` and (except GeoJSON)
 * :mod:`.geojson` -- GeoJSON of the legs, the items and a flown path (write only).
 
 :func:`read_mission` and :func:`write_mission` choose the format by the file's extension.
+Nothing is dropped silently: a format that cannot hold part of a mission (a ``.waypoints``
+file and a geofence, say) refuses it with an error naming what would be lost, and
+:func:`unrecorded` lists the planning metadata (speeds, vehicle type, ``current`` flags)
+that a format does not record, for the caller to report; :func:`prepare_conversion`
+(:mod:`.convert`) applies both to a conversion.
 Writers check the mission (:func:`check_writable`) before producing any text and write
 through :func:`gcsplan.atomicio.write_text_atomic`: a refused mission or a failed write
 leaves no file behind.  Every problem is a :class:`~gcsplan.errors.MissionFormatError`
@@ -24,21 +29,25 @@ from numpy.typing import ArrayLike
 from ...atomicio import write_text_atomic
 from ...errors import MissionFormatError
 from ...scenario import Autopilot
-from ..items import Mission
+from ..items import MavType, Mission
 from . import geojson, qgc_plan, waypoints
 from ._common import check_writable
-from .qgc_plan import MavType
+from .convert import Conversion, HomePosition, prepare_conversion, unrecorded
 
 __all__ = [
     "FORMATS",
+    "Conversion",
+    "HomePosition",
     "MavType",
     "check_writable",
     "format_of",
-    "read_mission",
-    "write_mission",
     "geojson",
+    "prepare_conversion",
     "qgc_plan",
+    "read_mission",
+    "unrecorded",
     "waypoints",
+    "write_mission",
 ]
 
 #: File extension -> format name; ``geojson`` is written only.
@@ -89,12 +98,12 @@ def write_mission(
     mission: Mission,
     path: str | os.PathLike[str],
     *,
-    vehicle_type: int = MavType.QUADROTOR,
+    vehicle_type: int | None = None,
     path_lat_lon_alt: ArrayLike | None = None,
 ) -> Path:
     """Write ``mission`` to ``path`` in the format of its extension, atomically; return the path.
 
-    ``vehicle_type`` (MAV_TYPE) is used by ``.plan``; ``path_lat_lon_alt`` ((3, n) lat, lon
+    ``vehicle_type`` (MAV_TYPE; None: the mission's) is used by ``.plan``; ``path_lat_lon_alt`` ((3, n) lat, lon
     degrees, alt m AMSL: a dense flown path) by ``.geojson``.  The whole text is made (and
     the mission checked) before the file is touched.  Raises MissionFormatError for a mission
     the format cannot hold and for a failed write; neither leaves a file behind.
@@ -111,3 +120,4 @@ def write_mission(
         return write_text_atomic(path, text)
     except OSError as exc:
         raise MissionFormatError(f"{path}: cannot write: {exc.strerror or exc}") from None
+

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from ...errors import MissionFormatError
+from ...geofence import describe_rally
 from ..items import MavFrame, Mission, MissionItem, MissionType, canonical_frame
 
 # Differences below these are representation noise (MISSION_ITEM_INT resolution, 1 mm).
@@ -118,3 +119,18 @@ def check_writable(mission: Mission, source: str) -> None:
         raise _refuse(source, None, "home_lat_deg", f"must be within [-90, 90] degrees, got {mission.home_lat_deg}")
     if not (math.isnan(mission.home_lon_deg) or -180.0 <= mission.home_lon_deg <= 180.0):
         raise _refuse(source, None, "home_lon_deg", f"must be within [-180, 180] degrees, got {mission.home_lon_deg}")
+
+
+def check_mission_only(mission: Mission, source: str, label: str) -> None:
+    """Raise MissionFormatError if ``mission`` has a geofence or rally points, which a ``label`` file cannot hold.
+
+    ``label`` names the format in the message (``.waypoints``): nothing is dropped silently.
+    """
+    if not mission.geofence.is_empty:
+        raise MissionFormatError(
+            f"{source}: geofence: a {label} file holds mission items only; the fence ({mission.geofence.describe()}) would be lost"
+        )
+    if mission.rally_points:
+        raise MissionFormatError(
+            f"{source}: rally_points: a {label} file holds mission items only; the {describe_rally(mission.rally_points)} would be lost"
+        )

@@ -8,6 +8,12 @@ A FeatureCollection of
   ``seq``, ``command``, ``frame``, ``z_m`` (altitude in the item's frame), ``alt_amsl_m``
   (null where the file alone cannot tell, e.g. in the terrain frame) and, for planned
   missions, ``planned_time_s`` and ``planned_distance_m``;
+* for the mission's geofence: one ``Polygon`` feature per fence polygon
+  (``"kind": "fence_polygon"``, ``inclusion``; the ring is closed by repeating the first
+  vertex, vertices in the fence's order), one ``Point`` per fence circle
+  (``"kind": "fence_circle"``, ``inclusion``, ``radius_m``) and its return point
+  (``"kind": "fence_return_point"``); one ``Point`` per rally point (``"kind": "rally_point"``);
+  these points carry their altitude above home (``"alt_reference": "relative"``);
 * optionally one ``LineString`` feature (``"kind": "flown_path"``) of a dense flown path.
 
 Altitudes are metres AMSL where the mission determines them (frames 0 and 3 with a known
@@ -71,6 +77,33 @@ def _flown_path(path_lat_lon_alt: ArrayLike, source: str) -> list[list[float]]:
     return [[float(lo), float(la), float(al)] for la, lo, al in zip(lat, lon, alt)]
 
 
+def _point_feature(kind: str, coordinates: list[float], **props: Any) -> dict[str, Any]:
+    return {"type": "Feature", "geometry": {"type": "Point", "coordinates": coordinates}, "properties": {"kind": kind, **props}}
+
+
+def _fence_and_rally_features(mission: Mission) -> list[dict[str, Any]]:
+    fence = mission.geofence
+    features: list[dict[str, Any]] = []
+    for k, polygon in enumerate(fence.polygons):
+        ring = [[lon, lat] for lat, lon in polygon.vertices_deg]
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Polygon", "coordinates": [ring + [ring[0]]]},
+                "properties": {"kind": "fence_polygon", "index": k, "inclusion": polygon.inclusion},
+            }
+        )
+    for k, circle in enumerate(fence.circles):
+        features.append(_point_feature("fence_circle", [circle.lon_deg, circle.lat_deg], index=k, inclusion=circle.inclusion,
+                                       radius_m=circle.radius_m))
+    if fence.return_point is not None:
+        rp = fence.return_point
+        features.append(_point_feature("fence_return_point", [rp.lon_deg, rp.lat_deg, rp.alt_m], alt_reference="relative"))
+    for k, point in enumerate(mission.rally_points):
+        features.append(_point_feature("rally_point", [point.lon_deg, point.lat_deg, point.alt_m], index=k, alt_reference="relative"))
+    return features
+
+
 def dumps(mission: Mission, path_lat_lon_alt: ArrayLike | None = None, *, source: str = "mission.geojson") -> str:
     """The GeoJSON text of ``mission`` and, optionally, of a dense flown path.
 
@@ -122,6 +155,7 @@ def dumps(mission: Mission, path_lat_lon_alt: ArrayLike | None = None, *, source
                 "properties": props,
             }
         )
+    features.extend(_fence_and_rally_features(mission))
     if flown is not None:
         features.append(
             {

@@ -6,8 +6,12 @@ Layout written (keys sorted, as QGroundControl writes them)::
      "mission": {"version": 2, "firmwareType": 3 | 12, "vehicleType": MAV_TYPE,
                  "cruiseSpeed": m/s, "hoverSpeed": m/s,
                  "plannedHomePosition": [lat, lon, alt AMSL], "items": [SimpleItem, ...]},
-     "geoFence": {"version": 2, "polygons": [], "circles": []},
-     "rallyPoints": {"version": 2, "points": []}}
+     "geoFence": {"version": 2,
+                  "polygons": [{"version": 1, "inclusion": bool, "polygon": [[lat, lon], ...]}, ...],
+                  "circles": [{"version": 1, "inclusion": bool,
+                               "circle": {"center": [lat, lon], "radius": m}}, ...],
+                  "breachReturn": [lat, lon, alt above home]   (only if the fence has one)},
+     "rallyPoints": {"version": 2, "points": [[lat, lon, alt above home], ...]}}
 
 A SimpleItem is ``type`` "SimpleItem", ``autoContinue``, ``command``, ``doJumpId`` (its
 1-based place in ``items``), ``frame``, ``params`` (the 7 MAVLink parameters, NaN as null,
@@ -20,7 +24,10 @@ mission, as QGroundControl has it.
 
 Flavours: for ArduPilot, ``plannedHomePosition`` *is* the home item (seq 0), which is not
 among ``items``; for PX4 it is the mission's home position.  ``geoFence`` and
-``rallyPoints`` are always written (MAVSDK refuses a plan without them).
+``rallyPoints`` are always written (MAVSDK refuses a plan without them); they carry the
+mission's :attr:`~gcsplan.mission.items.Mission.geofence` and
+:attr:`~gcsplan.mission.items.Mission.rally_points` exactly (JSON numbers are written in
+full).  ``vehicleType`` is the mission's ``vehicle_type`` (0, generic, if unknown).
 
 What a plan does not record: ``current`` (reading marks ArduPilot's home item current, as
 Mission Planner and gcsplan's builder do, and for PX4 the first item, as QGroundControl and
@@ -32,8 +39,8 @@ The reader refuses a file it cannot read faithfully, naming the JSON path:
 ``m.plan: mission.items[3].frame: ...``.  An ``AltitudeMode`` that contradicts the frame is
 an error (a terrain-frame item is never silently read as AMSL); ``AltitudeMode`` 3
 ("calculated above terrain", frame 0, AMSL in ``params[6]``) reads as an AMSL item with a
-note.  Fences and rally points are not part of a :class:`Mission`: they are reported in
-``notes``.
+note.  In ``geoFence`` and ``rallyPoints`` every key is read or refused (an unknown key
+would be lost): ``m.plan: geoFence.polygons[0]: needs at least 3 vertices, got 2``.
 """
 
 from __future__ import annotations
@@ -44,21 +51,31 @@ from enum import IntEnum
 from typing import Any
 
 from ...errors import MissionFormatError
+from ...geofence import (
+    FenceCircle,
+    FencePolygon,
+    FenceReturnPoint,
+    GeoFence,
+    RallyPoint,
+    latlon_problem,
+)
 from ...scenario import Autopilot
-from ..items import MavAutopilot, MavFrame, Mission, MissionItem, canonical_frame, home_item, is_position_command
+from ..items import (
+    MavAutopilot,
+    MavFrame,
+    MavType,
+    Mission,
+    MissionItem,
+    canonical_frame,
+    home_item,
+    is_position_command,
+)
 from ._common import ALTITUDE_TOLERANCE_M, check_writable
 
-__all__ = ["MavType", "AltitudeMode", "dumps", "loads"]
+__all__ = ["AltitudeMode", "MavType", "dumps", "loads"]
 
 GROUND_STATION = "gcsplan"
 _DO_JUMP = 177
-
-
-class MavType(IntEnum):
-    """MAV_TYPE values for the plan's ``vehicleType`` (any other MAV_TYPE number is accepted too)."""
-
-    FIXED_WING = 1
-    QUADROTOR = 2
 
 
 class AltitudeMode(IntEnum):
@@ -109,15 +126,37 @@ def _home_amsl(mission: Mission) -> float:
     return mission.home_amsl_m
 
 
-def dumps(mission: Mission, *, vehicle_type: int = MavType.QUADROTOR, source: str = "mission.plan") -> str:
+def _geofence_json(fence: GeoFence) -> dict[str, Any]:
+    section: dict[str, Any] = {
+        "version": 2,
+        "polygons": [
+            {"version": 1, "inclusion": p.inclusion, "polygon": [[lat, lon] for lat, lon in p.vertices_deg]} for p in fence.polygons
+        ],
+        "circles": [
+            {"version": 1, "inclusion": c.inclusion, "circle": {"center": [c.lat_deg, c.lon_deg], "radius": c.radius_m}}
+            for c in fence.circles
+        ],
+    }
+    if fence.return_point is not None:
+        rp = fence.return_point
+        section["breachReturn"] = [rp.lat_deg, rp.lon_deg, rp.alt_m]
+    return section
+
+
+def dumps(mission: Mission, *, vehicle_type: int | None = None, source: str = "mission.plan") -> str:
     """The ``.plan`` JSON text of ``mission`` (4-space indented, ends in ``\\n``).
 
-    ``vehicle_type`` is the plan's MAV_TYPE (1 fixed wing, 2 quadrotor, ...); ``cruiseSpeed``
-    and ``hoverSpeed`` are both the mission's ``cruise_speed_m_s`` (null if unknown).  Raises
+    ``vehicle_type`` is the plan's MAV_TYPE (1 fixed wing, 2 quadrotor, 22 VTOL, ...); None
+    takes the mission's ``vehicle_type``, and 0 (generic) if that is unknown.  The mission's
+    geofence and rally points are written in ``geoFence`` and ``rallyPoints``.  ``cruiseSpeed``
+    is the mission's ``cruise_speed_m_s`` (null if unknown), ``hoverSpeed`` its
+    ``hover_speed_m_s`` or, if that is NaN, its cruise speed.  Raises
     MissionFormatError for a mission that cannot be written faithfully: the structural
     checks of :func:`~gcsplan.mission.formats.check_writable`, and a home position (ArduPilot:
     item 0, its altitude AMSL; PX4: the mission's) that is needed for ``plannedHomePosition``.
     """
+    if vehicle_type is None:
+        vehicle_type = MavType.GENERIC if mission.vehicle_type is None else mission.vehicle_type
     if isinstance(vehicle_type, bool) or not isinstance(vehicle_type, int) or not 0 <= vehicle_type <= 255:
         raise ValueError(f"vehicle_type: expected a MAV_TYPE number 0..255, got {vehicle_type!r}")
     check_writable(mission, source)
@@ -175,12 +214,12 @@ def dumps(mission: Mission, *, vehicle_type: int = MavType.QUADROTOR, source: st
             "firmwareType": int(_FIRMWARE[mission.autopilot]),
             "vehicleType": int(vehicle_type),
             "cruiseSpeed": _json_number(mission.cruise_speed_m_s),
-            "hoverSpeed": _json_number(mission.cruise_speed_m_s),
+            "hoverSpeed": _json_number(mission.cruise_speed_m_s if math.isnan(mission.hover_speed_m_s) else mission.hover_speed_m_s),
             "plannedHomePosition": [home_lat, home_lon, home_amsl],
             "items": items_json,
         },
-        "geoFence": {"version": 2, "polygons": [], "circles": []},
-        "rallyPoints": {"version": 2, "points": []},
+        "geoFence": _geofence_json(mission.geofence),
+        "rallyPoints": {"version": 2, "points": [[p.lat_deg, p.lon_deg, p.alt_m] for p in mission.rally_points]},
     }
     return json.dumps(plan, indent=4, sort_keys=True, allow_nan=False) + "\n"
 
@@ -319,20 +358,92 @@ def _read_item(r: _Reader, raw: Any, path: str) -> tuple[dict[str, Any], int | N
     return fields, jump_id, note
 
 
-def _read_geo_sections(r: _Reader, top: dict) -> list[str]:
-    notes = []
+def _only_keys(r: _Reader, obj: dict, path: str, known: tuple[str, ...]) -> None:
+    for key in obj:
+        if key not in known:
+            raise r.error(f"{path}.{key}", f"unknown key; expected only {', '.join(known)} (gcsplan would not carry it)")
+
+
+def _position(r: _Reader, raw: Any, path: str, with_altitude: bool) -> tuple[float, ...]:
+    """``[lat, lon]`` or ``[lat, lon, alt]``: degrees and metres, each a finite number in range."""
+    shape = "[lat, lon, alt]" if with_altitude else "[lat, lon]"
+    values = r.array(raw, path)
+    if len(values) != (3 if with_altitude else 2):
+        raise r.error(path, f"expected {shape}, got {len(values)} values")
+    numbers = []
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise r.error(f"{path}[{i}]", f"expected a number, got {_show(v)}")
+        numbers.append(float(v))
+    problem = latlon_problem(numbers[0], numbers[1])
+    if problem:
+        index = 0 if problem[0] == "lat_deg" else 1
+        raise r.error(f"{path}[{index}]", problem[1])
+    if with_altitude and not math.isfinite(numbers[2]):
+        raise r.error(f"{path}[2]", f"must be finite, got {numbers[2]!r}")
+    return tuple(numbers)
+
+
+def _inclusion(r: _Reader, obj: dict, path: str) -> bool:
+    value = r.get(obj, path, "inclusion")
+    if not isinstance(value, bool):
+        raise r.error(f"{path}.inclusion", f"expected true or false, got {_show(value)}")
+    return value
+
+
+def _read_polygon(r: _Reader, raw: Any, path: str) -> FencePolygon:
+    obj = r.object(raw, path)
+    _only_keys(r, obj, path, ("version", "inclusion", "polygon"))
+    r.version(obj, path, 1)
+    inclusion = _inclusion(r, obj, path)
+    vertices = r.array(r.get(obj, path, "polygon"), f"{path}.polygon")
+    if len(vertices) < 3:
+        raise r.error(path, f"needs at least 3 vertices, got {len(vertices)}")
+    points = [_position(r, v, f"{path}.polygon[{k}]", with_altitude=False) for k, v in enumerate(vertices)]
+    return FencePolygon(vertices_deg=tuple((lat, lon) for lat, lon in points), inclusion=inclusion)
+
+
+def _read_circle(r: _Reader, raw: Any, path: str) -> FenceCircle:
+    obj = r.object(raw, path)
+    _only_keys(r, obj, path, ("version", "inclusion", "circle"))
+    r.version(obj, path, 1)
+    inclusion = _inclusion(r, obj, path)
+    circle = r.object(r.get(obj, path, "circle"), f"{path}.circle")
+    _only_keys(r, circle, f"{path}.circle", ("center", "radius"))
+    lat, lon = _position(r, r.get(circle, f"{path}.circle", "center"), f"{path}.circle.center", with_altitude=False)
+    radius = r.get(circle, f"{path}.circle", "radius")
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not (math.isfinite(radius) and radius > 0):
+        raise r.error(f"{path}.circle.radius", f"must be a number > 0 (metres), got {_show(radius)}")
+    return FenceCircle(lat_deg=lat, lon_deg=lon, radius_m=float(radius), inclusion=inclusion)
+
+
+def _read_geofence(r: _Reader, top: dict) -> GeoFence:
     fence = r.object(r.get(top, "", "geoFence"), "geoFence")
     r.version(fence, "geoFence", 2)
+    _only_keys(r, fence, "geoFence", ("version", "polygons", "circles", "breachReturn"))
     polygons = r.array(fence.get("polygons", []), "geoFence.polygons")
     circles = r.array(fence.get("circles", []), "geoFence.circles")
-    if polygons or circles:
-        notes.append(f"{r.source}: geoFence: {len(polygons)} polygon(s) and {len(circles)} circle(s) not read (gcsplan reads the mission only)")
+    return_point = None
+    if "breachReturn" in fence:
+        lat, lon, alt = _position(r, fence["breachReturn"], "geoFence.breachReturn", with_altitude=True)
+        return_point = FenceReturnPoint(lat_deg=lat, lon_deg=lon, alt_m=alt)
+    return GeoFence(
+        polygons=tuple(_read_polygon(r, p, f"geoFence.polygons[{k}]") for k, p in enumerate(polygons)),
+        circles=tuple(_read_circle(r, c, f"geoFence.circles[{k}]") for k, c in enumerate(circles)),
+        return_point=return_point,
+    )
+
+
+def _read_rally(r: _Reader, top: dict) -> tuple[RallyPoint, ...]:
     rally = r.object(r.get(top, "", "rallyPoints"), "rallyPoints")
     r.version(rally, "rallyPoints", 2)
+    _only_keys(r, rally, "rallyPoints", ("version", "points"))
     points = r.array(rally.get("points", []), "rallyPoints.points")
-    if points:
-        notes.append(f"{r.source}: rallyPoints: {len(points)} point(s) not read (gcsplan reads the mission only)")
-    return notes
+    out = []
+    for k, raw in enumerate(points):
+        lat, lon, alt = _position(r, raw, f"rallyPoints.points[{k}]", with_altitude=True)
+        out.append(RallyPoint(lat_deg=lat, lon_deg=lon, alt_m=alt))
+    return tuple(out)
 
 
 def loads(text: str, source: str = "mission.plan") -> Mission:
@@ -362,9 +473,11 @@ def loads(text: str, source: str = "mission.plan") -> Mission:
     if firmware not in _FLAVOUR:
         raise r.error("mission.firmwareType", f"expected 3 (ArduPilot) or 12 (PX4), got {firmware}")
     flavour = _FLAVOUR[firmware]
-    r.integer(r.get(mission, "mission", "vehicleType"), "mission.vehicleType")
+    vehicle_type = r.integer(r.get(mission, "mission", "vehicleType"), "mission.vehicleType")
+    if not 0 <= vehicle_type <= 255:
+        raise r.error("mission.vehicleType", f"expected a MAV_TYPE number 0..255, got {vehicle_type}")
     cruise = r.number(r.get(mission, "mission", "cruiseSpeed"), "mission.cruiseSpeed")
-    r.number(r.get(mission, "mission", "hoverSpeed"), "mission.hoverSpeed")
+    hover = r.number(r.get(mission, "mission", "hoverSpeed"), "mission.hoverSpeed")
     home_raw = r.array(r.get(mission, "mission", "plannedHomePosition"), "mission.plannedHomePosition")
     if len(home_raw) != 3:
         raise r.error("mission.plannedHomePosition", f"expected [lat, lon, alt], got {len(home_raw)} values")
@@ -401,7 +514,8 @@ def loads(text: str, source: str = "mission.plan") -> Mission:
     for k, fields in enumerate(parsed):
         current = 1 if (k == 0 and flavour is Autopilot.PX4) else 0
         items.append(MissionItem(seq=k + offset, current=current, **fields))
-    notes.extend(_read_geo_sections(r, top))
+    geofence = _read_geofence(r, top)
+    rally_points = _read_rally(r, top)
     return Mission(
         items=tuple(items),
         autopilot=flavour,
@@ -410,4 +524,8 @@ def loads(text: str, source: str = "mission.plan") -> Mission:
         home_amsl_m=home_amsl,
         cruise_speed_m_s=cruise,
         notes=tuple(notes),
+        vehicle_type=vehicle_type,
+        hover_speed_m_s=math.nan if hover == cruise or (math.isnan(hover) and math.isnan(cruise)) else hover,
+        geofence=geofence,
+        rally_points=rally_points,
     )

@@ -10,7 +10,8 @@ to the same float, NaN as ``NaN``.  For ArduPilot the line with seq 0 is the hom
 (the autopilot overwrites it); a PX4 mission has no home line, its seq 0 is its first item.
 
 The file records neither the flavour nor, for PX4, the home position, nor the planned
-speed, times and distances.  :func:`loads` takes the flavour as an argument or infers it:
+speed, times and distances, nor the vehicle type; it holds mission items only, so a
+mission with a geofence or rally points is refused rather than written without them.  :func:`loads` takes the flavour as an argument or infers it:
 ArduPilot when the first item is a seq-0 NAV_WAYPOINT in frame 0 (a home line, as Mission
 Planner, MAVProxy and QGroundControl write it), else PX4.  Reading, the superseded frame
 numbers 5/6/11 become 0/3/10; the terrain frame stays the terrain frame.  The reader keeps
@@ -25,7 +26,7 @@ import math
 from ...errors import MissionFormatError
 from ...scenario import Autopilot
 from ..items import MavCmd, MavFrame, Mission, MissionItem, canonical_frame
-from ._common import check_writable, format_degrees, format_number
+from ._common import check_mission_only, check_writable, format_degrees, format_number
 
 __all__ = ["HEADER", "dumps", "loads"]
 
@@ -71,9 +72,11 @@ def dumps(mission: Mission, *, source: str = "mission.waypoints") -> str:
 
     Raises MissionFormatError (naming ``source``, the item and the value) for a mission that
     cannot be written faithfully; see :func:`~gcsplan.mission.formats.check_writable`.
-    Frames are written in their canonical numbers (5/6/11 as 0/3/10).
+    Frames are written in their canonical numbers (5/6/11 as 0/3/10).  A mission with a
+    geofence or rally points is refused (the file cannot hold them), naming what would be lost.
     """
     check_writable(mission, source)
+    check_mission_only(mission, source, ".waypoints")
     lines = [HEADER]
     lines.extend(_line(item) for item in mission.items)
     return "\n".join(lines) + "\n"
