@@ -4,10 +4,11 @@
 (:mod:`gcsplan.trajectory`) and :func:`gcsplan.mission.build.mission_from_scenario`, and couples
 what the separate stages do not see:
 
-1. **Home and takeoff.**  The home altitude and the takeoff climb-out are judged over the
-   terrain around the start (:func:`gcsplan.mission.takeoff.check_takeoff`): an underground home
-   or a climb-out into the terrain is an :class:`~gcsplan.errors.InfeasibleError` naming
-   ``altitude.home_amsl_m`` or ``mission.takeoff_alt_m``.
+1. **Home and takeoff.**  Before any planning, the home altitude and the takeoff climb-out are
+   judged over the terrain around the start (:func:`check_home_and_takeoff`,
+   :func:`gcsplan.mission.takeoff.check_takeoff`): an underground home or a climb-out into the
+   terrain is an :class:`~gcsplan.errors.InfeasibleError` naming ``altitude.home_amsl_m`` or
+   ``mission.takeoff_alt_m``.
 2. **The speed.**  The planner picks the fastest admissible speed (Proposition 1: the risk of a
    fixed path is ``∫ f dl / V``), but the vertical limits are gradients ``max_climb_m_s / V`` and
    ``max_descent_m_s / V``, so a path unflyable at that speed may be flyable slower.  The speed
@@ -136,11 +137,13 @@ def _where(scenario: Scenario, stations: PathStations, index: int) -> str:
     return f"({lat:.5f}, {lon:.5f})"
 
 
-def check_home_and_takeoff(scenario: Scenario, speed_m_s: float) -> TakeoffCheck:
-    """The home and takeoff climb-out of ``scenario`` at ``speed_m_s`` (m/s), raising when unsafe.
+def check_home_and_takeoff(scenario: Scenario) -> TakeoffCheck:
+    """The home and takeoff climb-out of ``scenario``, raising when unsafe.
 
-    The home altitude is ``altitude.home_amsl_m`` (default: the terrain at the start); the
-    climb-out gradient is ``vehicle.max_climb_m_s / speed_m_s``.  Raises
+    The home altitude is ``altitude.home_amsl_m`` (default: the terrain at the start).  The
+    takeoff is flown before the mission's speed command, at a speed the plan does not set: the
+    climb-out is judged at the steepest gradient the vehicle can fly,
+    ``vehicle.max_climb_m_s / V1`` with ``V1`` the lowest of ``vehicle.speed_m_s``.  Raises
     :class:`~gcsplan.errors.InfeasibleError` naming ``altitude.home_amsl_m`` (an underground
     home) or ``mission.takeoff_alt_m`` (a climb-out into the terrain, with the takeoff
     altitude or climb rate that would clear it).
@@ -148,30 +151,16 @@ def check_home_and_takeoff(scenario: Scenario, speed_m_s: float) -> TakeoffCheck
     start = np.asarray(scenario.start_xy_m, dtype=float)
     ground = float(scenario.terrain.height_m(start))
     home = ground if scenario.altitude.home_amsl_m is None else float(scenario.altitude.home_amsl_m)
+    speed_m_s = scenario.vehicle.speed_min_m_s
     gradient = scenario.vehicle.max_climb_m_s / speed_m_s
     check = check_takeoff(scenario.terrain, start, home_amsl_m=home, takeoff_alt_m=scenario.mission.takeoff_alt_m,
                           climb_gradient=gradient)
     if not check.home_ok:
-        raise InfeasibleError(
-            f"altitude.home_amsl_m: the home at {home:.1f} m AMSL lies {ground - home:.1f} m below the terrain"
-            f" at the start ({ground:.1f} m AMSL); give the home's true altitude, at least {ground:.1f} m"
-        )
+        raise InfeasibleError(f"altitude.home_amsl_m: {check.home_reason}")
     if not check.climb_ok:
         x, y = check.worst_xy_m
         lat, lon = (float(v) for v in scenario.frame.enu_to_geodetic(x, y))
-        fixes = []
-        if check.max_takeoff_alt_m is not None:
-            fixes.append(f"mission.takeoff_alt_m <= {check.max_takeoff_alt_m:.1f}")
-        if check.min_climb_gradient is not None:
-            rate = math.floor(check.min_climb_gradient * speed_m_s * 10.0 + 1e-9) / 10.0 + 0.1
-            fixes.append(f"vehicle.max_climb_m_s >= {rate:.1f}")
-        fix = "; " + " or ".join(fixes) + " clears it" if fixes else ""
-        raise InfeasibleError(
-            f"mission.takeoff_alt_m: the climb-out to {check.takeoff_alt_m:g} m above home (climb gradient"
-            f" {gradient:.4g}, {check.radius_m:.0f} m from home in any direction) meets terrain of"
-            f" {check.worst_terrain_m:.1f} m AMSL {check.worst_distance_m:.0f} m from home ({lat:.5f}, {lon:.5f}),"
-            f" {-check.min_height_m:.1f} m above the climb{fix}"
-        )
+        raise InfeasibleError(f"mission.takeoff_alt_m: {check.climb_reason(f'({lat:.5f}, {lon:.5f})', gradient, speed_m_s)}")
     return check
 
 
@@ -247,18 +236,21 @@ class _Run:
         sc = self.scenario
         v1, v2 = sc.vehicle.speed_min_m_s, sc.vehicle.speed_max_m_s
         problem = plan.problem
+        held: Optional[AltitudeShortfall] = None  # the stretch that capped the speed range of a re-plan
         for attempt in range(self.max_replans + 1):
             stations = self.stations(plan)
             low = admissible_speed_range(problem, plan.path_length_m)[0]
             found = self.search(stations, low, plan.speed_m_s)
             if not found.flyable:
                 slower = self.search(stations, v1, low) if low > v1 * (1.0 + 1e-9) else None
-                if slower is None or not slower.flyable or attempt == self.max_replans:
+                if slower is None or slower.speed_m_s is None or attempt == self.max_replans:
                     return _Unflyable(plan=plan, stations=stations, search=found)
-                cap = float(slower.speed_m_s)  # type: ignore[arg-type]
+                cap = slower.speed_m_s
+                held = slower.limiting
                 self.notes.append(
-                    f"the path ({plan.path_length_m:.6g} m) is flyable only below {low:.4g} m/s, too slow to fly"
-                    f" it within {sc.vehicle.flight_time_max_s:.6g} s; planned again for speeds up to {cap:.4g} m/s"
+                    f"the path ({plan.path_length_m:.6g} m) is flyable only at {cap:.4g} m/s or slower, where it"
+                    f" takes longer than {sc.vehicle.flight_time_max_s:.6g} s; planned again for speeds up to"
+                    f" {cap:.4g} m/s (a length bound of {cap * sc.vehicle.flight_time_max_s:.6g} m)"
                 )
                 problem = replace(problem, speed_range_m_s=(v1, cap))
                 plan = self.plan(problem, penalties)
@@ -266,7 +258,7 @@ class _Run:
             speed = float(found.speed_m_s)  # type: ignore[arg-type]
             flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
             traj = self.lift(stations, speed)
-            choice = _speed_choice(flown, found, v2)
+            choice = _speed_choice(found, v2, problem.speed_range_m_s[1], held)
             limit = _length_limit_3d(sc, speed)
             if traj.length_3d_m <= limit * (1.0 + 1e-6) or attempt == self.max_replans:
                 return _Flight(plan=flown, problem=problem, trajectory=traj, speed=choice)
@@ -278,17 +270,25 @@ class _Run:
             )
             self.tightened = True
             problem = replace(problem, max_length_m=bound)
-            if speed < v2 * (1.0 - 1e-12):
+            if speed < problem.speed_range_m_s[1] * (1.0 - 1e-12):
+                # Flown slower than the range allows: the re-plan keeps the speed (and the reason) it found.
                 problem = replace(problem, speed_range_m_s=(v1, speed))
+                held = found.limiting or held
             plan = self.plan(problem, penalties)
         raise AssertionError("unreachable")  # pragma: no cover - the loop returns on its last attempt
 
 
-def _speed_choice(plan: PathPlan, found: SpeedSearch, v2: float) -> SpeedChoice:
+def _speed_choice(found: SpeedSearch, v2: float, cap: float, held: Optional[AltitudeShortfall]) -> SpeedChoice:
+    """What holds the speed found down: the stretch just above it, the speed range (``v2`` the
+    scenario's top speed, ``cap`` the top of the range the path was planned for, lowered to
+    ``held``'s speed by an earlier search), or the minimum flight time."""
     speed = float(found.speed_m_s)  # type: ignore[arg-type]
     low = found.range_m_s[0]
-    if found.limiting is not None:
-        by, at = str(found.limiting.kind), found.limiting.distance_m
+    limiting = found.limiting
+    if limiting is None and held is not None and speed >= cap * (1.0 - 1e-12) and cap < v2 * (1.0 - 1e-12):
+        limiting = held
+    if limiting is not None:
+        by, at = str(limiting.kind), limiting.distance_m
     elif speed >= v2 * (1.0 - 1e-12):
         by, at = "max_speed", None
     else:
@@ -330,15 +330,6 @@ def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int) -> Inf
     )
 
 
-def _check_home(scenario: Scenario) -> None:
-    """Raise (as :func:`check_home_and_takeoff`) when the home lies below the terrain at the start."""
-    if scenario.altitude.home_amsl_m is None:
-        return
-    ground = float(scenario.terrain.height_m(np.asarray(scenario.start_xy_m, dtype=float)))
-    if scenario.altitude.home_amsl_m < ground:
-        check_home_and_takeoff(scenario, scenario.vehicle.speed_min_m_s)
-
-
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
@@ -351,7 +342,7 @@ def plan_mission(
     """
     run = _Run(scenario, planner_options, trajectory_options, progress, max_replans)
     problem = problem_from_scenario(scenario)
-    _check_home(scenario)  # before any planning; the climb-out is judged at the speed flown
+    takeoff = run.timed("takeoff", check_home_and_takeoff, scenario)
     best = run.plan(problem)
     outcome = run.fly(best)
     if isinstance(outcome, _Unflyable):
@@ -390,7 +381,6 @@ def plan_mission(
         if isinstance(outcome, _Unflyable):
             raise _nothing_flies(run, first, tried, rounds)
     flight = outcome
-    takeoff = check_home_and_takeoff(scenario, flight.speed.speed_m_s)
     if flight.speed.limited_at_m is not None:
         run.notes.append(
             f"speed {flight.speed.speed_m_s:.4g} m/s, the fastest flyable (limited by {flight.speed.description});"

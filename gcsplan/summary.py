@@ -83,8 +83,11 @@ def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, An
     """The ``summary.json`` mapping of a whole pipeline run (fields documented in the README).
 
     The 2D figures of :func:`plan_summary`, with ``flight_time_s`` now the flown (3D)
-    trajectory's time and the planner's ``T = Ṽ / V`` kept as ``flight_time_2d_s``; the
-    trajectory's figures; the mission's item count, deviation, leg clearance and frame.
+    trajectory's time and the planner's ``T = Ṽ / V`` kept as ``flight_time_2d_s``; the speed
+    choice (``speed_limited_by``, e.g. ``"descent at 12.6 km"``, ``speed_limited_at_m``,
+    ``feasible_speed_range_m_s``); the home and takeoff (``home_amsl_m``, ``takeoff_radius_m``,
+    ``takeoff_min_height_m``); the trajectory's figures; the mission's item count, deviation,
+    leg clearance and frame.
     """
     from .trajectory import trajectory_summary
 
@@ -92,6 +95,15 @@ def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, An
     path = out.pop("path_xy_m")
     out["flight_time_2d_s"] = out.pop("flight_time_s")
     out["active_bound"] = result.active_bound
+    speed = result.speed
+    out.update({
+        "speed_limited_by": speed.description,
+        "speed_limited_at_m": speed.limited_at_m,
+        "feasible_speed_range_m_s": list(speed.feasible_range_m_s),
+        "home_amsl_m": result.takeoff.home_amsl_m,
+        "takeoff_radius_m": result.takeoff.radius_m,
+        "takeoff_min_height_m": result.takeoff.min_height_m,
+    })
     out.update(trajectory_summary(result.trajectory))
     built = result.built
     simp = built.simplification
@@ -124,6 +136,8 @@ def mission_human_summary(result: "MissionPlan") -> str:
         f"path               {traj.length_3d_m / 1000.0:.3f} km flown ({plan.path_length_m / 1000.0:.3f} km in plan,"
         f" bound: {result.active_bound})",
         f"flight             {traj.flight_time_s:.1f} s at {plan.speed_m_s:.4g} m/s",
+        f"speed              flyable {result.speed.feasible_range_m_s[0]:.4g} .. {result.speed.feasible_range_m_s[1]:.4g}"
+        f" m/s, limited by {result.speed.description}",
         f"risk               {traj.risk_3d:.4g} (2D plan {plan.risk:.4g}), success probability"
         f" {math.exp(-traj.risk_3d):.3f}",
         f"clearance          {traj.min_clearance_m:.1f} .. {traj.max_clearance_m:.1f} m above terrain;"

@@ -84,6 +84,28 @@ class TakeoffCheck:
         return self.home_ok and self.climb_ok
 
     @property
+    def home_reason(self) -> str:
+        """Why the home is refused (one line, no key name)."""
+        return (f"the home at {self.home_amsl_m:.1f} m AMSL lies {self.ground_m - self.home_amsl_m:.1f} m below the"
+                f" terrain at the start ({self.ground_m:.1f} m AMSL); give the home's true altitude, at least"
+                f" {self.ground_m - HOME_TOLERANCE_M:.1f} m")
+
+    def climb_reason(self, position: str, climb_gradient: float, speed_m_s: float) -> str:
+        """Why the climb-out is refused (one line, no key name): where (``position``, e.g. lat/lon),
+        by how much, and the takeoff altitude or climb rate (at ``speed_m_s``) that clears it."""
+        fixes = []
+        if self.max_takeoff_alt_m is not None:
+            fixes.append(f"mission.takeoff_alt_m <= {self.max_takeoff_alt_m:.1f}")
+        if self.min_climb_gradient is not None:
+            rate = math.floor(self.min_climb_gradient * speed_m_s * 10.0 + 1e-9) / 10.0 + 0.1
+            fixes.append(f"vehicle.max_climb_m_s >= {rate:.1f}")
+        fix = "; " + " or ".join(fixes) + " clears it" if fixes else ""
+        return (f"the climb-out to {self.takeoff_alt_m:g} m above home (climb gradient {climb_gradient:.4g},"
+                f" {self.radius_m:.0f} m from home in any direction) meets terrain of {self.worst_terrain_m:.1f} m"
+                f" AMSL {self.worst_distance_m:.0f} m from home {position}, {-self.min_height_m:.1f} m above the"
+                f" climb{fix}")
+
+    @property
     def min_height_m(self) -> float:
         """The least height (m) of the climb-out cone above the terrain (negative: it meets the terrain)."""
         return self.worst_cone_m - self.worst_terrain_m

@@ -45,6 +45,7 @@ import numpy as np
 
 from ..scenario import Autopilot, Scenario
 from .items import MavCmd, MavFrame, Mission, MissionItem, canonical_frame
+from .takeoff import check_takeoff
 
 __all__ = ["Violation", "validate_mission", "format_violations", "DEFAULT_CAPACITY"]
 
@@ -603,8 +604,48 @@ def _interrupted(mission: Mission, a: int, b: int) -> bool:
     return any(item.has_position and item.command not in _LEG_COMMANDS for item in mission.items[a + 1 : b])
 
 
+def _check_takeoff(mission: Mission, scenario: Scenario) -> list[Violation]:
+    """The home and the first NAV_TAKEOFF's climb-out over the terrain (:mod:`gcsplan.mission.takeoff`)."""
+    lat, lon = mission.home_lat_deg, mission.home_lon_deg
+    items = mission.items
+    if not (math.isfinite(lat) and math.isfinite(lon)) and mission.has_home_item and items:
+        lat, lon = items[0].lat_deg, items[0].lon_deg
+    home_amsl = _home_amsl(mission, scenario)
+    if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0
+            and math.isfinite(home_amsl)):
+        return []
+    x, y = scenario.frame.geodetic_to_enu(lat, lon)
+    home = np.array([float(x), float(y)])
+    if not (np.isfinite(home).all() and bool(scenario.terrain.contains(home))):
+        return []
+    ground = float(scenario.terrain.height_m(home))
+    takeoff = next((i for i, item in enumerate(items) if item.command == 22), None)
+    alt = None
+    if takeoff is not None and math.isfinite(items[takeoff].z_m):
+        frame = canonical_frame(items[takeoff].frame)
+        z = items[takeoff].z_m
+        alt = {MavFrame.GLOBAL: z - home_amsl, MavFrame.GLOBAL_TERRAIN_ALT: ground + z - home_amsl}.get(frame, z)
+    speed = scenario.vehicle.speed_min_m_s
+    gradient = scenario.vehicle.max_climb_m_s / speed
+    check = check_takeoff(scenario.terrain, home, home_amsl_m=home_amsl,
+                          takeoff_alt_m=alt if alt is not None and alt > 0.0 else 1.0,
+                          climb_gradient=gradient if alt is not None and alt > 0.0 else None)
+    out = []
+    if not check.home_ok:
+        out.append(Violation(seq=0 if mission.has_home_item else None, field="home_amsl_m", message=check.home_reason))
+    elif alt is not None and alt <= 0.0:
+        out.append(Violation(seq=takeoff, field="takeoff", message=f"takes off to {alt:.1f} m above home, not above it"))
+    elif not check.climb_ok:
+        hx, hy = check.worst_xy_m
+        wlat, wlon = (float(v) for v in scenario.frame.enu_to_geodetic(hx, hy))
+        out.append(Violation(seq=takeoff, field="takeoff",
+                             message=check.climb_reason(f"({wlat:.7f}, {wlon:.7f})", gradient, speed)))
+    return out
+
+
 def _check_terrain(mission: Mission, scenario: Scenario, step_m: float) -> list[Violation]:
     points, out = _locate(mission, scenario)
+    out.extend(_check_takeoff(mission, scenario))
     fallback = mission.cruise_speed_m_s if math.isfinite(mission.cruise_speed_m_s) and mission.cruise_speed_m_s > 0 else scenario.vehicle.speed_max_m_s
     speeds = _speeds_before(mission, fallback)
     on_leg: set[int] = set()
