@@ -213,12 +213,47 @@ def _drop_list(text: str) -> frozenset[str]:
     return names
 
 
+def _home_position(text: str):
+    """argparse type of ``export --home``: ``LAT,LON,ALT`` in degrees, degrees and metres AMSL."""
+    from .mission.formats import HomePosition
+
+    parts = text.split(",")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        lat, lon, alt = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (degrees, degrees, metres AMSL), got {text!r}") from None
+    try:
+        return HomePosition(lat_deg=lat, lon_deg=lon, amsl_m=alt)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _scenario_home(scenario):
+    """The scenario's home: the start, at ``altitude.home_amsl_m`` or else the terrain there (as the mission builder has it)."""
+    from .mission.formats import HomePosition
+
+    x, y = scenario.start_xy_m
+    lat, lon = scenario.frame.enu_to_geodetic(x, y)
+    amsl = scenario.altitude.home_amsl_m
+    if amsl is None:
+        import numpy as np
+
+        amsl = float(scenario.terrain.height_m(np.array([x, y])))
+    return HomePosition(lat_deg=float(lat), lon_deg=float(lon), amsl_m=float(amsl))
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from .mission.formats import format_of, prepare_conversion, read_mission, write_mission
+    from .scenario import load_scenario
 
     kind = format_of(args.to)
     mission = read_mission(args.mission)
-    conversion = prepare_conversion(mission, kind, target=args.to, drop=args.drop or frozenset())
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    home = args.home if args.home is not None else (_scenario_home(scenario) if scenario is not None else None)
+    conversion = prepare_conversion(mission, kind, target=args.to, drop=args.drop or frozenset(), home=home,
+                                    home_is_explicit=args.home is not None)
     path = write_mission(conversion.mission, args.to)
     for what in conversion.dropped:
         print(f"gcsplan: note: {path}: dropped {what} of {args.mission} (--drop)", file=sys.stderr)
@@ -396,6 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", metavar="FILE", required=True, help="output file (.waypoints, .plan or .geojson)")
     p.add_argument("--drop", metavar="WHAT", type=_drop_list, default=None,
                    help="leave out what the output cannot hold: fence, rally or fence,rally (said on stderr)")
+    p.add_argument("--home", metavar="LAT,LON,ALT", type=_home_position, default=None,
+                   help="home position (degrees, degrees, metres AMSL) of a mission without one (PX4) written as .plan")
+    p.add_argument("--scenario", metavar="S", help="scenario giving the home of a mission without one (its start)")
     _common(p)
     p.set_defaults(func=_cmd_export)
 

@@ -95,3 +95,83 @@ def test_drop_names_must_be_known(tmp_path, capsys):
     assert capsys.readouterr().err == (
         "gcsplan: error: gcsplan export: argument --drop: expected a comma-separated list of fence, rally, got 'fence,speed'\n"
     )
+
+
+# --------------------------------------------------------------------------- PX4 missions to .plan: the home
+
+
+def _px4_waypoints(tmp_path) -> Path:
+    from mission_samples import px4_mission
+
+    path = tmp_path / "px4.waypoints"
+    path.write_text(waypoints.dumps(px4_mission()))
+    return path
+
+
+def test_px4_waypoints_to_plan_needs_a_home_and_says_which_options_give_it(tmp_path, capsys):
+    src = _px4_waypoints(tmp_path)
+    out = tmp_path / "px4.plan"
+    assert main(["export", str(src), "--to", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"gcsplan: error: {out}: mission.plannedHomePosition: the mission has no home position (a PX4 file has no home item);"
+        " give --scenario SCENARIO or --home LAT,LON,ALT_AMSL\n"
+    )
+    assert not out.exists()
+
+
+def test_px4_waypoints_to_plan_with_home_and_back_is_the_same_file(tmp_path, capsys):
+    from mission_samples import assert_same_mission, px4_mission, stripped
+
+    src = _px4_waypoints(tmp_path)
+    out = tmp_path / "px4.plan"
+    assert main(["export", str(src), "--to", str(out), "--home", "47.3977419,8.5455938,488.0", "--quiet"]) == 0
+    got = read_mission(out)
+    assert (got.home_lat_deg, got.home_lon_deg, got.home_amsl_m) == (47.3977419, 8.5455938, 488.0)
+    want = stripped(px4_mission(), cruise_speed_m_s=float("nan"))
+    assert_same_mission(got, want, latlon_tol_deg=0.0, alt_tol_m=0.0)
+    back = tmp_path / "back.waypoints"
+    assert main(["export", str(out), "--to", str(back), "--quiet"]) == 0
+    assert back.read_text() == src.read_text()
+    assert capsys.readouterr().err == ""
+
+
+def test_px4_home_from_the_scenario_is_its_start_on_the_terrain(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        'name = "px4 home"\n[frame]\norigin = { lat = 47.39, lon = 8.54 }\n'
+        "[route]\nstart = { lat = 47.3977419, lon = 8.5455938 }\ngoal = { x = 2000, y = 1500 }\n"
+        "[vehicle]\nspeed_m_s = [10, 15]\n[terrain]\nsource = \"flat\"\nelevation_m = 431.5\n"
+    )
+    src = _px4_waypoints(tmp_path)
+    out = tmp_path / "px4.plan"
+    assert main(["export", str(src), "--to", str(out), "--scenario", str(scenario), "--quiet"]) == 0
+    got = read_mission(out)
+    assert abs(got.home_lat_deg - 47.3977419) < 1e-9 and abs(got.home_lon_deg - 8.5455938) < 1e-9
+    assert got.home_amsl_m == 431.5
+
+
+@pytest.mark.parametrize(
+    "home, message",
+    [
+        ("47.39,8.54", "argument --home: expected LAT,LON,ALT (degrees, degrees, metres AMSL), got '47.39,8.54'"),
+        ("47.39,x,400", "argument --home: expected LAT,LON,ALT (degrees, degrees, metres AMSL), got '47.39,x,400'"),
+        ("97.39,8.54,400", "argument --home: home: lat_deg: must be within [-90, 90] degrees, got 97.39"),
+        ("47.39,8.54,nan", "argument --home: home: amsl_m: must be a finite number of metres, got nan"),
+    ],
+    ids=["two", "not-number", "lat", "nan"],
+)
+def test_bad_home_is_a_usage_error(tmp_path, capsys, home, message):
+    src = _px4_waypoints(tmp_path)
+    assert main(["export", str(src), "--to", str(tmp_path / "px4.plan"), "--home", home]) == 2
+    assert capsys.readouterr().err == f"gcsplan: error: gcsplan export: {message}\n"
+
+
+def test_home_for_a_mission_that_has_one_is_refused(tmp_path, capsys):
+    src = tmp_path / "small.plan"
+    src.write_text(qgc_plan.dumps(small_mission()))
+    out = tmp_path / "m.plan"
+    assert main(["export", str(src), "--to", str(out), "--home", "36.6,-84.2,400"]) == 2
+    assert capsys.readouterr().err == (
+        f"gcsplan: error: {out}: home: the mission has its home position already; --home is for missions without one (PX4)\n"
+    )
+    assert not out.exists()
