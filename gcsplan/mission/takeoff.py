@@ -176,6 +176,11 @@ def check_takeoff(
     steepest: Optional[float] = g if climb_ok else None
     if not climb_ok and home_ok:
         best = _highest_safe_takeoff(h, dist, home_amsl_m, g, takeoff_alt_m)
+        # Judged again on its own climb-out's samples, lowered until it holds there too.
+        for _ in range(50):
+            if best is None or _climb_clear(terrain, home, home_amsl_m, g, best):
+                break
+            best = round(best - 0.1, 1) if best > 1.05 else None
         # A steeper climb shortens the climb-out, so the samples out to R bound it from above.
         steepest = float(np.max((h - home_amsl_m) / dist)) * (1.0 + 1e-9)
     return TakeoffCheck(
@@ -186,6 +191,14 @@ def check_takeoff(
     )
 
 
+def _climb_clear(terrain: Terrain, home: NDArray, home_amsl_m: float, g: float, takeoff_alt_m: float) -> bool:
+    """True when the climb-out cone to ``takeoff_alt_m`` clears the terrain at its own samples."""
+    pts, dist = _rings(home, takeoff_alt_m / g)
+    inside = np.asarray(terrain.contains(pts), dtype=bool)
+    h = np.asarray(terrain.height_m(pts[:, inside]), dtype=float)
+    return bool((h <= _cone_m(dist[inside], home_amsl_m, g, takeoff_alt_m)).all())
+
+
 def _highest_safe_takeoff(h: NDArray, dist: NDArray, home_amsl_m: float, g: float,
                           takeoff_alt_m: float) -> Optional[float]:
     """The highest takeoff altitude below ``takeoff_alt_m`` (whole decimetres, >= 1 m) whose climb-out
@@ -193,7 +206,7 @@ def _highest_safe_takeoff(h: NDArray, dist: NDArray, home_amsl_m: float, g: floa
     for t in np.arange(math.floor(takeoff_alt_m * 10.0) / 10.0, 0.95, -0.1):
         near = dist <= t / g
         if not near.any():
-            return float(t)
+            return None  # a climb-out shorter than the samples' spacing: nothing judged, nothing claimed
         if (h[near] - _cone_m(dist[near], home_amsl_m, g, t) <= 0.0).all():
             return round(float(t), 1)
     return None
