@@ -252,8 +252,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
     mission = read_mission(args.mission)
     scenario = load_scenario(args.scenario) if args.scenario else None
     home = args.home if args.home is not None else (_scenario_home(scenario) if scenario is not None else None)
-    conversion = prepare_conversion(mission, kind, target=args.to, drop=args.drop or frozenset(), home=home,
-                                    home_is_explicit=args.home is not None)
+    conversion = prepare_conversion(
+        mission, kind, target=args.to, drop=args.drop or frozenset(), home=home, home_is_explicit=args.home is not None,
+        vehicle_type=None if scenario is None else scenario.vehicle.kind.mav_type,
+        vehicle_type_source=f"{args.scenario}: vehicle.type {scenario.vehicle.kind.value!r}" if scenario is not None else "vehicle_type",
+    )
     path = write_mission(conversion.mission, args.to)
     for what in conversion.dropped:
         print(f"gcsplan: note: {path}: dropped {what} of {args.mission} (--drop)", file=sys.stderr)
@@ -433,7 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out what the output cannot hold: fence, rally or fence,rally (said on stderr)")
     p.add_argument("--home", metavar="LAT,LON,ALT", type=_home_position, default=None,
                    help="home position (degrees, degrees, metres AMSL) of a mission without one (PX4) written as .plan")
-    p.add_argument("--scenario", metavar="S", help="scenario giving the home of a mission without one (its start)")
+    p.add_argument("--scenario", metavar="S",
+                   help="scenario giving the vehicle type and the home of a mission without one (its start)")
     _common(p)
     p.set_defaults(func=_cmd_export)
 

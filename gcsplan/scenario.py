@@ -45,6 +45,7 @@ __all__ = [
     "AltitudeFrame",
     "Autopilot",
     "EndAction",
+    "VehicleType",
     "Vehicle",
     "AltitudePolicy",
     "MissionOptions",
@@ -77,9 +78,35 @@ class EndAction(StrEnum):
     LOITER = "loiter"
 
 
+class VehicleType(StrEnum):
+    """The kind of vehicle (``vehicle.type``): it sets a ``.plan``'s ``vehicleType`` and the takeoff."""
+
+    FIXED_WING = "fixed_wing"
+    MULTIROTOR = "multirotor"
+    VTOL = "vtol"
+
+    @property
+    def mav_type(self) -> int:
+        """The MAV_TYPE number: 1 fixed wing, 2 quadrotor, 22 VTOL with separate lift and cruise rotors."""
+        return {"fixed_wing": 1, "multirotor": 2, "vtol": 22}[self.value]
+
+    @property
+    def takes_off_like_a_plane(self) -> bool:
+        """True for fixed wing and VTOL: NAV_TAKEOFF climbs out at a pitch (its param1)."""
+        return self is not VehicleType.MULTIROTOR
+
+
+#: NAV_TAKEOFF's param1 for planes, degrees: the minimum pitch ArduPlane holds on the climb-out.
+#: 15 is a common choice for small planes; tune it per airframe with ``mission.takeoff_pitch_deg``.
+DEFAULT_TAKEOFF_PITCH_DEG = 15.0
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Vehicle:
-    """Admissible cruise speeds (m/s), flight times (s), vertical rates (m/s) and bank limit (degrees or None)."""
+    """Admissible cruise speeds (m/s), flight times (s), vertical rates (m/s) and bank limit (degrees or None).
+
+    ``kind``: fixed wing (the default), multirotor or VTOL (:class:`VehicleType`).
+    """
 
     speed_min_m_s: float
     speed_max_m_s: float
@@ -88,8 +115,10 @@ class Vehicle:
     max_climb_m_s: float = 5.0
     max_descent_m_s: float = 3.0
     max_bank_deg: float | None = None
+    kind: VehicleType = VehicleType.FIXED_WING
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", VehicleType(self.kind))
         if not 0.0 < self.speed_min_m_s <= self.speed_max_m_s < math.inf:
             raise ValueError(f"speed_m_s: need 0 < V1 <= V2 < inf, got [{self.speed_min_m_s}, {self.speed_max_m_s}]")
         if not 0.0 <= self.flight_time_min_s <= self.flight_time_max_s:
@@ -127,13 +156,18 @@ class AltitudePolicy:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class MissionOptions:
-    """How the trajectory becomes mission items: flavour, tolerance (m), capacity, takeoff (m), end."""
+    """How the trajectory becomes mission items: flavour, tolerance (m), capacity, takeoff (m), end.
+
+    ``takeoff_pitch_deg``: NAV_TAKEOFF's param1, the minimum climb-out pitch of a plane
+    (degrees; ArduPlane uses it, copters ignore it; 0 for a multirotor scenario).
+    """
 
     autopilot: Autopilot = Autopilot.ARDUPILOT
     tolerance_m: float = 10.0
     max_items: int = 700
     takeoff_alt_m: float = 30.0
     end: EndAction = EndAction.RTL
+    takeoff_pitch_deg: float = DEFAULT_TAKEOFF_PITCH_DEG
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
@@ -144,6 +178,8 @@ class MissionOptions:
             raise ValueError(f"max_items: must be >= 2, got {self.max_items}")
         if not (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0.0):
             raise ValueError(f"takeoff_alt_m: must be > 0, got {self.takeoff_alt_m}")
+        if not 0.0 <= self.takeoff_pitch_deg < 90.0:
+            raise ValueError(f"takeoff_pitch_deg: must be >= 0 and < 90 degrees, got {self.takeoff_pitch_deg}")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -451,6 +487,7 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         max_climb_m_s=vt.number("max_climb_m_s", 5.0, check=_positive),
         max_descent_m_s=vt.number("max_descent_m_s", 3.0, check=_positive),
         max_bank_deg=vt.number("max_bank_deg", check=_bank_angle) if vt.has("max_bank_deg") else None,
+        kind=VehicleType(vt.string("type", VehicleType.FIXED_WING.value, choices=tuple(k.value for k in VehicleType))),
     )
     vt.finish()
 
@@ -479,15 +516,22 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         alt.finish()
 
     mt = top.table("mission")
+    plane = vehicle.kind.takes_off_like_a_plane
     if mt is None:
-        mission = MissionOptions()
+        mission = MissionOptions(takeoff_pitch_deg=DEFAULT_TAKEOFF_PITCH_DEG if plane else 0.0)
     else:
+        if mt.has("takeoff_pitch_deg") and not plane:
+            raise mt.error("takeoff_pitch_deg", f"only for vehicle.type 'fixed_wing' or 'vtol' (a multirotor climbs vertically),"
+                                                f" not {vehicle.kind.value!r}")
         mission = MissionOptions(
             autopilot=Autopilot(mt.string("autopilot", "ardupilot", choices=tuple(a.value for a in Autopilot))),
             tolerance_m=mt.number("tolerance_m", 10.0, check=_positive),
             max_items=mt.integer("max_items", 700, minimum=2),
             takeoff_alt_m=mt.number("takeoff_alt_m", 30.0, check=_positive),
             end=EndAction(mt.string("end", "rtl", choices=tuple(e.value for e in EndAction))),
+            takeoff_pitch_deg=mt.number("takeoff_pitch_deg", DEFAULT_TAKEOFF_PITCH_DEG,
+                                        check=lambda v: None if 0.0 <= v < 90.0 else "must be >= 0 and < 90 degrees")
+            if plane else 0.0,
         )
         mt.finish()
     top.finish()

@@ -175,3 +175,35 @@ def test_home_for_a_mission_that_has_one_is_refused(tmp_path, capsys):
         f"gcsplan: error: {out}: home: the mission has its home position already; --home is for missions without one (PX4)\n"
     )
     assert not out.exists()
+
+
+def _scenario_file(tmp_path, kind: str | None) -> Path:
+    path = tmp_path / f"{kind or 'default'}.toml"
+    vehicle_type = f'type = "{kind}"\n' if kind else ""
+    path.write_text(
+        'name = "vt"\n[frame]\norigin = { lat = 47.39, lon = 8.54 }\n'
+        "[route]\nstart = { lat = 47.3977419, lon = 8.5455938 }\ngoal = { x = 2000, y = 1500 }\n"
+        f"[vehicle]\nspeed_m_s = [10, 15]\n{vehicle_type}[terrain]\nsource = \"flat\"\nelevation_m = 488.0\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize("kind, mav_type", [(None, 1), ("fixed_wing", 1), ("multirotor", 2), ("vtol", 22)])
+def test_vehicle_type_of_the_plan_follows_the_scenario(tmp_path, kind, mav_type):
+    src = _px4_waypoints(tmp_path)
+    out = tmp_path / "px4.plan"
+    assert main(["export", str(src), "--to", str(out), "--scenario", str(_scenario_file(tmp_path, kind)), "--quiet"]) == 0
+    assert json.loads(out.read_text())["mission"]["vehicleType"] == mav_type
+    assert read_mission(out).vehicle_type == mav_type
+
+
+def test_a_scenario_contradicting_the_plans_vehicle_type_is_refused(tmp_path, capsys):
+    src = _fenced_plan(tmp_path)  # vehicleType 1
+    scenario = _scenario_file(tmp_path, "multirotor")
+    out = tmp_path / "m.plan"
+    assert main(["export", str(src), "--to", str(out), "--scenario", str(scenario)]) == 2
+    assert capsys.readouterr().err == (
+        f"gcsplan: error: {out}: vehicleType: {scenario}: vehicle.type 'multirotor' says MAV_TYPE 2, the mission says 1;"
+        " refusing to change it\n"
+    )
+    assert not out.exists()

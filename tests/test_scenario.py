@@ -251,3 +251,65 @@ def test_unreadable_files_name_the_file(tmp_path):
     with pytest.raises(ScenarioError) as info:
         load_scenario(bad)
     assert str(info.value) == f"{bad}: encoding: not UTF-8 text (byte 8)"
+
+
+# --------------------------------------------------------------------------- vehicle.type and the takeoff pitch
+
+
+def test_vehicle_type_defaults_to_fixed_wing_with_a_takeoff_pitch():
+    from gcsplan.scenario import DEFAULT_TAKEOFF_PITCH_DEG, VehicleType
+
+    s = parse(BASE)
+    assert s.vehicle.kind is VehicleType.FIXED_WING and s.vehicle.kind.mav_type == 1
+    assert s.mission.takeoff_pitch_deg == DEFAULT_TAKEOFF_PITCH_DEG == 15.0
+    no_mission = parse(BASE[: BASE.index("[mission]")])
+    assert no_mission.mission.takeoff_pitch_deg == 15.0
+
+
+@pytest.mark.parametrize("kind, mav_type, pitch", [("fixed_wing", 1, 15.0), ("multirotor", 2, 0.0), ("vtol", 22, 15.0)])
+def test_vehicle_type_sets_the_mav_type_and_the_default_pitch(kind, mav_type, pitch):
+    s = parse(BASE.replace("speed_m_s = [2.0, 4.0]", f'speed_m_s = [2.0, 4.0]\ntype = "{kind}"'))
+    assert (s.vehicle.kind.value, s.vehicle.kind.mav_type, s.mission.takeoff_pitch_deg) == (kind, mav_type, pitch)
+
+
+def test_takeoff_pitch_is_read_for_planes():
+    s = parse(BASE.replace("end = \"rtl\"", "end = \"rtl\"\ntakeoff_pitch_deg = 12.5"))
+    assert s.mission.takeoff_pitch_deg == 12.5
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("speed_m_s = [2.0, 4.0]", 'speed_m_s = [2.0, 4.0]\ntype = "helicopter"',
+         "s.toml: vehicle.type: must be one of 'fixed_wing', 'multirotor', 'vtol', got 'helicopter'"),
+        ('end = "rtl"', 'end = "rtl"\ntakeoff_pitch_deg = 90', "s.toml: mission.takeoff_pitch_deg: must be >= 0 and < 90 degrees, got 90.0"),
+        ('end = "rtl"', 'end = "rtl"\ntakeoff_pitch_deg = -5', "s.toml: mission.takeoff_pitch_deg: must be >= 0 and < 90 degrees, got -5.0"),
+        ("speed_m_s = [2.0, 4.0]\n", 'speed_m_s = [2.0, 4.0]\ntype = "multirotor"\n',
+         None),
+    ],
+    ids=["unknown-type", "pitch-90", "pitch-negative", "multirotor-ok"],
+)
+def test_vehicle_type_and_pitch_errors(old, new, message):
+    text = BASE.replace(old, new)
+    if message is None:
+        assert parse(text).mission.takeoff_pitch_deg == 0.0
+        text = text.replace('end = "rtl"', 'end = "rtl"\ntakeoff_pitch_deg = 10')
+        message = "s.toml: mission.takeoff_pitch_deg: only for vehicle.type 'fixed_wing' or 'vtol' (a multirotor climbs vertically), not 'multirotor'"
+    with pytest.raises(ScenarioError) as info:
+        parse(text)
+    assert str(info.value) == message
+
+
+def test_takeoff_pitch_is_the_takeoff_items_param1():
+    from gcsplan.mission.build import build_mission
+    from gcsplan.scenario import MissionOptions
+
+    from mission_samples import FRAME, grid_terrain, hill_heights, scenario, terrain_following_track
+
+    sc = scenario(grid_terrain(hill_heights))
+    track = terrain_following_track(sc)
+    for pitch in (15.0, 0.0, 7.5):
+        built = build_mission(track, sc.terrain, FRAME, altitude=sc.altitude,
+                              options=MissionOptions(takeoff_pitch_deg=pitch))
+        takeoff = next(i for i in built.mission.items if i.command == 22)
+        assert (takeoff.param1, takeoff.param2, takeoff.param3, takeoff.param4) == (pitch, 0.0, 0.0, 0.0)

@@ -406,8 +406,10 @@ def build_mission(
         times.append(math.nan)
         dists.append(math.nan)
     seq = len(items)
+    # param1: a plane's minimum climb-out pitch (degrees; ArduPlane), 0 for a multirotor.
     items.append(_item(seq, mav_frame, MavCmd.NAV_TAKEOFF, lat=home_lat, lon=home_lon,
-                       z=float(to_frame(takeoff_amsl, ground_start)), current=0 if ardupilot else 1))
+                       z=float(to_frame(takeoff_amsl, ground_start)), current=0 if ardupilot else 1,
+                       params=(float(options.takeoff_pitch_deg), 0.0, 0.0, 0.0)))
     times.append(math.nan)
     dists.append(math.nan)
     # Speed type 1 (ground speed): the risk is accumulated over ground time.
