@@ -45,7 +45,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .errors import InfeasibleError
+from .errors import InfeasibleError, PlanningError
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
 from .mission.build import BuiltMission, mission_from_scenario
 from .mission.takeoff import TakeoffCheck, check_takeoff
@@ -168,6 +168,7 @@ def check_home_and_takeoff(scenario: Scenario) -> TakeoffCheck:
 class _Flight:
     plan: PathPlan
     problem: PlanningProblem
+    stations: PathStations
     trajectory: Trajectory
     speed: SpeedChoice
 
@@ -261,7 +262,7 @@ class _Run:
             choice = _speed_choice(found, v2, problem.speed_range_m_s[1], held)
             limit = _length_limit_3d(sc, speed)
             if traj.length_3d_m <= limit * (1.0 + 1e-6) or attempt == self.max_replans:
-                return _Flight(plan=flown, problem=problem, trajectory=traj, speed=choice)
+                return _Flight(plan=flown, problem=problem, stations=stations, trajectory=traj, speed=choice)
             # The 3D/2D length ratio barely changes with the bound: one step usually suffices.
             bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-5)
             self.notes.append(
@@ -330,6 +331,55 @@ def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int) -> Inf
     )
 
 
+# Speed steps (relative) tried below the fastest flyable speed when the mission cannot be built there.
+_BUILD_STEPS = (0.02, 0.04, 0.07, 0.10, 0.15)
+
+
+def _build(run: _Run, flight: _Flight, penalties: tuple[GaussianThreat, ...] = (),
+           depth: int = 1) -> tuple[_Flight, BuiltMission]:
+    """The mission of ``flight``; when its legs cannot hold the limits (a profile flown right at the
+    ceiling band's edge), the same path a little slower, where the profile has room; when that is
+    too long in 3D, the path planned again for that slower speed (``depth`` times at most)."""
+    sc = run.scenario
+    try:
+        return flight, run.timed("mission", mission_from_scenario, flight.trajectory, sc)
+    except PlanningError as exc:
+        first = exc
+    low = flight.speed.feasible_range_m_s[0]
+    for step in _BUILD_STEPS:
+        v = flight.speed.speed_m_s * (1.0 - step)
+        if v < low:
+            break
+        traj = run.lift(flight.stations, v)
+        note = (f"the mission's legs could not hold the limits at {flight.speed.speed_m_s:.4g} m/s ({first});"
+                f" flown at {v:.4g} m/s instead")
+        if traj.length_3d_m > _length_limit_3d(sc, v) * (1.0 + 1e-6):
+            if depth <= 0:
+                continue
+            # Slower, the profile climbs and descends more steeply: a longer 3D path, so plan for it.
+            problem = replace(flight.problem, speed_range_m_s=(sc.vehicle.speed_min_m_s, v))
+            again = run.fly(run.plan(problem, penalties), penalties)
+            if not isinstance(again, _Flight):
+                continue
+            try:
+                out = _build(run, again, penalties, depth - 1)
+            except PlanningError:
+                continue
+            run.notes.append(note + " (the path planned again for it)")
+            if out[0].speed.limited_at_m is None:  # capped for the same stretch
+                held = replace(out[0].speed, limited_by=flight.speed.limited_by, limited_at_m=flight.speed.limited_at_m)
+                out = (replace(out[0], speed=held), out[1])
+            return out
+        try:
+            built = run.timed("mission", mission_from_scenario, traj, sc)
+        except PlanningError:
+            continue
+        run.notes.append(note)
+        speed = replace(flight.speed, speed_m_s=v)
+        return replace(flight, plan=flight.plan.at_speed(v), trajectory=traj, speed=speed), built
+    raise first
+
+
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
@@ -386,7 +436,7 @@ def plan_mission(
             f"speed {flight.speed.speed_m_s:.4g} m/s, the fastest flyable (limited by {flight.speed.description});"
             f" the planner's fastest admissible speed was {best.speed_m_s:.4g} m/s"
         )
-    built = run.timed("mission", mission_from_scenario, flight.trajectory, scenario)
+    flight, built = _build(run, flight)
     plan = flight.plan
     bound = plan.active_bound
     if run.tightened and bound == ActiveBound.MAX_LENGTH:
