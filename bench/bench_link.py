@@ -37,6 +37,8 @@ from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink, UdpVehicle
 from sitl_fixtures.mavsdk_peer import MavsdkMissionServer, mavsdk_unavailable_reason  # noqa: E402
 from sitl_fixtures.missions import sample_mission  # noqa: E402
 
+UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
+
 OPTIONS = LinkOptions(heartbeat_timeout_s=5.0)
 BIG = {"ardupilot": dataclasses.replace(ARDUPILOT, capacity=2000), "px4": dataclasses.replace(PX4, capacity=2000)}
 
@@ -74,7 +76,7 @@ def bench_mavsdk(sizes, repeats: int) -> None:
 
 def bench_fake_udp(sizes, repeats: int) -> None:
     for flavour, profile in BIG.items():
-        with UdpVehicle(FakeVehicle(profile)) as vehicle, gcsplan.open_connection(vehicle.url, OPTIONS) as link:
+        with UdpVehicle(FakeVehicle(profile, uptime_s=UP_S)) as vehicle, gcsplan.open_connection(vehicle.url, OPTIONS) as link:
             for n in sizes:
                 _over(link, flavour, n, repeats, f"fake-{flavour}")
 
@@ -85,7 +87,7 @@ def bench_simulated_loss(sizes, loss: float, seeds: int) -> None:
             mission = sample_mission(n, flavour)
             runs, failures = [], []
             for seed in range(seeds):
-                link = SimulatedLink(FakeVehicle(profile, seed=seed), loss=loss, seed=seed)
+                link = SimulatedLink(FakeVehicle(profile, seed=seed, uptime_s=UP_S), loss=loss, seed=seed)
                 w0 = time.perf_counter()
                 try:
                     result = gcsplan.upload_mission(link, mission)

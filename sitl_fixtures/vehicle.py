@@ -12,7 +12,10 @@ implementation of the vehicle side, modelled on
   ``MISSION_REQUEST`` and re-sent as ``MISSION_REQUEST_INT`` every 1 s, an
   ``INVALID_SEQUENCE`` ACK for an item it did not ask for, ``MAV_MISSION_ERROR`` for an item
   when no upload is going on, ``OPERATION_CANCELLED`` after 8 s without an item, ``NO_SPACE``
-  over capacity, uploads written in place (not atomic), altitudes stored in centimetres;
+  and STATUSTEXT "Only 655 items are supported" over capacity, and the same with "Only 0
+  items are supported" while its mission store is not ready (the first 2 s after boot),
+  uploads written in place (not atomic), altitudes stored in centimetres, boot-time
+  STATUSTEXT chatter and ``SYSTEM_TIME`` (its uptime) with every heartbeat;
 * PX4 (``src/modules/mavlink/mavlink_mission.cpp``): no home item, out-of-sequence items
   ignored, re-requests every 0.25 s, gives up silently after 5 s, atomic uploads, frames
   0/3 (+2 for commands without a position), a repeated last item answered with ``ACCEPTED``
@@ -125,15 +128,22 @@ class Profile:
     deprecated_requests: bool          # the immediate next request is a MISSION_REQUEST
     reack_last_item: bool              # a repeated last item after completion gets ACCEPTED again
     opaque_ids: bool                   # CRC32 of the plan in MISSION_ACK/MISSION_COUNT opaque_id
-    altitude_cm: bool                  # altitudes read back rounded to centimetres
+    altitude_cm: bool                  # altitudes stored as whole centimetres, truncated toward zero
+    capacity_text: bool = False        # STATUSTEXT "Only N items are supported" after a NO_SPACE
+    store_ready_s: float = 0.0         # MISSION_COUNT answered NO_SPACE ("Only 0 items") this long after boot
+    boot_texts: tuple = ()             # (seconds after boot, MAV_SEVERITY, text) sent once each
     home: tuple = (-353632621, 1491652374, 584.0)  # lat, lon (1e-7 deg), alt m AMSL
     heartbeat_s: float = 1.0
 
 
+# Measured on ArduPlane 4.7 SITL (../shared/sitl/README.md): capacity 655 items including home;
+# for about 2 s after boot NO_SPACE and "Only 0 items are supported"; boot chatter on the link.
 ARDUPILOT = Profile(
-    name="ardupilot", autopilot=3, home_item=True, capacity=700, rerequest_s=1.0, abort_s=8.0, cancel_ack=True,
+    name="ardupilot", autopilot=3, home_item=True, capacity=655, rerequest_s=1.0, abort_s=8.0, cancel_ack=True,
     invalid_sequence_ack=True, atomic=False, frames=frozenset({0, 3, 5, 6, 10, 11}), positionless_frame_2=False,
-    deprecated_requests=True, reack_last_item=False, opaque_ids=False, altitude_cm=True,
+    deprecated_requests=True, reack_last_item=False, opaque_ids=False, altitude_cm=True, capacity_text=True,
+    store_ready_s=2.0, boot_texts=((1.7, 6, "ArduPilot Ready"), (1.8, 4, "Throttle failsafe off"),
+                                   (2.5, 6, "EKF3 IMU1 initialised")),
 )
 ARDUPILOT_NO_TERRAIN = replace(ARDUPILOT, name="ardupilot-no-terrain", frames=frozenset({0, 3, 5, 6}))
 PX4 = Profile(
@@ -206,7 +216,9 @@ class FakeVehicle:
     members; ``reboot_after_item``: go silent for ``reboot_s`` seconds right after storing
     that item (once), then come back idle; ``error_result``: the MAV_MISSION_RESULT of the
     scripted error ACKs; ``preload``: ``{mission_type: [WireItem, ...]}`` held at start;
-    ``signing_key``: sign everything and drop unsigned or badly signed frames.
+    ``signing_key``: sign everything and drop unsigned or badly signed frames.  ``start_s``: the
+    time of its first heartbeat, ``uptime_s``: how long it has been up by then (0: just booted,
+    so an ArduPilot profile answers NO_SPACE for ``profile.store_ready_s``).
 
     Drive it with :meth:`feed` (received bytes) and :meth:`tick` (timers, at
     :meth:`next_wakeup`); both return the frames to send.  :meth:`holds` is what it stores;
@@ -216,7 +228,7 @@ class FakeVehicle:
     def __init__(self, profile: Profile = ARDUPILOT, *, faults: Iterable[Fault] = (), system_id: int = 1,
                  component_id: int = 1, reboot_after_item: Optional[int] = None, reboot_s: float = 2.0,
                  error_result: int = ERROR, preload: Optional[dict] = None, signing_key: Optional[bytes] = None,
-                 seed: int = 0, start_s: float = 0.0):
+                 seed: int = 0, start_s: float = 0.0, uptime_s: float = 0.0):
         self.profile = profile
         self.faults = frozenset(faults)
         self.system_id = system_id
@@ -244,11 +256,15 @@ class FakeVehicle:
         self._last_completed: Optional[tuple] = None
         self._used: set = set()
         self._next_heartbeat = start_s
+        self.booted_at = start_s - uptime_s
+        self._texts_due = sorted((self.booted_at + at, severity, text) for at, severity, text in profile.boot_texts
+                                 if self.booted_at + at >= start_s)
         self._down_until = -math.inf
         self._down = False
         self._rebooted = False
         self.stats: Counter = Counter()
         self.acks_sent: list[int] = []
+        self.texts_sent: list[str] = []
         self.gcs_heartbeats: list[tuple] = []  # (system, component, MAV_TYPE, MAV_AUTOPILOT) heard
         self.log: list[str] = []
 
@@ -293,6 +309,8 @@ class FakeVehicle:
     def next_wakeup(self) -> float:
         """When :meth:`tick` next has something to do (heartbeat, re-request, abort, end of a reboot)."""
         t = self._next_heartbeat
+        if self._texts_due and not self._down:
+            t = min(t, self._texts_due[0][0])
         if self._down:
             return min(t, self._down_until)
         up = self._upload
@@ -310,6 +328,10 @@ class FakeVehicle:
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + self.profile.heartbeat_s
             out.append(self._frame(self.mav.heartbeat_encode(2, self.profile.autopilot, 0, 0, 4)))
+            out.append(self._frame(self.mav.system_time_encode(0, self._uptime_ms(now))))
+        while self._texts_due and now >= self._texts_due[0][0]:
+            _, severity, text = self._texts_due.pop(0)
+            out.append(self._text(severity, text))
         up = self._upload
         if up is not None and not up.silenced:
             if now >= up.last_item_at + self.profile.abort_s:
@@ -353,6 +375,13 @@ class FakeVehicle:
         self.stats["acks"] += 1
         msg = self.mav.mission_ack_encode(partner[0], partner[1], result, mission_type)
         return self._frame(msg, opaque_id if self.profile.opaque_ids else None, mav)
+
+    def _uptime_ms(self, now: float) -> int:
+        return max(0, int((now - self.booted_at) * 1000.0))
+
+    def _text(self, severity: int, text: str) -> bytes:
+        self.texts_sent.append(text)
+        return self._frame(self.mav.statustext_encode(severity, text.encode()))
 
     def _crc(self, mission_type: int) -> int:
         crc = 0
@@ -407,9 +436,12 @@ class FakeVehicle:
             if self.profile.atomic and up.mission_type == mission_type and up.expected > 0:
                 return [self._ack(partner, ERROR, mission_type)]  # PX4: busy, already receiving
             self._upload = None  # ArduPilot: the same GCS may restart
+        if mission_type == 0 and now < self.booted_at + self.profile.store_ready_s:
+            self.log.append(f"{now:.3f} MISSION_COUNT {count}: mission store not ready")
+            return self._no_space(partner, mission_type, 0)
         if count > self.profile.capacity:
             self.log.append(f"{now:.3f} MISSION_COUNT {count} over capacity {self.profile.capacity}")
-            return [self._ack(partner, NO_SPACE, mission_type)]
+            return self._no_space(partner, mission_type, self.profile.capacity)
         if not self.profile.atomic:
             self._truncate(mission_type, count)
         if count == 0:
@@ -424,6 +456,12 @@ class FakeVehicle:
         self._last_completed = None
         self.log.append(f"{now:.3f} upload of {count} items started")
         return self._send_request(up, now)
+
+    def _no_space(self, partner, mission_type: int, capacity: int) -> list[bytes]:
+        out = [self._ack(partner, NO_SPACE, mission_type)]
+        if self.profile.capacity_text:
+            out.append(self._text(4, f"Only {capacity} items are supported"))
+        return out
 
     def _truncate(self, mission_type: int, count: int) -> None:
         store = self._store[mission_type]

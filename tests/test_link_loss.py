@@ -14,6 +14,8 @@ import gcsplan
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission, wire_keys
 
+UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
+
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 
 
@@ -26,7 +28,7 @@ def _uploads(profile, n_items, seeds, **link):
     expected = wire_keys(expected_wire(mission))
     outcomes = []
     for seed in seeds:
-        vehicle = FakeVehicle(profile, seed=seed)
+        vehicle = FakeVehicle(profile, seed=seed, uptime_s=UP_S)
         try:
             result = gcsplan.upload_mission(SimulatedLink(vehicle, seed=seed, **link), mission)
         except gcsplan.LinkError as exc:
@@ -65,7 +67,7 @@ def test_mavsdk_style_lossy_round_trip(name):
     profile = PROFILES[name]
     mission = sample_mission(20, _flavour(profile))
     for seed in range(20):
-        vehicle = FakeVehicle(profile, seed=seed)
+        vehicle = FakeVehicle(profile, seed=seed, uptime_s=UP_S)
         link = SimulatedLink(vehicle, loss=0.05, seed=seed)
         result = gcsplan.upload_mission(link, mission)
         check = gcsplan.verify_mission(link, mission, opaque_id=result.opaque_id)
@@ -80,7 +82,7 @@ def test_200_item_download_with_10_percent_loss(name):
     wire = expected_wire(mission)
     ok = 0
     for seed in range(50):
-        vehicle = FakeVehicle(profile, preload={0: wire}, seed=seed)
+        vehicle = FakeVehicle(profile, preload={0: wire}, seed=seed, uptime_s=UP_S)
         try:
             back = gcsplan.download_mission(SimulatedLink(vehicle, loss=0.10, seed=seed))
         except gcsplan.LinkError:

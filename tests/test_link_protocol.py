@@ -20,6 +20,8 @@ from gcsplan.mission.items import Mission
 from sitl_fixtures import ARDUPILOT, ARDUPILOT_NO_TERRAIN, PX4, FakeVehicle, Fault, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission, wire_keys
 
+UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
+
 PROFILES = {"ardupilot": ARDUPILOT, "px4": PX4}
 
 
@@ -33,7 +35,7 @@ def _old_mission(profile) -> tuple:
 
 
 def _vehicle(profile, *faults, **kw) -> FakeVehicle:
-    return FakeVehicle(profile, faults=faults, preload={0: _old_mission(profile)}, **kw)
+    return FakeVehicle(profile, faults=faults, preload={0: _old_mission(profile)}, **kw, uptime_s=UP_S)
 
 
 def _upload(vehicle, mission, options=LinkOptions(), progress=None, **link_kw):
@@ -215,8 +217,13 @@ def test_count_over_capacity_is_refused_with_no_space(name):
     n = profile.capacity + 1
     with pytest.raises(LinkError) as err:
         _upload(vehicle, sample_mission(n, _flavour(profile)))
-    assert str(err.value) == f"upload: vehicle refused MISSION_COUNT {n}: MAV_MISSION_NO_SPACE (4)"
+    if profile.capacity_text:  # ArduPilot names its capacity
+        assert str(err.value) == (f"upload: MISSION_COUNT {n}: too many items: the vehicle takes at most {profile.capacity} "
+                                  f"(MAV_MISSION_NO_SPACE (4), 'Only {profile.capacity} items are supported')")
+    else:
+        assert str(err.value) == f"upload: vehicle refused MISSION_COUNT {n}: MAV_MISSION_NO_SPACE (4)"
     assert wire_keys(vehicle.holds(0)) == wire_keys(_old_mission(profile))
+    assert vehicle.stats["uploads accepted"] == 0 and vehicle.log[-1].endswith(f"over capacity {profile.capacity}")
 
 
 @pytest.mark.parametrize("name", PROFILES)
@@ -296,7 +303,7 @@ def test_timeouts_and_retries_are_tunable():
 
 def _loaded(profile, *faults, n=10):
     mission = sample_mission(n, _flavour(profile))
-    return FakeVehicle(profile, faults=faults, preload={0: expected_wire(mission)}), mission
+    return FakeVehicle(profile, faults=faults, preload={0: expected_wire(mission)}, uptime_s=UP_S), mission
 
 
 @pytest.mark.parametrize("name", PROFILES)
@@ -324,13 +331,13 @@ def test_download_reads_superseded_int_frames_as_plain_frames():
     wire[1] = dataclasses.replace(wire[1], frame=6)
     wire[2] = dataclasses.replace(wire[2], frame=11)
     wire[4] = dataclasses.replace(wire[4], frame=5)
-    vehicle = FakeVehicle(ARDUPILOT, preload={0: wire})
+    vehicle = FakeVehicle(ARDUPILOT, preload={0: wire}, uptime_s=UP_S)
     back = gcsplan.download_mission(SimulatedLink(vehicle))
     assert [it.frame for it in back.items] == [0, 3, 10, 2, 0, 2]
 
 
 def test_download_of_empty_ardupilot_mission_is_home_only():
-    back = gcsplan.download_mission(SimulatedLink(FakeVehicle(ARDUPILOT)))
+    back = gcsplan.download_mission(SimulatedLink(FakeVehicle(ARDUPILOT, uptime_s=UP_S)))
     assert len(back.items) == 1 and back.items[0].command == 16
 
 
@@ -449,7 +456,7 @@ def test_messages_from_other_systems_never_complete_a_transfer():
     # Only system 42 answers: its ACCEPTED must not count, so the upload times out.
     vehicle = _vehicle(PX4, Fault.NO_RESPONSE_TO_COUNT)
     link = SimulatedLink(vehicle)
-    foreign = FakeVehicle(PX4, system_id=42)
+    foreign = FakeVehicle(PX4, system_id=42, uptime_s=UP_S)
     ack = foreign.mav.mission_ack_encode(255, 190, 0, 0)
     real_receive = link.receive
     injected = []

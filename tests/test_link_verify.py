@@ -15,6 +15,8 @@ from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, Fault, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission
 
+UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
+
 
 def _mav(system=255, component=190):
     return mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
@@ -61,7 +63,7 @@ def test_deprecated_mission_item_is_read():
 
 
 def test_opaque_id_is_read_from_the_extension_bytes():
-    vehicle = FakeVehicle(PX4)
+    vehicle = FakeVehicle(PX4, uptime_s=UP_S)
     frame = vehicle._ack((255, 190), 0, 0, opaque_id=0xDEADBEEF)
     msg = _mav().parse_buffer(frame)[0]
     assert msg.get_type() == "MISSION_ACK" and opaque_id_of(msg) == 0xDEADBEEF
@@ -130,7 +132,7 @@ def test_opaque_ids_are_compared_when_both_are_given():
 def test_verify_ardupilot_altitudes_stored_in_centimetres():
     mission = sample_mission(12)
     assert any(abs(it.z_m * 100 - round(it.z_m * 100)) > 1e-3 for it in mission.items)  # some are off the cm grid
-    link = SimulatedLink(FakeVehicle(ARDUPILOT))
+    link = SimulatedLink(FakeVehicle(ARDUPILOT, uptime_s=UP_S))
     gcsplan.upload_mission(link, mission)
     check = gcsplan.verify_mission(link, mission)
     assert check.ok, check.message
@@ -141,7 +143,7 @@ def test_verify_ardupilot_altitudes_stored_in_centimetres():
 
 def test_verify_reports_an_item_the_vehicle_changed():
     mission = sample_mission(8)
-    link = SimulatedLink(FakeVehicle(ARDUPILOT, faults=[Fault.ALTER_STORED_ITEM_2]))
+    link = SimulatedLink(FakeVehicle(ARDUPILOT, faults=[Fault.ALTER_STORED_ITEM_2], uptime_s=UP_S))
     gcsplan.upload_mission(link, mission)
     check = gcsplan.verify_mission(link, mission)
     assert not check.ok
@@ -151,13 +153,13 @@ def test_verify_reports_an_item_the_vehicle_changed():
 
 def test_verify_compares_px4_opaque_ids():
     mission = sample_mission(8, "px4")
-    link = SimulatedLink(FakeVehicle(PX4))
+    link = SimulatedLink(FakeVehicle(PX4, uptime_s=UP_S))
     result = gcsplan.upload_mission(link, mission)
     assert result.opaque_id != 0
     check = gcsplan.verify_mission(link, mission, opaque_id=result.opaque_id)
     assert check.ok and check.on_board_opaque_id == result.opaque_id and check.not_compared == ()
 
-    link = SimulatedLink(FakeVehicle(PX4, faults=[Fault.OPAQUE_ID_CHANGED]))
+    link = SimulatedLink(FakeVehicle(PX4, faults=[Fault.OPAQUE_ID_CHANGED], uptime_s=UP_S))
     result = gcsplan.upload_mission(link, mission)
     check = gcsplan.verify_mission(link, mission, opaque_id=result.opaque_id)
     assert [m.field for m in check.mismatches] == ["opaque_id"]

@@ -35,7 +35,10 @@ class LinkOptions:
     each wait is repeated ``retries`` (5) times, resending what was last sent, before the
     transfer fails.  ``restarts`` (2): whole uploads started again when the end of a transfer
     is ambiguous (the final ACK was lost: ArduPilot does not repeat it; or the vehicle left
-    the transfer, e.g. after a reboot).
+    the transfer, e.g. after a reboot).  ``boot_wait_s`` (15 s): how long ``MISSION_COUNT`` is
+    repeated (every 0.5 s) to a vehicle whose mission store is not ready yet: ArduPilot answers
+    ``MAV_MISSION_NO_SPACE`` with "Only 0 items are supported" for about 2 s after boot.  A
+    NO_SPACE that names a real capacity ("Only 655 items are supported") fails at once.
 
     Link set-up: ``heartbeat_timeout_s`` (5 s) to hear the vehicle's first heartbeat;
     ``target_system``/``target_component``: the vehicle to talk to (None: the first vehicle
@@ -50,6 +53,7 @@ class LinkOptions:
     item_timeout_s: float = 0.25
     retries: int = 5
     restarts: int = 2
+    boot_wait_s: float = 15.0
     heartbeat_timeout_s: float = 5.0
     heartbeat_interval_s: float = 1.0
     target_system: Optional[int] = None
@@ -60,7 +64,7 @@ class LinkOptions:
     signing_link_id: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("timeout_s", "item_timeout_s", "heartbeat_timeout_s", "heartbeat_interval_s"):
+        for name in ("timeout_s", "item_timeout_s", "heartbeat_timeout_s", "heartbeat_interval_s", "boot_wait_s"):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
         _count("retries", self.retries, 0, 100)
         _count("restarts", self.restarts, 0, 100)

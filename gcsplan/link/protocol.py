@@ -39,6 +39,7 @@ What the upload survives, and how it fails:
 from __future__ import annotations
 
 import enum
+import re
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence
@@ -70,6 +71,17 @@ Progress = Callable[[int, int], None]
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 
 _TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally", 255: "all"}
+
+# A vehicle's STATUSTEXT explains an error ACK only if it follows that ACK this closely
+# (ArduPilot sends it in the same loop tick, right behind the ACK) and is at least a warning.
+_EXPLAIN_S = 0.25
+_MAV_SEVERITY_WARNING = 4
+# ArduPilot's answer to a MISSION_COUNT over capacity; "Only 0 ..." while its store is not ready.
+_CAPACITY_TEXT = re.compile(r"only (\d+) items are supported", re.IGNORECASE)
+# A NO_SPACE without explanation from a vehicle up for less than this is taken for "booting".
+_BOOTING_UPTIME_S = 10.0
+# Pause between MISSION_COUNTs to a vehicle whose mission store is not ready yet.
+_NOT_READY_RETRY_S = 0.5
 
 
 def mission_type_name(mission_type: int) -> str:
@@ -189,6 +201,8 @@ class _Machine:
         self.started_at = 0.0
         self.finished_at = 0.0
         self.statustext: Optional[str] = None
+        self.vehicle_uptime_s: Optional[float] = None
+        self._closing: Optional[tuple[str, bool]] = None
         self._error: Optional[LinkError] = None
         self._result: Any = None
 
@@ -209,15 +223,39 @@ class _Machine:
     def _what(self) -> str:
         raise NotImplementedError
 
-    def _says(self) -> str:
-        return f" (vehicle says: {self.statustext!r})" if self.statustext else ""
-
-    def _fail(self, now: float, message: str, *, timeout: bool = False) -> list:
+    def _fail(self, now: float, message: str, *, timeout: bool = False, says: Optional[str] = None) -> list:
+        """Finish with an error; ``says`` is the vehicle's STATUSTEXT that explains it, if one does."""
         cls = LinkTimeoutError if timeout else LinkError
-        self._error = cls(f"{self._what}: {message}{self._says()}")
+        explained = f" (vehicle says: {says!r})" if says else ""
+        self._error = cls(f"{self._what}: {message}{explained}")
         self.phase = _Phase.FAILED
         self.finished_at = now
         self.deadline = float("inf")
+        self._closing = None
+        return []
+
+    def _refuse(self, now: float, message: str, *, timeout: bool = False) -> list:
+        """Fail after an error ACK, once the vehicle had :data:`_EXPLAIN_S` to explain it by STATUSTEXT.
+
+        Only a text that arrives in that window with severity WARNING or worse is attached: texts
+        that merely happened to come last ("EKF3 IMU1 initialised") are not the vehicle's reason.
+        """
+        self._closing = (message, timeout)
+        self.deadline = now + _EXPLAIN_S
+        return []
+
+    def _on_text(self, msg: Any, now: float) -> list:
+        text = str(msg.text).strip("\x00").strip()
+        if not text:
+            return []
+        self.statustext = text
+        severity = int(getattr(msg, "severity", 6))
+        if self._closing is not None and severity <= _MAV_SEVERITY_WARNING:
+            message, timeout = self._closing
+            return self._fail(now, message, timeout=timeout, says=text)
+        return self._on_vehicle_text(text, severity, now)
+
+    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list:
         return []
 
     def _wait(self, now: float, seconds: float) -> None:
@@ -239,8 +277,12 @@ class _Machine:
         if self.finished:
             return []
         kind = msg.get_type()
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if boot_ms is not None:
+            self.vehicle_uptime_s = int(boot_ms) / 1000.0
         if kind == "STATUSTEXT":
-            self.statustext = str(msg.text).strip("\x00").strip() or self.statustext
+            return self._sent(self._on_text(msg, now))
+        if self._closing is not None:
             return []
         if not kind.startswith("MISSION_") or kind in ("MISSION_CURRENT", "MISSION_ITEM_REACHED"):
             return []
@@ -254,6 +296,9 @@ class _Machine:
         """The deadline passed without the awaited message; returns the messages to send."""
         if self.finished:
             return []
+        if self._closing is not None:
+            message, timeout = self._closing
+            return self._fail(now, message, timeout=timeout)
         self.tries += 1
         return self._sent(self._on_timeout(now))
 
@@ -287,6 +332,10 @@ class UploadMachine(_Machine):
         self._pending: Optional[str] = None
         self._refusal: Optional[str] = None
         self._silent_since = 0.0
+        self._no_space_at: Optional[float] = None
+        self._not_ready_since: Optional[float] = None
+        self._capacity: Optional[tuple[int, str, float]] = None  # (items, text, when) from "Only N items ..."
+        self._paused = False
 
     def _forget_pending(self) -> None:
         if self._pending is not None or self._refusal is not None:
@@ -312,6 +361,7 @@ class UploadMachine(_Machine):
         self._last_sent = None
         self._solicited = True
         self._pending = None
+        self._no_space_at, self._paused = None, False
         self._silent_since = now
         self._wait(now, self.options.timeout_s)
         if self.progress is not None:
@@ -359,6 +409,7 @@ class UploadMachine(_Machine):
             self.notes.append(f"ignored a request for item {seq} of a {self.count}-item mission")
             return []
         self.requests += 1
+        self._no_space_at, self._paused = None, False  # the vehicle is ready after all
         self._forget_pending()
         self._repeats[seq] += 1
         if self._repeats[seq] > self._max_repeats:
@@ -379,7 +430,7 @@ class UploadMachine(_Machine):
         if self.count == 0 and self.phase is _Phase.COUNT_SENT:
             if result == MissionResult.ACCEPTED:
                 return self._succeed(now, opaque_id_of(msg))
-            return self._fail(now, f"vehicle refused the empty mission (MISSION_COUNT 0): {result_name(result)}")
+            return self._refuse(now, f"vehicle refused the empty mission (MISSION_COUNT 0): {result_name(result)}")
         if result == MissionResult.INVALID_SEQUENCE:
             self.ignored_acks += 1
             return []
@@ -405,6 +456,8 @@ class UploadMachine(_Machine):
                                        f"{self._last_sent} was answered with {result_name(result)}{self._attempts()}")
             return self._fail(now, f"vehicle answered repeated item {self._last_sent} of {self.count} with {result_name(result)}: "
                                    f"it may have left the transfer{self._attempts()}")
+        if result == MissionResult.NO_SPACE and self.phase is _Phase.COUNT_SENT:
+            return self._on_no_space(now)
         if self.phase is _Phase.COUNT_SENT:
             message = f"vehicle refused MISSION_COUNT {self.count}: {result_name(result)}"
         elif result == MissionResult.OPERATION_CANCELLED:
@@ -423,9 +476,64 @@ class UploadMachine(_Machine):
             if self._pending is None:
                 self._pending = message
             return []
-        return self._fail(now, message + self._attempts())
+        return self._refuse(now, message + self._attempts())
+
+    def _on_no_space(self, now: float) -> list:
+        """NO_SPACE in reply to MISSION_COUNT: wait briefly for the vehicle to say why (see :meth:`_judge_no_space`)."""
+        self._no_space_at = now
+        self._wait(now, _EXPLAIN_S)
+        return []
+
+    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list:
+        match = _CAPACITY_TEXT.search(text)
+        if match is None or self.phase is not _Phase.COUNT_SENT:
+            return []
+        self._capacity = (int(match.group(1)), text, now)
+        if self._no_space_at is not None:
+            return self._judge_no_space(now)
+        return []
+
+    def _judge_no_space(self, now: float) -> list:
+        """Not ready or full: retry a vehicle whose mission store is not ready, fail at once over capacity.
+
+        ArduPilot answers ``MISSION_COUNT`` with NO_SPACE and "Only 0 items are supported"
+        for about 2 s after boot, and with "Only 655 items are supported" (its real capacity)
+        when the mission is too big.  A NO_SPACE without such a text counts as "not ready"
+        only from a vehicle that reports less than :data:`_BOOTING_UPTIME_S` of uptime.
+        """
+        capacity, says = None, None
+        if self._capacity is not None and self._capacity[2] >= self._no_space_at - _EXPLAIN_S:
+            capacity, says = self._capacity[0], self._capacity[1]
+        self._no_space_at = None
+        no_space = result_name(MissionResult.NO_SPACE)
+        if capacity is not None and capacity > 0:
+            return self._fail(now, f"MISSION_COUNT {self.count}: too many items: the vehicle takes at most {capacity} "
+                                   f"({no_space}, {says!r}){self._attempts()}")
+        booting = self.vehicle_uptime_s is not None and self.vehicle_uptime_s < _BOOTING_UPTIME_S
+        if capacity is None and not booting:
+            return self._fail(now, f"vehicle refused MISSION_COUNT {self.count}: {no_space}{self._attempts()}", says=says)
+        if self._not_ready_since is None:
+            self._not_ready_since = now
+            self.notes.append(f"the vehicle's mission store was not ready ({no_space}"
+                              f"{', ' + repr(says) if says else ''}); MISSION_COUNT repeated")
+        waited = now - self._not_ready_since
+        if waited + _NOT_READY_RETRY_S > self.options.boot_wait_s:
+            return self._fail(now, f"MISSION_COUNT {self.count}: the vehicle's mission store was still not ready after "
+                                   f"{waited:.1f} s ({no_space})",
+                              timeout=True, says=says)
+        self._paused = True
+        self._wait(now, _NOT_READY_RETRY_S)
+        return []
 
     def _on_timeout(self, now: float) -> list:
+        if self._no_space_at is not None:
+            return self._judge_no_space(now)
+        if self._paused:
+            self._paused = False
+            self.tries = 0  # the pause after "not ready" ended: this MISSION_COUNT is a new first try
+            self.resends += 1
+            self._wait(now, self.options.timeout_s)
+            return [self._count_msg]
         if self._pending is not None:
             # The vehicle fell silent after MAV_MISSION_ERROR: remember it as the likely cause and
             # retry as after any timeout (the error may still have answered a stale copy).
@@ -550,8 +658,8 @@ class DownloadMachine(_Machine):
             if result == MissionResult.ACCEPTED:
                 return []
             if self.phase is _Phase.LIST_SENT:
-                return self._fail(now, f"vehicle refused MISSION_REQUEST_LIST: {result_name(result)}")
-            return self._fail(now, f"vehicle refused to send item {len(self.items)} of {self.count}: {result_name(result)}")
+                return self._refuse(now, f"vehicle refused MISSION_REQUEST_LIST: {result_name(result)}")
+            return self._refuse(now, f"vehicle refused to send item {len(self.items)} of {self.count}: {result_name(result)}")
         return []
 
     def _on_timeout(self, now: float) -> list:
@@ -605,7 +713,7 @@ class ClearMachine(_Machine):
             return []
         if result == MissionResult.INVALID_SEQUENCE:
             return []  # left over from an upload
-        return self._fail(now, f"vehicle refused MISSION_CLEAR_ALL: {result_name(result)}")
+        return self._refuse(now, f"vehicle refused MISSION_CLEAR_ALL: {result_name(result)}")
 
     def _on_timeout(self, now: float) -> list:
         if self.tries > self.options.retries:
