@@ -14,7 +14,8 @@ from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
 
 BINARY = sitl_binary()
-pytestmark = pytest.mark.skipif(BINARY is None, reason="GCSPLAN_SITL_BINARY is not set (path of an ArduPilot SITL binary)")
+pytestmark = pytest.mark.skipif(BINARY is None, reason="GCSPLAN_SITL_BINARY is not set (path of an ArduPilot SITL "
+                                                        "binary; .ci/run sets it when ../shared/sitl/arduplane exists)")
 
 
 def _mission() -> Mission:
