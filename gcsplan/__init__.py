@@ -44,7 +44,7 @@ from .link import (
     upload_mission,
     verify_mission,
 )
-from .pipeline import MissionPlan, plan_mission
+from .pipeline import MissionPlan, SpeedChoice, plan_mission
 from .planner import (
     ActiveBound,
     Candidate,
@@ -85,12 +85,19 @@ from .threats import (
     ThreatField,
     ThreatModel,
 )
+from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
+from .mission.takeoff import TakeoffCheck, check_takeoff
 from .trajectory import (
+    AltitudeShortfall,
+    PathStations,
+    ProfileCheck,
     ProfileSmoothing,
     Trajectory,
     TrajectoryOptions,
     altitude_profile,
+    check_profile,
     lift_path,
+    path_stations,
     trajectory_csv,
     trajectory_from_plan,
     trajectory_summary,
@@ -162,6 +169,19 @@ __all__ = [
     "Trajectory",
     "altitude_profile",
     "lift_path",
+    "path_stations",
+    "check_profile",
+    "PathStations",
+    "ProfileCheck",
+    "AltitudeShortfall",
+    "AltitudeLimits",
+    "LimitChange",
+    "SpeedSearch",
+    "SpeedChoice",
+    "fastest_flyable_speed",
+    "limit_changes",
+    "check_takeoff",
+    "TakeoffCheck",
     "trajectory_from_plan",
     "trajectory_csv",
     "trajectory_summary",
