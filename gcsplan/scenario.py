@@ -23,6 +23,7 @@ import numpy as np
 from . import demfiles
 from .errors import GcsplanError, ScenarioError
 from .geo import LocalFrame
+from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .terrain import (
     DelaunayTerrain,
     FlatTerrain,
@@ -188,7 +189,8 @@ class Scenario:
 
     ``unit_m`` is the file's length unit in metres (kept for reports);
     ``area_m`` is the optional planning area ``(x_min, x_max, y_min, y_max)``;
-    ``max_length_m`` an optional upper bound on the path length (range, fuel).
+    ``max_length_m`` an optional upper bound on the path length (range, fuel);
+    ``geofence`` and ``rally_points`` go with the mission (WGS84 degrees; empty: none).
     """
 
     name: str
@@ -204,6 +206,8 @@ class Scenario:
     mission: MissionOptions
     area_m: tuple[float, float, float, float] | None = None
     max_length_m: float | None = None
+    geofence: GeoFence = GeoFence()  # noqa: RUF009 - frozen, so one shared empty fence is safe
+    rally_points: tuple[RallyPoint, ...] = ()
 
     @property
     def straight_distance_m(self) -> float:
@@ -420,6 +424,85 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float)
         raise t.error("source", f"{path.name}: {exc}") from None
 
 
+def _geo_position(t: _Table, frame: LocalFrame, unit_m: float) -> tuple[float, float]:
+    """A point table ``{x, y}`` (frame units) or ``{lat, lon}`` (degrees, kept exactly) as ``(lat, lon)`` degrees."""
+    if t.has("lat") or t.has("lon"):
+        lat = t.number("lat", check=lambda v: None if -90.0 <= v <= 90.0 else "must be within [-90, 90] degrees")
+        lon = t.number("lon", check=lambda v: None if -180.0 <= v <= 180.0 else "must be within [-180, 180] degrees")
+        t.finish()
+        return lat, lon
+    if not (t.has("x") or t.has("y")):
+        raise t.error_at(t.path, "must be { x = ..., y = ... } or { lat = ..., lon = ... }")
+    x = t.number("x", check=_finite)
+    y = t.number("y", check=_finite)
+    t.finish()
+    lat_a, lon_a = frame.enu_to_geodetic(x * unit_m, y * unit_m)
+    return float(lat_a), float(lon_a)
+
+
+def _required_table(parent: _Table, name: str) -> _Table:
+    if not parent.has(name):
+        raise parent.error(name, "missing")
+    return _Table(parent.source, parent.key(name), parent.raw(name))
+
+
+def _array_of_tables(parent: _Table, name: str) -> list[_Table]:
+    raw = parent.raw(name, [])
+    if not isinstance(raw, list):
+        raise parent.error(name, f"must be an array of tables ([[{parent.key(name)}]])")
+    return [_Table(parent.source, f"{parent.key(name)}[{k}]", item) for k, item in enumerate(raw)]
+
+
+def _inclusion(t: _Table) -> bool:
+    value = t.raw("inclusion", True)
+    if not isinstance(value, bool):
+        raise t.error("inclusion", f"must be true (stay inside) or false (stay outside), got {_fmt(value)}")
+    return value
+
+
+def _geofence(t: _Table | None, frame: LocalFrame, unit_m: float) -> GeoFence:
+    """``[geofence]``: ``[[geofence.polygons]]`` (``points``, ``inclusion``), ``[[geofence.circles]]``
+    (``center``, ``radius`` in frame units, ``inclusion``) and ``geofence.return_point`` (``at``, ``alt_m``)."""
+    if t is None:
+        return GeoFence()
+    polygons = []
+    for pt in _array_of_tables(t, "polygons"):
+        raw_points = pt.raw("points", required=True)
+        if not isinstance(raw_points, list):
+            raise pt.error("points", f"must be an array of points, got {_fmt(raw_points)}")
+        if len(raw_points) < 3:
+            raise pt.error("points", f"needs at least 3 vertices, got {len(raw_points)}")
+        vertices = tuple(_geo_position(_Table(t.source, f"{pt.key('points')}[{k}]", v), frame, unit_m) for k, v in enumerate(raw_points))
+        inclusion = _inclusion(pt)
+        pt.finish()
+        polygons.append(FencePolygon(vertices_deg=vertices, inclusion=inclusion))
+    circles = []
+    for ct in _array_of_tables(t, "circles"):
+        lat, lon = _geo_position(_required_table(ct, "center"), frame, unit_m)
+        radius_m = ct.number("radius", check=_positive) * unit_m
+        inclusion = _inclusion(ct)
+        ct.finish()
+        circles.append(FenceCircle(lat_deg=lat, lon_deg=lon, radius_m=radius_m, inclusion=inclusion))
+    return_point = None
+    rt = t.table("return_point")
+    if rt is not None:
+        lat, lon = _geo_position(_required_table(rt, "at"), frame, unit_m)
+        return_point = FenceReturnPoint(lat_deg=lat, lon_deg=lon, alt_m=rt.number("alt_m", check=_finite))
+        rt.finish()
+    t.finish()
+    return GeoFence(polygons=tuple(polygons), circles=tuple(circles), return_point=return_point)
+
+
+def _rally_points(top: _Table, frame: LocalFrame, unit_m: float) -> tuple[RallyPoint, ...]:
+    """``[[rally_points]]``: ``at`` (a point) and ``alt_m`` (metres above home)."""
+    points = []
+    for rt in _array_of_tables(top, "rally_points"):
+        lat, lon = _geo_position(_required_table(rt, "at"), frame, unit_m)
+        points.append(RallyPoint(lat_deg=lat, lon_deg=lon, alt_m=rt.number("alt_m", check=_finite)))
+        rt.finish()
+    return tuple(points)
+
+
 def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
     """Validate a scenario TOML ``text``; ``source`` names it in errors, ``base_dir`` resolves terrain paths."""
     try:
@@ -534,6 +617,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
             if plane else 0.0,
         )
         mt.finish()
+    geofence = _geofence(top.table("geofence"), frame, unit_m)
+    rally_points = _rally_points(top, frame, unit_m)
     top.finish()
 
     return Scenario(
@@ -550,6 +635,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         mission=mission,
         area_m=area,
         max_length_m=max_length_m,
+        geofence=geofence,
+        rally_points=rally_points,
     )
 
 

@@ -271,3 +271,32 @@ def test_mavsdk_imports_our_fence_and_rally_points(tmp_path, base):
     ]
     # MAVSDK's import has no breach return point (it drops QGroundControl's breachReturn): noted, not ours to fix.
     assert all(i.command != 5000 for i in fence)
+
+
+# --------------------------------------------------------------------------- a scenario's fence through write_mission
+
+
+def test_write_mission_takes_a_fence_rally_points_and_vehicle_type(tmp_path):
+    plain = small_mission()
+    path = write_mission(plain, tmp_path / "m.plan", vehicle_type=1, geofence=sample_fence(), rally_points=sample_rally())
+    assert path.read_text() == (GOLDEN / "fenced.plan").read_text()
+    doc = json.loads(write_mission(plain, tmp_path / "m.geojson", geofence=sample_fence(), rally_points=sample_rally()).read_text())
+    assert [f["properties"]["kind"] for f in doc["features"]].count("fence_circle") == 2
+    with pytest.raises(MissionFormatError, match=r"geofence: a \.waypoints file holds mission items only"):
+        write_mission(plain, tmp_path / "m.waypoints", geofence=sample_fence())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.geojson", "m.plan"]
+
+
+def test_a_scenarios_fence_reaches_the_plan(tmp_path):
+    from gcsplan.scenario import parse_scenario
+
+    from test_scenario import BASE, FENCE
+
+    scenario = parse_scenario(BASE + FENCE, source="s.toml")
+    path = write_mission(small_mission(), tmp_path / "m.plan", vehicle_type=scenario.vehicle.kind.mav_type,
+                         geofence=scenario.geofence, rally_points=scenario.rally_points)
+    got = qgc_plan.loads(path.read_text())
+    assert got.geofence == scenario.geofence and got.rally_points == scenario.rally_points and got.vehicle_type == 1
+    with mavsdk_mission_raw(got.autopilot) as mission_raw:
+        imported = mission_raw.import_qgroundcontrol_mission(str(path))
+    assert len(imported.geofence_items) == 4 + 3 + 2 and len(imported.rally_items) == 2

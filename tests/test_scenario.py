@@ -313,3 +313,83 @@ def test_takeoff_pitch_is_the_takeoff_items_param1():
                               options=MissionOptions(takeoff_pitch_deg=pitch))
         takeoff = next(i for i in built.mission.items if i.command == 22)
         assert (takeoff.param1, takeoff.param2, takeoff.param3, takeoff.param4) == (pitch, 0.0, 0.0, 0.0)
+
+
+# --------------------------------------------------------------------------- geofence and rally points
+
+FENCE = """
+[[geofence.polygons]]
+points = [{ x = -5.0, y = -5.0 }, { x = 5.0, y = -5.0 }, { lat = 36.59005, lon = -84.24994 }, { x = -5.0, y = 5.0 }]
+
+[[geofence.polygons]]
+inclusion = false
+points = [{ x = -1.0, y = 0.0 }, { x = 0.0, y = 1.0 }, { x = 0.5, y = -0.5 }]
+
+[[geofence.circles]]
+center = { lat = 36.59, lon = -84.25 }
+radius = 8.0
+
+[[geofence.circles]]
+center = { x = 2.0, y = 2.0 }
+radius = 0.5
+inclusion = false
+
+[geofence.return_point]
+at = { x = -3.0, y = -4.0 }
+alt_m = 40.0
+
+[[rally_points]]
+at = { lat = 36.5901234, lon = -84.2498765 }
+alt_m = 50.0
+
+[[rally_points]]
+at = { x = 3.0, y = 3.0 }
+alt_m = 62.5
+"""
+
+
+def test_geofence_and_rally_points_parse_in_degrees():
+    s = parse(BASE + FENCE)
+    fence = s.geofence
+    assert [p.inclusion for p in fence.polygons] == [True, False] and [c.inclusion for c in fence.circles] == [True, False]
+    assert fence.polygons[0].vertices_deg[2] == (36.59005, -84.24994)  # lat/lon kept exactly
+    lat, lon = s.frame.enu_to_geodetic(5.0, -5.0)
+    assert fence.polygons[0].vertices_deg[1] == (float(lat), float(lon))
+    assert (fence.circles[0].lat_deg, fence.circles[0].lon_deg, fence.circles[0].radius_m) == (36.59, -84.25, 8.0)
+    assert fence.return_point is not None and fence.return_point.alt_m == 40.0
+    assert [(p.lat_deg, p.lon_deg, p.alt_m) for p in s.rally_points][0] == (36.5901234, -84.2498765, 50.0)
+    assert s.rally_points[1].alt_m == 62.5
+    assert parse(BASE).geofence.is_empty and parse(BASE).rally_points == ()
+
+
+def test_fence_lengths_are_in_frame_units():
+    s = parse(BASE.replace('units = "m"', 'units = "km"') + FENCE)
+    assert s.geofence.circles[1].radius_m == 500.0
+    lat, lon = s.frame.enu_to_geodetic(5000.0, -5000.0)
+    assert s.geofence.polygons[0].vertices_deg[1] == (float(lat), float(lon))
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("{ x = 0.5, y = -0.5 }]", "]", "s.toml: geofence.polygons[1].points: needs at least 3 vertices, got 2"),
+        ("{ x = 0.5, y = -0.5 }", "{ x = 0.5 }", "s.toml: geofence.polygons[1].points[2].y: missing"),
+        ("{ x = 0.5, y = -0.5 }", "{ lat = 95.0, lon = 1.0 }", "s.toml: geofence.polygons[1].points[2].lat: must be within [-90, 90] degrees, got 95.0"),
+        ("{ x = 0.5, y = -0.5 }", "{ z = 1.0 }", "s.toml: geofence.polygons[1].points[2]: must be { x = ..., y = ... } or { lat = ..., lon = ... }"),
+        ("inclusion = false\npoints", 'inclusion = "no"\npoints', "s.toml: geofence.polygons[1].inclusion: must be true (stay inside) or false (stay outside), got 'no'"),
+        ("radius = 0.5", "radius = 0.0", "s.toml: geofence.circles[1].radius: must be > 0, got 0.0"),
+        ("radius = 8.0\n", "", "s.toml: geofence.circles[0].radius: missing"),
+        ("center = { lat = 36.59, lon = -84.25 }\n", "", "s.toml: geofence.circles[0].center: missing"),
+        ("alt_m = 62.5", "alt_m = 62.5\nalt = 1", "s.toml: rally_points[1].alt: unknown key"),
+        ("alt_m = 40.0", "alt_m = nan", "s.toml: geofence.return_point.alt_m: must be a number, got nan"),
+        ("[geofence.return_point]", "[geofence.return]", "s.toml: geofence.return: unknown key"),
+    ],
+    ids=["two-vertices", "vertex-y", "vertex-lat", "vertex-kind", "inclusion", "radius", "no-radius", "no-center", "rally-key",
+         "return-alt", "fence-key"],
+)
+def test_bad_fences_give_one_line_messages(old, new, message):
+    text = BASE + FENCE
+    assert old in text
+    with pytest.raises(ScenarioError) as info:
+        parse(text.replace(old, new, 1))
+    assert str(info.value) == message

@@ -21,13 +21,16 @@ whose message names the file, the line or JSON path or item, the field and the r
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
+from typing import Any
 
 from numpy.typing import ArrayLike
 
 from ...atomicio import write_text_atomic
 from ...errors import MissionFormatError
+from ...geofence import GeoFence, RallyPoint
 from ...scenario import Autopilot
 from ..items import MavType, Mission
 from . import geojson, qgc_plan, waypoints
@@ -99,21 +102,35 @@ def write_mission(
     path: str | os.PathLike[str],
     *,
     vehicle_type: int | None = None,
+    geofence: GeoFence | None = None,
+    rally_points: tuple[RallyPoint, ...] | None = None,
     path_lat_lon_alt: ArrayLike | None = None,
 ) -> Path:
     """Write ``mission`` to ``path`` in the format of its extension, atomically; return the path.
 
-    ``vehicle_type`` (MAV_TYPE; None: the mission's) is used by ``.plan``; ``path_lat_lon_alt`` ((3, n) lat, lon
+    ``vehicle_type`` (MAV_TYPE), ``geofence`` and ``rally_points`` replace the mission's when
+    given (e.g. a scenario's, :attr:`gcsplan.scenario.Scenario.geofence`); ``.plan`` records all
+    three, ``.geojson`` the fence and rally points, and ``.waypoints`` refuses a fence or rally
+    points (it cannot hold them).  ``path_lat_lon_alt`` ((3, n) lat, lon
     degrees, alt m AMSL: a dense flown path) by ``.geojson``.  The whole text is made (and
     the mission checked) before the file is touched.  Raises MissionFormatError for a mission
     the format cannot hold and for a failed write; neither leaves a file behind.
     """
     kind = format_of(path)
     source = str(path)
+    overrides: dict[str, Any] = {}
+    if vehicle_type is not None:
+        overrides["vehicle_type"] = vehicle_type
+    if geofence is not None:
+        overrides["geofence"] = geofence
+    if rally_points is not None:
+        overrides["rally_points"] = tuple(rally_points)
+    if overrides:
+        mission = dataclasses.replace(mission, **overrides)
     if kind == "waypoints":
         text = waypoints.dumps(mission, source=source)
     elif kind == "plan":
-        text = qgc_plan.dumps(mission, vehicle_type=vehicle_type, source=source)
+        text = qgc_plan.dumps(mission, source=source)
     else:
         text = geojson.dumps(mission, path_lat_lon_alt, source=source)
     try:
