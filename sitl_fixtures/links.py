@@ -82,6 +82,7 @@ class SimulatedLink:
         self.target_system = vehicle.system_id
         self.target_component = vehicle.component_id
         self.target_autopilot = vehicle.profile.autopilot
+        self.target_type = 2  # the fake's heartbeat: MAV_TYPE_QUADROTOR
         self.latency_s = latency_s
         self.up = _Faults(random.Random(f"{seed}/up"), loss if loss_up is None else loss_up, duplicate, delay, delay_s)
         self.down = _Faults(random.Random(f"{seed}/down"), loss if loss_down is None else loss_down, duplicate, delay, delay_s)

@@ -14,7 +14,8 @@ implementation of the vehicle side, modelled on
   when no upload is going on, ``OPERATION_CANCELLED`` after 8 s without an item, ``NO_SPACE``
   and STATUSTEXT "Only 655 items are supported" over capacity, and the same with "Only 0
   items are supported" while its mission store is not ready (the first 2 s after boot),
-  uploads written in place (not atomic), altitudes stored in centimetres, boot-time
+  uploads written in place (not atomic), altitudes stored in whole centimetres truncated
+  toward zero (float32 arithmetic, as measured on ArduPlane SITL), boot-time
   STATUSTEXT chatter and ``SYSTEM_TIME`` (its uptime) with every heartbeat;
 * PX4 (``src/modules/mavlink/mavlink_mission.cpp``): no home item, out-of-sequence items
   ignored, re-requests every 0.25 s, gives up silently after 5 s, atomic uploads, frames
@@ -275,7 +276,7 @@ class FakeVehicle:
         return tuple(store.get(i) for i in range(self._count[mission_type]))
 
     def read_item(self, mission_type: int, seq: int) -> WireItem:
-        """Item ``seq`` as a download returns it (ArduPilot: home at 0, altitudes in cm)."""
+        """Item ``seq`` as a download returns it (ArduPilot: home at 0, altitudes in truncated cm)."""
         p = self.profile
         if p.home_item and mission_type == 0 and seq == 0:
             lat, lon, alt = p.home
@@ -284,7 +285,7 @@ class FakeVehicle:
         if Fault.ALTER_STORED_ITEM_2 in self.faults and seq == 2:
             item = replace(item, z=_f32(item.z + 5.0))
         if p.altitude_cm and item.frame in _GLOBAL and item.command in _POSITIONED:
-            item = replace(item, z=_f32(round(item.z * 100.0) / 100.0))
+            item = replace(item, z=_stored_cm_to_m(_m_to_stored_cm(item.z)))
         return item
 
     def _read_count(self, mission_type: int) -> int:
@@ -649,3 +650,14 @@ class FakeVehicle:
 
 def _f32(value: float) -> float:
     return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+def _m_to_stored_cm(z_m: float) -> int:
+    """ArduPilot's ``int32_t(packet.z * 100.0f)``: the float32 product, truncated toward zero."""
+    z = _f32(z_m)
+    return math.trunc(_f32(z * 100.0)) if math.isfinite(z) else 0
+
+
+def _stored_cm_to_m(cm: int) -> float:
+    """ArduPilot's ``alt * 0.01f`` on download (float32 product: 6569 cm reads 65.68999481 m)."""
+    return _f32(_f32(float(cm)) * _f32(0.01))

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 import gcsplan
 from gcsplan.link.codec import item_to_message, message_to_item, opaque_id_of, result_name
-from gcsplan.link.verify import compare_missions
+from gcsplan.link.verify import ardupilot_stored_cm, compare_missions
 from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, Fault, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission
@@ -96,17 +97,58 @@ def test_compare_tolerances():
     assert str(mismatches[0]) == "item 2: param2: uploaded 2.0, on board 2.5"
 
 
-def test_ardupilot_allows_centimetres_and_skips_home():
+def test_ardupilot_compares_truncated_centimetres_and_skips_home():
     mission = sample_mission(6, "ardupilot")
-    items = list(mission.items)
+    items = [dataclasses.replace(it, z_m=float(round(it.z_m))) for it in mission.items]  # whole metres elsewhere
     home = dataclasses.replace(items[0], lat_deg=-35.0, lon_deg=149.0, z_m=584.0)
-    wp = dataclasses.replace(items[2], z_m=items[2].z_m + 0.006)
-    on_board = dataclasses.replace(mission, items=tuple([home, items[1], wp] + items[3:]))
-    mismatches, skipped = compare_missions(mission, on_board)
+    wp = dataclasses.replace(items[2], z_m=65.70)
+    uploaded = dataclasses.replace(mission, items=tuple([items[0], items[1], wp] + items[3:]))
+
+    def on_board(z_m: float) -> Mission:
+        return dataclasses.replace(mission, items=tuple([home, items[1], dataclasses.replace(wp, z_m=z_m)] + items[3:]))
+
+    # ArduPlane SITL reads 65.70 back as 65.68999481 (6569 cm): that is a correct upload.
+    mismatches, skipped = compare_missions(uploaded, on_board(65.68999481201172))
     assert mismatches == ()
     assert "item 0: the home position, which ArduPilot replaces" in skipped
-    mismatches, _ = compare_missions(dataclasses.replace(mission, autopilot="px4"), on_board)
+    # Rounded (6570 cm) or one centimetre lower is not what ArduPilot stores: both are reported.
+    for wrong in (65.69999694824219, 65.68):
+        mismatches, _ = compare_missions(uploaded, on_board(wrong))
+        assert [(m.seq, m.field) for m in mismatches] == [(2, "z_m")], wrong
+    # PX4 keeps the float32: a centimetre is a difference there, and so is home.
+    mismatches, _ = compare_missions(dataclasses.replace(uploaded, autopilot="px4"), on_board(65.68999481201172))
     assert {m.seq for m in mismatches} == {0, 2}
+
+
+@pytest.mark.parametrize(("z_m", "stored_cm"), [
+    (65.70, 6569), (65.699, 6569), (65.705, 6570), (-3.337, -333), (0.004, 0), (-0.004, 0), (123.456789, 12345),
+    (1000.019, 100001), (30.0, 3000), (2.675, 267), (600.017, 60001), (30.019, 3001), (80.01, 8001),
+])
+def test_ardupilot_centimetres_are_those_arduplane_sitl_stored(z_m, stored_cm):
+    # Uploaded to ArduPlane 4.7 SITL and read back (../shared/sitl): truncated toward zero, in float32.
+    assert ardupilot_stored_cm(z_m) == {stored_cm}
+
+
+def test_arduplane_packs_waypoint_takeoff_and_loiter_params():
+    lat, lon = -35.3632621, 149.1652374
+    up = Mission(items=(
+        MissionItem(seq=0, frame=0, command=16, lat_deg=lat, lon_deg=lon, z_m=584.0),
+        MissionItem(seq=1, frame=3, command=16, param1=1.5, param2=2.3, param3=-7.7, param4=12.345, lat_deg=lat, lon_deg=lon, z_m=50),
+        MissionItem(seq=2, frame=3, command=16, param2=300.0, param3=2.2, lat_deg=lat, lon_deg=lon, z_m=50),
+        MissionItem(seq=3, frame=3, command=22, param1=12.34, lat_deg=lat, lon_deg=lon, z_m=30),
+        MissionItem(seq=4, frame=3, command=17, param3=-75.5, lat_deg=lat, lon_deg=lon, z_m=80),
+    ), autopilot="ardupilot")
+    # What ArduPlane SITL returned for these params (items 1, 3, 4 measured as such).
+    stored = {1: (0.0, 2.0, 255.0, 0.0), 2: (0.0, 255.0, 2.0, 0.0), 3: (12.0, 0.0, 0.0, 0.0), 4: (0.0, 0.0, -75.0, 0.0)}
+    back = dataclasses.replace(up, items=tuple(
+        dataclasses.replace(it, **dict(zip(("param1", "param2", "param3", "param4"), stored[it.seq]))) if it.seq in stored else it
+        for it in up.items))
+    assert compare_missions(up, back, vehicle_type=1)[0] == ()
+    copter = compare_missions(up, back, vehicle_type=2)[0]  # no such packing known for other vehicles
+    assert {(m.seq, m.field) for m in copter} == {(1, "param1"), (1, "param2"), (1, "param3"), (1, "param4"),
+                                                 (2, "param2"), (2, "param3"), (3, "param1"), (4, "param3")}
+    off = dataclasses.replace(back, items=back.items[:1] + (dataclasses.replace(back.items[1], param2=3.0),) + back.items[2:])
+    assert [(m.seq, m.field) for m in compare_missions(up, off, vehicle_type=1)[0]] == [(1, "param2")]
 
 
 def test_count_command_frame_and_nan_params():
@@ -139,6 +181,24 @@ def test_verify_ardupilot_altitudes_stored_in_centimetres():
     assert check.message == "verify: 12 items match"
     back = check.download.mission
     assert back.items[0].lat_deg == -35.3632621  # the vehicle's home, not the planned one
+
+
+def test_verify_is_exact_about_arbitrary_decimals_on_the_fake_ardupilot():
+    # 5 % of arbitrary altitudes are more than 0.01 m above what ArduPilot stores: all must verify.
+    rng = random.Random(7)
+    base = sample_mission(200)
+    items = [dataclasses.replace(it, z_m=round(rng.uniform(-20.0, 1500.0), rng.choice((2, 3, 6))))
+             if it.command == 16 and it.seq > 0 else it for it in base.items]
+    mission = dataclasses.replace(base, items=tuple(items))
+    link = SimulatedLink(FakeVehicle(ARDUPILOT, uptime_s=UP_S))
+    gcsplan.upload_mission(link, mission)
+    check = gcsplan.verify_mission(link, mission)
+    assert check.ok, check.message
+    # The same mission one centimetre higher at one waypoint is not what the vehicle holds.
+    wrong = list(items)
+    wrong[57] = dataclasses.replace(wrong[57], z_m=wrong[57].z_m + 0.01)
+    check = gcsplan.verify_mission(link, dataclasses.replace(mission, items=tuple(wrong)))
+    assert [(m.seq, m.field) for m in check.mismatches] == [(57, "z_m")]
 
 
 def test_verify_reports_an_item_the_vehicle_changed():

@@ -105,15 +105,17 @@ def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     """Download the vehicle's items of ``mission.mission_type`` and compare them with ``mission``.
 
     Differences are returned as data (``VerifyResult.ok``, ``.mismatches``); tolerances are
-    those of :func:`~gcsplan.link.verify.compare_missions` for ``mission.autopilot``.
+    those of :func:`~gcsplan.link.verify.compare_missions` for ``mission.autopilot`` and the
+    vehicle's MAV_TYPE (its heartbeat's, when the connection knows it).
     ``opaque_id``: the plan id of the upload (``UploadResult.opaque_id``), compared with the
     vehicle's when both are non-zero.
     """
     mission = _check_mission("verify", mission)
     with _connected(connection_or_url, options) as link:
         download = run_download(link, mission.mission_type, options, progress, mission.autopilot)
-    mismatches, not_compared = compare_missions(mission, download.mission, opaque_id=opaque_id,
-                                                on_board_opaque_id=download.opaque_id)
+        vehicle_type = int(getattr(link, "target_type", 0))
+    mismatches, not_compared = compare_missions(mission, download.mission, vehicle_type=vehicle_type,
+                                                opaque_id=opaque_id, on_board_opaque_id=download.opaque_id)
     return VerifyResult(ok=not mismatches, item_count=len(mission.items), on_board_count=len(download.mission.items),
                         mismatches=mismatches, not_compared=not_compared, opaque_id=opaque_id,
                         on_board_opaque_id=download.opaque_id, download=download)

@@ -1,11 +1,21 @@
-"""Compare a mission as uploaded with the mission read back from the vehicle.
+"""Compare a mission as uploaded with the mission read back from the vehicle, as the vehicle stores it.
 
-Tolerances are those of the wire and of the autopilots' storage: latitude and longitude to
-one unit of ``MISSION_ITEM_INT`` (1e-7 degree), params 1-4 and altitudes as float32, and
-for ArduPilot altitudes to 1 cm (AP_Mission stores them as integer centimetres) with the
-home item (seq 0 of a mission, replaced by the vehicle's home) not compared.  The
-``current`` flag is not compared (on download it marks the vehicle's current item), nor is
-the frame of an item without a position.
+A correct upload must never be reported as different and a wrong one always, so each field
+is compared with what the autopilot in hand makes of it, not within a tolerance:
+
+* every autopilot: params 1-4 and altitudes travel as float32, latitude and longitude as
+  1e-7 degree integers (one unit of slack for autopilots other than ArduPilot);
+* ArduPilot (``AP_Mission``; measured on ArduPlane 4.7 SITL): latitude and longitude come
+  back exactly; altitudes are stored as whole centimetres, ``int32(z * 100)`` in float32,
+  truncated toward zero (65.70 comes back as 65.69, -3.337 as -3.33), so the on-board value
+  must be exactly that many centimetres; the home item (seq 0, replaced by the vehicle's
+  home) is not compared;
+* ArduPlane (ArduPilot with a fixed-wing heartbeat, MAV_TYPE 1) packs some params
+  (:data:`ARDUPLANE_PARAMS`): a waypoint keeps its acceptance and pass radii as bytes and
+  drops its hold time and yaw; takeoff pitch and loiter radius are whole numbers.
+
+The ``current`` flag is not compared (on download it marks the vehicle's current item), nor
+is the frame of an item without a position.
 """
 
 from __future__ import annotations
@@ -19,9 +29,10 @@ from ..scenario import Autopilot
 from .codec import GLOBAL_FRAMES, float32
 from .protocol import DownloadResult
 
-__all__ = ["ItemMismatch", "VerifyResult", "compare_missions", "ARDUPILOT_ALTITUDE_TOLERANCE_M"]
+__all__ = ["ItemMismatch", "VerifyResult", "compare_missions", "ardupilot_stored_cm", "ARDUPLANE_PARAMS",
+           "MAV_TYPE_FIXED_WING"]
 
-ARDUPILOT_ALTITUDE_TOLERANCE_M = 0.01
+MAV_TYPE_FIXED_WING = 1
 
 # Fence vertices/circles, rally points and DO_SET_ROI_LOCATION carry positions too.
 _POSITIONED_EXTRA = frozenset({195, 5000, 5001, 5002, 5003, 5004, 5100})
@@ -82,12 +93,58 @@ def _same_float(a: float, b: float, tolerance: float = 0.0) -> bool:
     return a == b or abs(a - b) <= tolerance
 
 
+def ardupilot_stored_cm(z_m: float) -> frozenset[int]:
+    """The whole centimetres ArduPilot stores for an altitude ``z_m`` (metres) sent as float32.
+
+    ``AP_Mission`` converts ``packet.z * 100.0f`` to an int32, truncating toward zero.  The
+    product is taken in float32; the double-precision product is accepted too (they differ
+    only where ``z * 100`` lies within float32 rounding of a whole number).
+    """
+    z = float32(z_m)
+    if not math.isfinite(z):
+        return frozenset()
+    return frozenset({math.trunc(float32(z * 100.0)), math.trunc(z * 100.0)})
+
+
+def _on_board_cm(z_m: float) -> Optional[int]:
+    z = float32(z_m)
+    return int(round(z * 100.0)) if math.isfinite(z) else None
+
+
+def _byte(value: float) -> float:
+    # uint16 cast of the float (a negative value wraps), then capped at 255
+    return float(min(255, math.trunc(value) & 0xFFFF)) if math.isfinite(value) else value
+
+
+def _whole(value: float) -> float:
+    return float(math.trunc(value)) if math.isfinite(value) else value
+
+
+def _dropped(value: float) -> float:
+    return 0.0
+
+
+# (MAV_CMD, param number) -> what ArduPlane reads back for an uploaded value (measured on
+# ArduPlane 4.7 SITL, ../shared/sitl): NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_TAKEOFF.
+ARDUPLANE_PARAMS = {
+    (16, 1): _dropped, (16, 2): _byte, (16, 3): _byte, (16, 4): _dropped,
+    (17, 3): _whole,
+    (22, 1): _whole,
+}
+
+
 def _xy(value: float, frame: int) -> int:
     return int(round(value * 1e7)) if frame in GLOBAL_FRAMES else int(round(value))
 
 
-def compare_items(uploaded: MissionItem, on_board: MissionItem, *, altitude_tolerance_m: float = 0.0) -> list[ItemMismatch]:
-    """The differences between two items (see the module docstring for the tolerances)."""
+def compare_items(uploaded: MissionItem, on_board: MissionItem, *, autopilot: Autopilot = Autopilot.PX4,
+                  vehicle_type: int = 0) -> list[ItemMismatch]:
+    """The differences between two items, each field as ``autopilot`` stores it (see the module docstring).
+
+    ``vehicle_type``: the vehicle's MAV_TYPE (1, fixed wing, selects ArduPlane's param rules).
+    """
+    ardupilot = autopilot is Autopilot.ARDUPILOT
+    plane = ardupilot and vehicle_type == MAV_TYPE_FIXED_WING
     seq = uploaded.seq
     out: list[ItemMismatch] = []
 
@@ -105,26 +162,33 @@ def compare_items(uploaded: MissionItem, on_board: MissionItem, *, altitude_tole
         differ("autocontinue", uploaded.autocontinue, on_board.autocontinue)
     if uploaded.mission_type != on_board.mission_type:
         differ("mission_type", uploaded.mission_type, on_board.mission_type)
-    for name in ("param1", "param2", "param3", "param4"):
+    for number, name in enumerate(("param1", "param2", "param3", "param4"), start=1):
         a, b = getattr(uploaded, name), getattr(on_board, name)
-        if not _same_float(a, b):
+        stored = ARDUPLANE_PARAMS.get((uploaded.command, number)) if plane else None
+        if not _same_float(stored(float32(a)) if stored else a, b):
             differ(name, float32(a), float32(b))
+    slack = 1 if frame_a in GLOBAL_FRAMES and not ardupilot else 0
     for name in ("lat_deg", "lon_deg"):
         a, b = getattr(uploaded, name), getattr(on_board, name)
-        if abs(_xy(a, frame_a) - _xy(b, frame_b)) > (1 if frame_a in GLOBAL_FRAMES else 0):
+        if abs(_xy(a, frame_a) - _xy(b, frame_b)) > slack:
             differ(name, a, b)
-    if not _same_float(uploaded.z_m, on_board.z_m, altitude_tolerance_m if positioned else 0.0):
+    if ardupilot and positioned and frame_a in GLOBAL_FRAMES:
+        if _on_board_cm(on_board.z_m) not in ardupilot_stored_cm(uploaded.z_m):
+            differ("z_m", float32(uploaded.z_m), float32(on_board.z_m))
+    elif not _same_float(uploaded.z_m, on_board.z_m):
         differ("z_m", float32(uploaded.z_m), float32(on_board.z_m))
     return out
 
 
 def compare_missions(uploaded: Mission, on_board: Mission, *, autopilot: Optional[Autopilot] = None,
-                     opaque_id: int = 0, on_board_opaque_id: int = 0) -> tuple[tuple[ItemMismatch, ...], tuple[str, ...]]:
+                     vehicle_type: int = 0, opaque_id: int = 0,
+                     on_board_opaque_id: int = 0) -> tuple[tuple[ItemMismatch, ...], tuple[str, ...]]:
     """``(mismatches, not_compared)`` between ``uploaded`` and ``on_board``.
 
-    ``autopilot`` (default ``uploaded.autopilot``) picks the tolerances: ArduPilot skips the
-    home item of a mission and allows 1 cm in altitude.  The plan ids are compared when both
-    are non-zero.
+    ``autopilot`` (default ``uploaded.autopilot``) and ``vehicle_type`` (the heartbeat's
+    MAV_TYPE, 0 if unknown) pick the storage rules of the module docstring: ArduPilot skips
+    the home item of a mission and compares altitudes in its truncated whole centimetres.
+    The plan ids are compared when both are non-zero.
     """
     autopilot = Autopilot(autopilot if autopilot is not None else uploaded.autopilot)
     ardupilot = autopilot is Autopilot.ARDUPILOT
@@ -137,7 +201,7 @@ def compare_missions(uploaded: Mission, on_board: Mission, *, autopilot: Optiona
         if home_item and a.seq == 0:
             skipped.append("item 0: the home position, which ArduPilot replaces")
             continue
-        mismatches.extend(compare_items(a, b, altitude_tolerance_m=ARDUPILOT_ALTITUDE_TOLERANCE_M if ardupilot else 0.0))
+        mismatches.extend(compare_items(a, b, autopilot=autopilot, vehicle_type=vehicle_type))
     if opaque_id and on_board_opaque_id:
         if opaque_id != on_board_opaque_id:
             mismatches.append(ItemMismatch(seq=None, field="opaque_id", uploaded=opaque_id, on_board=on_board_opaque_id))
