@@ -115,3 +115,37 @@ def test_fence_and_rally_upload_to_mavsdks_server_and_read_back_exactly():
             back = gcsplan.download_mission(link, upload.mission_type, options)
             assert all(isinstance(i, MissionItem) and i.mission_type == upload.mission_type for i in back.items)
             assert decode(back.items) == want  # every value is exact in MISSION_ITEM_INT (7 decimals, float32-exact)
+
+
+# --------------------------------------------------------------------------- what upload/download --type would transfer
+
+
+def test_uploads_for_each_type():
+    from gcsplan.mission.fence_items import uploads_for
+
+    fenced = fenced_mission(px4_mission())
+    plain = px4_mission()
+    types = lambda uploads: [u.mission_type for u in uploads]  # noqa: E731
+    assert types(uploads_for(fenced, "auto")[0]) == [1, 2, 0] and uploads_for(fenced, "auto")[1] == ()
+    assert types(uploads_for(plain, "auto")[0]) == [0]
+    all_plain, _ = uploads_for(plain, "all")
+    assert types(all_plain) == [1, 2, 0] and all_plain[0].items == () and all_plain[1].items == ()  # count 0 clears
+    uploads, notes = uploads_for(fenced, "mission", "m.plan")
+    assert types(uploads) == [0]
+    assert notes == ("m.plan: the fence (2 polygons, 2 circles and a return point) is not uploaded (--type mission)",
+                     "m.plan: the 2 rally point(s) are not uploaded (--type mission)")
+    assert types(uploads_for(fenced, "fence")[0]) == [1] and types(uploads_for(fenced, "rally")[0]) == [2]
+    with pytest.raises(gcsplan.InputError, match=r"^m.waypoints: geofence: holds no fence to upload"):
+        uploads_for(plain, "fence", "m.waypoints")
+    with pytest.raises(gcsplan.InputError, match=r"^m: type: expected one of auto, mission, fence, rally, all, got 'x'$"):
+        uploads_for(plain, "x", "m")
+
+
+def test_with_downloads_puts_the_fence_and_rally_points_back_on_the_mission():
+    from gcsplan.mission.fence_items import with_downloads
+
+    m = fenced_mission(px4_mission())
+    bare = dataclasses.replace(m, geofence=GeoFence(), rally_points=())
+    got = with_downloads(bare, fence_mission(m), rally_mission(m))
+    assert got.geofence == m.geofence and got.rally_points == m.rally_points and got.items == m.items
+    assert with_downloads(bare) is bare

@@ -18,14 +18,28 @@ such items back (a vehicle's download, say), refusing what is not a fence or ral
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
-from ..errors import MissionFormatError
+from ..errors import InputError, MissionFormatError
 from ..geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .items import MavCmd, MavFrame, Mission, MissionItem, MissionType, canonical_frame
 
-__all__ = ["fence_items", "fence_mission", "geofence_from_items", "rally_items", "rally_mission", "rally_points_from_items"]
+__all__ = [
+    "TRANSFER_TYPES",
+    "fence_items",
+    "fence_mission",
+    "geofence_from_items",
+    "rally_items",
+    "rally_mission",
+    "rally_points_from_items",
+    "uploads_for",
+    "with_downloads",
+]
+
+#: What ``upload``/``download``/``clear --type`` may name; ``auto`` (upload only): what the file holds.
+TRANSFER_TYPES = ("auto", "mission", "fence", "rally", "all")
 
 _T = TypeVar("_T")
 _VERTEX = {True: MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION, False: MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION}
@@ -139,3 +153,48 @@ def rally_points_from_items(items: Sequence[MissionItem], where: str = "rally") 
         _check_frame(where, k, item, MavFrame.GLOBAL_RELATIVE_ALT)
         points.append(_make(where, k, RallyPoint, lat_deg=item.lat_deg, lon_deg=item.lon_deg, alt_m=item.z_m))
     return tuple(points)
+
+
+def uploads_for(mission: Mission, kind: str, where: str = "mission") -> tuple[tuple[Mission, ...], tuple[str, ...]]:
+    """``(missions to upload, notes)`` for ``upload --type kind`` of ``mission`` (read from ``where``).
+
+    ``auto``: the mission, and its fence and rally points if it has them (what the file
+    holds); ``all``: the mission, fence and rally points, an empty one uploaded as count 0 so
+    that the vehicle holds exactly the file's; ``mission``, ``fence``, ``rally``: that type
+    only (a notes line says which of the file's others stay off the link; asking for a fence
+    or rally points the file does not hold is an InputError).  Fence and rally first, so a
+    mission is never flown against an old fence.
+    """
+    if kind not in TRANSFER_TYPES:
+        raise InputError(f"{where}: type: expected one of {', '.join(TRANSFER_TYPES)}, got {kind!r}")
+    has_fence, has_rally = not mission.geofence.is_empty, bool(mission.rally_points)
+    if kind == "fence" and not has_fence:
+        raise InputError(f"{where}: geofence: holds no fence to upload (to clear the vehicle's, use --clear --type fence)")
+    if kind == "rally" and not has_rally:
+        raise InputError(f"{where}: rally_points: holds no rally points to upload (to clear the vehicle's, use --clear --type rally)")
+    want_fence = kind in ("fence", "all") or (kind == "auto" and has_fence)
+    want_rally = kind in ("rally", "all") or (kind == "auto" and has_rally)
+    want_mission = kind in ("mission", "all", "auto")
+    uploads = []
+    if want_fence:
+        uploads.append(fence_mission(mission))
+    if want_rally:
+        uploads.append(rally_mission(mission))
+    if want_mission:
+        uploads.append(mission)
+    notes = []
+    if has_fence and not want_fence:
+        notes.append(f"{where}: the fence ({mission.geofence.describe()}) is not uploaded (--type {kind})")
+    if has_rally and not want_rally:
+        notes.append(f"{where}: the {len(mission.rally_points)} rally point(s) are not uploaded (--type {kind})")
+    return tuple(uploads), tuple(notes)
+
+
+def with_downloads(mission: Mission, fence: Mission | None = None, rally: Mission | None = None, where: str = "vehicle") -> Mission:
+    """``mission`` (a download of type 0) with the geofence and rally points of the ``fence`` and ``rally`` downloads."""
+    changes: dict[str, Any] = {}
+    if fence is not None:
+        changes["geofence"] = geofence_from_items(fence.items, f"{where}: fence")
+    if rally is not None:
+        changes["rally_points"] = rally_points_from_items(rally.items, f"{where}: rally")
+    return dataclasses.replace(mission, **changes) if changes else mission
