@@ -20,7 +20,7 @@ from ..mission.items import Mission, MissionType
 from ..scenario import Autopilot
 from .connection import Connection
 from .options import LinkOptions
-from .protocol import ClearResult, UploadResult, mission_type_name, run_clear, run_download, run_upload
+from .protocol import ClearResult, UploadResult, autopilot_of, mission_type_name, run_clear, run_download, run_upload
 from .pymavlink_transport import open_connection
 from .verify import VerifyResult, compare_missions
 
@@ -105,8 +105,9 @@ def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     """Download the vehicle's items of ``mission.mission_type`` and compare them with ``mission``.
 
     Differences are returned as data (``VerifyResult.ok``, ``.mismatches``); tolerances are
-    those of :func:`~gcsplan.link.verify.compare_missions` for ``mission.autopilot`` and the
-    vehicle's MAV_TYPE (its heartbeat's, when the connection knows it).
+    the storage rules of :func:`~gcsplan.link.verify.compare_missions` for the autopilot in
+    hand (the vehicle's heartbeat: ArduPilot for MAV_AUTOPILOT 3, exact float32 otherwise, as
+    for MAVSDK's GENERIC server) and its MAV_TYPE.
     ``opaque_id``: the plan id of the upload (``UploadResult.opaque_id``), compared with the
     vehicle's when both are non-zero.
     """
@@ -114,7 +115,8 @@ def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     with _connected(connection_or_url, options) as link:
         download = run_download(link, mission.mission_type, options, progress, mission.autopilot)
         vehicle_type = int(getattr(link, "target_type", 0))
-    mismatches, not_compared = compare_missions(mission, download.mission, vehicle_type=vehicle_type,
+        storage = autopilot_of(link) if hasattr(link, "target_autopilot") else mission.autopilot
+    mismatches, not_compared = compare_missions(mission, download.mission, autopilot=storage, vehicle_type=vehicle_type,
                                                 opaque_id=opaque_id, on_board_opaque_id=download.opaque_id)
     return VerifyResult(ok=not mismatches, item_count=len(mission.items), on_board_count=len(download.mission.items),
                         mismatches=mismatches, not_compared=not_compared, opaque_id=opaque_id,
