@@ -61,7 +61,7 @@ def test_no_flyable_speed_in_range_reports_the_slowest():
     assert found.check.max_excess_m == pytest.approx(expected, abs=0.5)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.floats(1.0, 40.0), st.floats(0.5, 1.0))
 def test_flyability_is_monotone_in_speed(speed, fraction):
     if LIMITS.check(STATIONS, speed).ok:

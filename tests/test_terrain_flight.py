@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from gcsplan.cli import main
@@ -71,6 +71,8 @@ def _independent_check(result: MissionPlan) -> None:
     assert -slope.min() <= sc.vehicle.max_descent_m_s / v * (1 + 1e-9)
     assert sc.vehicle.speed_min_m_s - 1e-9 <= v <= sc.vehicle.speed_max_m_s + 1e-9
     assert traj.flight_time_s <= sc.vehicle.flight_time_max_s * (1 + 1e-6)
+    if sc.max_length_m is not None:
+        assert traj.length_3d_m <= sc.max_length_m * (1 + 1e-6)
 
 
 _KEYS = {
@@ -205,7 +207,9 @@ def test_plan_refuses_a_climb_out_into_the_terrain_and_its_fix_works(tmp_path):
     _independent_check(plan_mission(lower, planner_options=FAST))
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# Derandomized (the same examples on every run) and not shrunk: each example is a whole plan.
+@settings(max_examples=6, deadline=None, derandomize=True, phases=[Phase.explicit, Phase.generate],
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 3), angle=st.floats(0.0, 2 * math.pi), descent=st.floats(1.5, 4.0),
        ceiling=st.floats(250.0, 450.0))
 def test_random_routes_over_rugged_dems_plan_or_name_fixes_that_work(tmp_path, seed, angle, descent, ceiling):

@@ -19,9 +19,12 @@ such that every leg
 A waypoint's altitude may be raised above the trajectory by up to the vertical tolerance
 when that lets a leg clear the terrain: each leg's end altitude is the lowest value that
 satisfies its constraints (a 1D linear feasibility problem), so the mission stays as low as
-the trajectory.  The search cannot dead-end on a trajectory that meets the limits along its
-own polyline, as :func:`gcsplan.trajectory.lift_path` makes it: from any item on or up to
-the tolerance above the trajectory, the leg to the next station is feasible.
+the trajectory.  On a trajectory that meets the limits along its own polyline, as
+:func:`gcsplan.trajectory.lift_path` makes it, the leg from an item on the trajectory to the
+next station is always feasible.  A raised item can dead-end where the trajectory runs along
+the edge of the band (descending at the gradient limit just under the ceiling, say): the
+search then goes back to the last item on the trajectory and continues with legs that end on
+it until past that station, so it never dead-ends on such a trajectory.
 :func:`build_mission` then adds home, takeoff, the speed command and the end action for the
 autopilot flavour, and converts altitudes to the mission's frame.
 
@@ -295,24 +298,67 @@ def simplify_trajectory(
         reached[key] = (best_j, best)
         return reached[key]
 
+    def on_track(j: int, r: _Leg) -> bool:
+        return r.ok and r.z_end <= pts[2, j] + 1e-9
+
+    def reach_on_track(i: int, z_i: float) -> tuple[int, _Leg]:
+        """The farthest station a leg from ``i`` reaches ending on the trajectory itself (not raised)."""
+        best_j, best = i, _Leg(ok=False)
+        r = test(i, i + 1, z_i)
+        if not on_track(i + 1, r):
+            return best_j, best
+        best_j, best, span, hi_j = i + 1, r, 1, None
+        while best_j < m - 1:
+            span *= 2
+            j = min(best_j + span, m - 1)
+            r = test(i, j, z_i)
+            if on_track(j, r):
+                best_j, best = j, r
+            else:
+                hi_j = j
+                break
+        if hi_j is not None:
+            lo_j = best_j
+            while hi_j - lo_j > 1:
+                mid = (lo_j + hi_j) // 2
+                r = test(i, mid, z_i)
+                if on_track(mid, r):
+                    lo_j, best_j, best = mid, mid, r
+                else:
+                    hi_j = mid
+        return best_j, best
+
     chosen = [0]
     zs = [float(pts[2, 0])]
-    h_dev = v_dev = 0.0
-    min_clear = math.inf
+    legs: list[_Leg] = []
     i = 0
+    # Up to this station legs must end on the trajectory: set after a dead end (below).
+    on_track_until = -1
+    retried: set[int] = set()
     while i < m - 1:
         z_i = zs[-1]
-        best_j, best = reach(i, z_i)
+        best_j, best = reach_on_track(i, z_i) if i < on_track_until else reach(i, z_i)
         if best_j == i:
-            steep = lim.climb is not None or lim.descent is not None
-            raise PlanningError(
-                f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
-                f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m"
-                + (" and the gradient limits: the trajectory is too close to the terrain, or too steep,"
-                   if steep else ": the trajectory is too close to the terrain")
-                + " between its samples"
-            )
-        if lookahead and best_j < m - 1:
+            # A dead end: an item raised above the trajectory (to let a long leg clear the
+            # terrain) where the band leaves no room to come back down within the gradient.
+            # Back to the last item on the trajectory, and on from there with legs that end on it.
+            back = [k for k in range(len(chosen) - 1) if zs[k] <= pts[2, chosen[k]] + 1e-9]
+            if i in retried or not back:
+                steep = lim.climb is not None or lim.descent is not None
+                raise PlanningError(
+                    f"mission: no leg from station {int(station[i])} at {float(pts[0, i]):.1f}, {float(pts[1, i]):.1f} m"
+                    f" keeps {clearance_m:g} m above the terrain within {tol_h:g} m"
+                    + (" and the gradient limits: the trajectory is too close to the terrain, or too steep,"
+                       if steep else ": the trajectory is too close to the terrain")
+                    + " between its samples"
+                )
+            retried.add(i)
+            on_track_until = max(on_track_until, i + 1)
+            k = back[-1]
+            del chosen[k + 1:], zs[k + 1:], legs[k:]
+            i = chosen[-1]
+            continue
+        if lookahead and best_j < m - 1 and i >= on_track_until:
             # The farthest leg may leave its item where the next leg reaches little (at the edge
             # of its band): among it, it with its item higher, and two shorter legs, take the one
             # whose next leg reaches farthest (ties to the earlier candidate).
@@ -327,10 +373,12 @@ def simplify_trajectory(
             best_j, best = ends[k], options[k]
         chosen.append(best_j)
         zs.append(best.z_end)
-        h_dev = max(h_dev, best.horizontal)
-        v_dev = max(v_dev, best.vertical)
-        min_clear = min(min_clear, best.clearance, float(z_i - terrain.height_m(pts[:2, i])))
+        legs.append(best)
         i = best_j
+    h_dev = max((leg.horizontal for leg in legs), default=0.0)
+    v_dev = max((leg.vertical for leg in legs), default=0.0)
+    item_clear = [float(z - terrain.height_m(pts[:2, c])) for c, z in zip(chosen[:-1], zs[:-1])]
+    min_clear = min([leg.clearance for leg in legs] + item_clear, default=math.inf)
     idx = station[np.array(chosen)]
     out = np.vstack((pts[:2, chosen], np.array(zs)))
     idx.setflags(write=False)
