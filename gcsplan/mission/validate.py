@@ -4,7 +4,8 @@
 for a clean mission); it never raises for a bad mission.  Checks without a scenario:
 
 * items: ``seq`` duplicated, out of place or missing; ``mission_type``; ``current`` and
-  ``autocontinue`` 0 or 1 and exactly one current item; more items than the capacity
+  ``autocontinue`` 0 or 1 and at most one current item (none is what a vehicle returns for a
+  mission it is not running); more items than the capacity
   (700 ArduPilot, 500 PX4 unless the scenario says ``mission.max_items``);
 * frames and commands the flavour does not accept: an unknown MAV_FRAME, a position command
   outside the global frames 0/3/10 (5/6/11), PX4's lack of the terrain frame and its frame 2
@@ -246,12 +247,12 @@ def _check_mission(mission: Mission, scenario: Scenario | None) -> list[Violatio
         out.append(Violation(seq=None, field="items", message=f"{len(mission.items)} items exceed the capacity of {capacity} ({origin})"))
     if mission.has_home_item and not mission.items:
         out.append(Violation(seq=None, field="items", message="an ArduPilot mission needs the home position as item 0"))
+    # No current item is what a vehicle returns for a mission it is not running (ArduPilot: every
+    # item 0); two or more cannot all be where the mission starts.
     current = [i for i, item in enumerate(mission.items) if item.current == 1]
-    if mission.items and not current:
-        out.append(Violation(seq=None, field="current", message="no item is current (exactly one must be)"))
-    elif len(current) > 1:
+    if len(current) > 1:
         shown = ", ".join(str(i) for i in current[:10]) + (", ..." if len(current) > 10 else "")
-        out.append(Violation(seq=None, field="current", message=f"{len(current)} items are current (items {shown}); exactly one must be"))
+        out.append(Violation(seq=None, field="current", message=f"{len(current)} items are current (items {shown}); at most one may be"))
     out.extend(_check_sequence(mission))
     if mission.has_home_item and mission.items:
         out.extend(_check_home(mission))
