@@ -226,10 +226,24 @@ def test_random_routes_over_rugged_dems_plan_or_name_fixes_that_work(tmp_path, s
         result = plan_mission(sc, planner_options=FAST)
     except InfeasibleError as exc:
         message = str(exc)
+        climb = re.search(r"vehicle\.max_climb_m_s >= ([0-9.]+)", message)
         if message.startswith("mission.takeoff_alt_m"):
-            return  # the start on a steep flank: judged by the takeoff tests
-        for key, value in _changes(message):
-            _independent_check(plan_mission(_applied(sc, key, value), planner_options=FAST))
-        return
+            # The start on a steep flank: the climb rate it names clears the climb-out.
+            assert climb is not None, message
+            sc = _applied(sc, "vehicle.max_climb_m_s", float(climb.group(1)))
+            try:
+                result = plan_mission(sc, planner_options=FAST)
+            except InfeasibleError as again:
+                assert not str(again).startswith("mission."), again
+                _each_fix_plans(sc, str(again))
+                return
+        else:
+            _each_fix_plans(sc, message)
+            return
     _independent_check(result)
     json.dumps(mission_summary(result))  # plain JSON all the way
+
+
+def _each_fix_plans(sc: Scenario, message: str) -> None:
+    for key, value in _changes(message):
+        _independent_check(plan_mission(_applied(sc, key, value), planner_options=FAST))
