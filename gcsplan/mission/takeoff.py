@@ -150,23 +150,25 @@ def check_takeoff(
         raise ValueError(f"takeoff: climb_gradient: must be > 0 or None, got {climb_gradient!r}")
     ground = float(terrain.height_m(home))
     home_ok = home_amsl_m >= ground - HOME_TOLERANCE_M
-    no_climb = dict(worst_distance_m=0.0, worst_xy_m=(float(home[0]), float(home[1])), worst_terrain_m=ground,
-                    worst_cone_m=home_amsl_m)
-    if climb_gradient is None:
+
+    def home_only(radius_m: float) -> TakeoffCheck:
+        """The check when no climb-out is judged (a vertical takeoff, or no terrain around)."""
         return TakeoffCheck(ground_m=ground, home_amsl_m=float(home_amsl_m), home_ok=home_ok,
-                            takeoff_alt_m=float(takeoff_alt_m), radius_m=0.0, climb_ok=home_ok,
+                            takeoff_alt_m=float(takeoff_alt_m), radius_m=radius_m, worst_distance_m=0.0,
+                            worst_xy_m=(float(home[0]), float(home[1])), worst_terrain_m=ground,
+                            worst_cone_m=float(home_amsl_m), climb_ok=home_ok,
                             max_takeoff_alt_m=float(takeoff_alt_m) if home_ok else None, min_climb_gradient=None,
-                            sampled=1, **no_climb)
+                            sampled=1)
+
+    if climb_gradient is None:
+        return home_only(0.0)
     g = float(climb_gradient)
     radius = takeoff_alt_m / g
     pts, dist = _rings(home, radius)
     inside = np.asarray(terrain.contains(pts), dtype=bool)
     pts, dist = pts[:, inside], dist[inside]
     if dist.size == 0:
-        return TakeoffCheck(ground_m=ground, home_amsl_m=float(home_amsl_m), home_ok=home_ok,
-                            takeoff_alt_m=float(takeoff_alt_m), radius_m=radius, climb_ok=home_ok,
-                            max_takeoff_alt_m=float(takeoff_alt_m) if home_ok else None, min_climb_gradient=None,
-                            sampled=1, **no_climb)
+        return home_only(radius)
     h = np.asarray(terrain.height_m(pts), dtype=float)
     cone = _cone_m(dist, home_amsl_m, g, takeoff_alt_m)
     short = h - cone
