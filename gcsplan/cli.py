@@ -304,6 +304,7 @@ def _as_json(value) -> str:
 
 def _cmd_upload(args: argparse.Namespace) -> int:
     from .link import clear_mission, open_connection, upload_mission, verify_mission
+    from .link.api import check_mission
     from .mission.formats import read_mission
 
     options = _link_options(args)
@@ -316,7 +317,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
     if not args.mission:
         raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
     stages = _Stages(args.verbose)
-    mission = read_mission(args.mission)
+    mission = check_mission(read_mission(args.mission), args.mission)  # before any byte goes on the link
     progress = _Progress("upload", not args.quiet and not args.json)
     with open_connection(args.connect, options) as link:
         stages.log("connect (heartbeat)")

@@ -11,11 +11,16 @@ milliseconds.
 chosen by the OS) in a thread, for real pymavlink connections: ``udpout:127.0.0.1:PORT``
 by default (the vehicle answers whoever writes to it), or, given ``peer``, sending its
 heartbeats to a GCS listening with ``udpin``.
+
+:class:`PtyVehicle` puts it behind a pseudo-terminal (POSIX), so that gcsplan's serial
+connection strings (``serial:/dev/pts/N:57600``, ``/dev/pts/N,57600``) run over pyserial
+against it.
 """
 
 from __future__ import annotations
 
 import heapq
+import os
 import random
 import select
 import socket
@@ -28,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from .vehicle import FakeVehicle
 
-__all__ = ["SimulatedLink", "UdpVehicle", "free_udp_port"]
+__all__ = ["SimulatedLink", "UdpVehicle", "PtyVehicle", "free_udp_port"]
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -241,5 +246,70 @@ class UdpVehicle:
                         continue
                     with self.lock:
                         self._send(self.vehicle.feed(data, time.monotonic()))
+        except BaseException as exc:  # surfaced to the test through .error
+            self.error = exc
+
+
+class PtyVehicle:
+    """A fake vehicle behind a pseudo-terminal, served by a thread; a context manager (POSIX only).
+
+    ``.device`` is the terminal gcsplan opens as a serial port (the baud rate is ignored).
+    It sends heartbeats from the start, as a flight controller on a serial port does.
+    """
+
+    def __init__(self, vehicle: FakeVehicle):
+        import tty
+
+        self.vehicle = vehicle
+        self.lock = threading.Lock()
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self.device = os.ttyname(self._slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="fake-vehicle-pty", daemon=True)
+        self.bytes_in = 0
+        self.error: Optional[BaseException] = None
+
+    def __enter__(self) -> "PtyVehicle":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the thread (bounded wait) and close both ends of the terminal."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def holds(self, mission_type: int = 0) -> tuple:
+        """What the vehicle stores for ``mission_type``."""
+        with self.lock:
+            return self.vehicle.holds(mission_type)
+
+    def _write(self, frames: list[bytes]) -> None:
+        for frame in frames:
+            os.write(self._master, frame)
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                with self.lock:
+                    now = time.monotonic()
+                    if now >= self.vehicle.next_wakeup():
+                        self._write(self.vehicle.tick(now))
+                    wait = self.vehicle.next_wakeup() - time.monotonic()
+                readable, _, _ = select.select([self._master], [], [], min(max(wait, 0.0), 0.02))
+                if readable:
+                    data = os.read(self._master, 4096)
+                    self.bytes_in += len(data)
+                    with self.lock:
+                        self._write(self.vehicle.feed(data, time.monotonic()))
         except BaseException as exc:  # surfaced to the test through .error
             self.error = exc

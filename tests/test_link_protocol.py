@@ -16,6 +16,7 @@ import pytest
 
 import gcsplan
 from gcsplan import LinkError, LinkOptions, LinkTimeoutError
+from gcsplan.link.protocol import run_upload
 from gcsplan.mission.items import Mission
 from sitl_fixtures import ARDUPILOT, ARDUPILOT_NO_TERRAIN, PX4, FakeVehicle, Fault, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission, wire_keys
@@ -238,8 +239,14 @@ def test_bad_position_is_refused_naming_item_and_result(name, field, value, resu
     items = list(mission.items)
     items[5] = dataclasses.replace(items[5], **{field: value})
     vehicle = _vehicle(profile)
-    with pytest.raises(LinkError) as err:
-        _upload(vehicle, dataclasses.replace(mission, items=tuple(items)))
+    bad = dataclasses.replace(mission, items=tuple(items))
+    link = SimulatedLink(vehicle)
+    with pytest.raises(gcsplan.InputError) as err:  # the public API refuses it before sending anything
+        gcsplan.upload_mission(link, bad)
+    assert str(err.value).startswith(f"upload: item 5: {field}: must be ")
+    assert link.sent == []
+    with pytest.raises(LinkError) as err:  # and the protocol reports the vehicle's own refusal
+        run_upload(SimulatedLink(vehicle), bad)
     assert str(err.value) == f"upload: vehicle refused item 5 of 10: {result}"
     _assert_unchanged_if_atomic(vehicle, profile)
 

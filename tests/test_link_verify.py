@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 import gcsplan
 from gcsplan.link.codec import item_to_message, message_to_item, opaque_id_of, result_name
+from gcsplan.link.protocol import run_upload
 from gcsplan.link.verify import ardupilot_stored_cm, compare_missions
 from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, Fault, SimulatedLink
@@ -234,6 +235,6 @@ def test_verify_of_a_partial_ardupilot_upload_shows_the_difference():
     items = list(bad.items)
     items[6] = dataclasses.replace(items[6], lat_deg=91.0)
     with pytest.raises(gcsplan.LinkError, match="refused item 6 of 10: MAV_MISSION_INVALID_PARAM5_X"):
-        gcsplan.upload_mission(link, dataclasses.replace(bad, items=tuple(items)))
+        run_upload(link, dataclasses.replace(bad, items=tuple(items)))  # past the API's own check
     check = gcsplan.verify_mission(link, bad)
     assert not check.ok and {m.seq for m in check.mismatches} >= {6, 7, 8}

@@ -11,20 +11,22 @@ one transfer and closed.  To upload and verify over one link, open it once::
 
 from __future__ import annotations
 
+import math
 import os
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional, Union
 
 from ..errors import InputError
-from ..mission.items import Mission, MissionType
+from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, is_position_command
 from ..scenario import Autopilot
+from .codec import GLOBAL_FRAMES
 from .connection import Connection
 from .options import LinkOptions
 from .protocol import ClearResult, UploadResult, autopilot_of, mission_type_name, run_clear, run_download, run_upload
 from .pymavlink_transport import open_connection
 from .verify import VerifyResult, compare_missions
 
-__all__ = ["upload_mission", "download_mission", "clear_mission", "verify_mission"]
+__all__ = ["upload_mission", "download_mission", "clear_mission", "verify_mission", "check_mission"]
 
 Progress = Callable[[int, int], None]
 ConnectionOrUrl = Union[Connection, str, "os.PathLike[str]"]
@@ -48,7 +50,46 @@ def _check_type(where: str, mission_type: object, allowed: tuple[int, ...]) -> i
     return int(mission_type)
 
 
-def _check_mission(where: str, mission: object) -> Mission:
+_FLOAT32_MAX = 3.4028234663852886e38
+_INT32 = (-(2**31), 2**31 - 1)
+_UINT_FIELDS = (("frame", 255), ("command", 65535), ("current", 255), ("autocontinue", 255))
+
+
+def _wire_problem(item: MissionItem) -> Optional[tuple[str, str]]:
+    """``(field, reason)`` if ``item`` cannot travel as a ``MISSION_ITEM_INT`` an autopilot would take, else None."""
+    for name, high in _UINT_FIELDS:
+        value = getattr(item, name)
+        if not 0 <= value <= high:
+            return name, f"must be in 0..{high}, got {value}"
+    positioned = is_position_command(item.command)
+    for name in ("param1", "param2", "param3", "param4", "z_m"):
+        value = getattr(item, name)
+        if math.isnan(value):
+            if name == "z_m" and positioned:
+                return name, "not a number (NaN)"
+        elif not abs(value) <= _FLOAT32_MAX:
+            return name, f"must be a finite float32, got {value!r}"
+    global_frame = canonical_frame(item.frame) in GLOBAL_FRAMES
+    for name, limit in (("lat_deg", 90.0), ("lon_deg", 180.0)):
+        value = getattr(item, name)
+        if math.isnan(value):
+            return name, "not a number (NaN)"
+        if global_frame and not abs(value) <= limit:
+            return name, f"must be in [-{limit:g}, {limit:g}] degrees, got {value!r}"
+        if not global_frame and not _INT32[0] <= value <= _INT32[1]:
+            return name, f"must fit an int32 (frame {item.frame} carries it unscaled), got {value!r}"
+    return None
+
+
+def check_mission(mission: object, where: str = "upload") -> Mission:
+    """``mission`` if every item can go on the link as it is; else :class:`InputError`, one line.
+
+    Checked before any byte is sent: one mission type, ``seq`` equal to the index, at most
+    65535 items, integer fields in their wire ranges, no NaN or infinite latitude, longitude
+    or altitude of a position (latitude within ±90°, longitude within ±180° in the global
+    frames), params within float32 (NaN allowed where unused).  ``where`` starts the message,
+    e.g. ``mission.waypoints: item 3: lat_deg: not a number (NaN)``.
+    """
     if not isinstance(mission, Mission):
         raise InputError(f"{where}: mission: expected a Mission, got {type(mission).__name__}")
     _check_type(where, mission.mission_type, (0, 1, 2))
@@ -60,20 +101,25 @@ def _check_mission(where: str, mission: object) -> Mission:
         if item.mission_type != mission.mission_type:
             raise InputError(f"{where}: items[{i}].mission_type: expected {mission.mission_type} "
                              f"({mission_type_name(mission.mission_type)}), got {item.mission_type}")
+        problem = _wire_problem(item)
+        if problem is not None:
+            raise InputError(f"{where}: item {i}: {problem[0]}: {problem[1]}")
     return mission
+
+
 
 
 def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
                    progress: Optional[Progress] = None) -> UploadResult:
     """Upload ``mission`` (of its ``mission_type``) and return once the vehicle ACCEPTED it.
 
-    ``progress(done, total)`` is called as items are requested.  Raises :class:`InputError` for
-    a mission whose ``seq`` is not its index or whose items mix mission types,
+    ``progress(done, total)`` is called as items are requested.  Raises :class:`InputError`,
+    before anything is sent, for a mission :func:`check_mission` refuses,
     :class:`LinkError` when the vehicle refuses (the message names the MAV_MISSION_RESULT and
     the item) or breaks the protocol, :class:`LinkTimeoutError` when it stops answering.
     Success is never reported without the vehicle's final ``MISSION_ACK(ACCEPTED)``.
     """
-    mission = _check_mission("upload", mission)
+    mission = check_mission(mission, "upload")
     with _connected(connection_or_url, options) as link:
         return run_upload(link, mission, options, progress)
 
@@ -111,7 +157,7 @@ def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     ``opaque_id``: the plan id of the upload (``UploadResult.opaque_id``), compared with the
     vehicle's when both are non-zero.
     """
-    mission = _check_mission("verify", mission)
+    mission = check_mission(mission, "verify")
     with _connected(connection_or_url, options) as link:
         download = run_download(link, mission.mission_type, options, progress, mission.autopilot)
         vehicle_type = int(getattr(link, "target_type", 0))

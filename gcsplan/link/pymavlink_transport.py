@@ -3,7 +3,8 @@
 Connection strings (pymavlink's): ``udpout:HOST:PORT`` (gcsplan sends first, e.g. to a
 MAVSDK or SITL ``udpin``), ``udpin:HOST:PORT`` (gcsplan listens; the vehicle sends first),
 ``udp:HOST:PORT`` (as udpin), ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``, ``serial:DEVICE[:BAUD]``
-or a device path ``DEVICE[,BAUD]`` (115200 baud unless given; serial links need pyserial).
+or a device path ``DEVICE[,BAUD]`` (115200 baud unless given; pyserial, a dependency of gcsplan).
+A host name that does not resolve is refused when the link is opened.
 
 MAVLink 2 always: the connection's encoder is ``pymavlink.dialects.v20.ardupilotmega``
 (a superset of common.xml), chosen explicitly, so that no ``MAVLINK20`` environment variable
@@ -19,6 +20,7 @@ here and nowhere else.
 from __future__ import annotations
 
 import re
+import socket
 import time
 from typing import Any, Optional
 
@@ -93,6 +95,8 @@ class PymavlinkConnection:
         from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
         kind, address, baud = parse_connection_string(url)
+        if kind in _NETWORK:
+            _resolve(url, address)
         self.url = url
         self.options = options
         self.target_system = 0
@@ -228,6 +232,17 @@ class PymavlinkConnection:
         if self.bad_signatures:
             detail += f"; dropped {self.bad_signatures} messages with a missing or wrong signature"
         raise LinkTimeoutError(f"{self.url}: no heartbeat from {wanted} within {self.options.heartbeat_timeout_s:g} s{detail}")
+
+
+def _resolve(url: str, address: str) -> None:
+    """Refuse at once a ``HOST:PORT`` whose host name does not resolve (pymavlink would only fail on send)."""
+    host, _, port = address.rpartition(":")
+    host = host.strip("[]")
+    try:
+        socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        why = exc.strerror if isinstance(exc, socket.gaierror) and exc.strerror else str(exc)
+        raise LinkError(f"{url}: cannot open: host name {host!r} does not resolve ({why})") from None
 
 
 def _reason(exc: BaseException) -> str:
