@@ -282,6 +282,8 @@ def _link_options(args: argparse.Namespace):
         kw["retries"] = args.retries
     if args.target_system is not None:
         kw["target_system"] = args.target_system
+    if args.boot_wait is not None:
+        kw["boot_wait_s"] = args.boot_wait
     if args.signing_key_file:
         kw["signing_key"] = read_signing_key(args.signing_key_file)
     try:
@@ -302,6 +304,26 @@ def _as_json(value) -> str:
                       default=default)
 
 
+def _check_vehicle_home(link, mission, options, args):
+    """The vehicle's home (or None) before a mission with relative altitudes; refuses one planned from another home."""
+    from .errors import LinkError
+    from .link.home import home_mismatch, read_home, uses_relative_altitudes
+
+    if not uses_relative_altitudes(mission):
+        return None
+    home = read_home(link, options)
+    if home is None:
+        print("gcsplan: warning: upload: home: the vehicle reported neither HOME_POSITION nor a GPS fix: "
+              "relative altitudes not checked against its home", file=sys.stderr)
+        return None
+    problem = home_mismatch(mission, home, args.home_tolerance)
+    if problem is not None:
+        if not args.allow_home_mismatch:
+            raise LinkError(f"upload: {problem}; --allow-home-mismatch uploads anyway")
+        print(f"gcsplan: warning: upload: {problem}; uploading as --allow-home-mismatch asks", file=sys.stderr)
+    return home
+
+
 def _cmd_upload(args: argparse.Namespace) -> int:
     from .link import clear_mission, open_connection, upload_mission, verify_mission
     from .link.api import check_mission
@@ -318,9 +340,12 @@ def _cmd_upload(args: argparse.Namespace) -> int:
         raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
     stages = _Stages(args.verbose)
     mission = check_mission(read_mission(args.mission), args.mission)  # before any byte goes on the link
+    if not (args.home_tolerance >= 0.0):
+        raise InputError(f"--home-tolerance: must be a number >= 0, got {args.home_tolerance}")
     progress = _Progress("upload", not args.quiet and not args.json)
     with open_connection(args.connect, options) as link:
         stages.log("connect (heartbeat)")
+        home = _check_vehicle_home(link, mission, options, args)
         try:
             uploaded = upload_mission(link, mission, options, progress)
         finally:
@@ -335,7 +360,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
                 progress.close()
             stages.log("verify")
     if args.json:
-        print(_as_json({"upload": uploaded, "verify": verified}))
+        print(_as_json({"upload": uploaded, "verify": verified, "vehicle_home": home}))
     elif not args.quiet:
         print(f"{args.mission}: {uploaded.item_count} items accepted by system {uploaded.target_system}"
               f" in {uploaded.elapsed_s:.2f} s")
@@ -349,19 +374,31 @@ def _cmd_upload(args: argparse.Namespace) -> int:
 
 
 def _cmd_download(args: argparse.Namespace) -> int:
-    from .link import download_mission
+    import dataclasses
+    import math
+
+    from .link import download_mission, open_connection
+    from .link.home import read_home
     from .mission.formats import format_of, write_mission
+    from .scenario import Autopilot
 
     format_of(args.out)  # an unwritable extension is refused before the link is opened
     options = _link_options(args)
     progress = _Progress("download", not args.quiet and not args.json)
-    try:
-        mission = download_mission(args.connect, options=options, progress=progress)
-    finally:
-        progress.close()
+    home = None
+    with open_connection(args.connect, options) as link:
+        try:
+            mission = download_mission(link, options=options, progress=progress)
+        finally:
+            progress.close()
+        if mission.autopilot is Autopilot.PX4 and mission.mission_type == 0 and not math.isfinite(mission.home_amsl_m):
+            home = read_home(link, options)  # PX4 has no home item: ask for HOME_POSITION
+            if home is not None:
+                mission = dataclasses.replace(mission, home_lat_deg=home.lat_deg, home_lon_deg=home.lon_deg,
+                                              home_amsl_m=home.amsl_m)
     path = write_mission(mission, args.out)
     if args.json:
-        print(json.dumps({"connect": args.connect, "out": str(path), "items": len(mission)}))
+        print(_as_json({"connect": args.connect, "out": str(path), "items": len(mission), "vehicle_home": home}))
     elif not args.quiet:
         print(f"{args.connect}: wrote {len(mission)} items to {path}")
     return EXIT_OK
@@ -372,6 +409,14 @@ def _link_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retries", metavar="N", type=int, help="repeats before giving up (default 5)")
     p.add_argument("--target-system", metavar="ID", type=int, help="talk only to this MAVLink system id")
     p.add_argument("--signing-key-file", metavar="FILE", help="sign messages with this 32-byte MAVLink 2 key")
+    p.add_argument("--boot-wait", metavar="S", type=float,
+                   help="seconds to wait for a vehicle that has just booted to accept a mission (default 15)")
+    if p.prog.split()[-1] == "upload":
+        p.add_argument("--home-tolerance", metavar="M", type=float, default=5.0,
+                       help="refuse a mission with relative altitudes when the vehicle's home altitude differs "
+                            "from the planned home by more than M metres (default 5)")
+        p.add_argument("--allow-home-mismatch", action="store_true",
+                       help="upload even when the vehicle's home differs from the planned home")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -16,7 +16,8 @@ implementation of the vehicle side, modelled on
   items are supported" while its mission store is not ready (the first 2 s after boot),
   uploads written in place (not atomic), altitudes stored in whole centimetres truncated
   toward zero (float32 arithmetic, as measured on ArduPlane SITL), boot-time
-  STATUSTEXT chatter and ``SYSTEM_TIME`` (its uptime) with every heartbeat;
+  STATUSTEXT chatter, ``SYSTEM_TIME`` (its uptime) and ``GPS_RAW_INT`` with every heartbeat,
+  ``HOME_POSITION`` on request once home is set;
 * PX4 (``src/modules/mavlink/mavlink_mission.cpp``): no home item, out-of-sequence items
   ignored, re-requests every 0.25 s, gives up silently after 5 s, atomic uploads, frames
   0/3 (+2 for commands without a position), a repeated last item answered with ``ACCEPTED``
@@ -133,6 +134,8 @@ class Profile:
     capacity_text: bool = False        # STATUSTEXT "Only N items are supported" after a NO_SPACE
     store_ready_s: float = 0.0         # MISSION_COUNT answered NO_SPACE ("Only 0 items") this long after boot
     boot_texts: tuple = ()             # (seconds after boot, MAV_SEVERITY, text) sent once each
+    home_after_s: float = math.inf     # home set (HOME_POSITION answered, GPS 3D fix) this long after boot
+    answers_home: bool = True          # answer MAV_CMD_REQUEST_MESSAGE(HOME_POSITION) / GET_HOME_POSITION
     home: tuple = (-353632621, 1491652374, 584.0)  # lat, lon (1e-7 deg), alt m AMSL
     heartbeat_s: float = 1.0
 
@@ -330,6 +333,7 @@ class FakeVehicle:
             self._next_heartbeat = now + self.profile.heartbeat_s
             out.append(self._frame(self.mav.heartbeat_encode(2, self.profile.autopilot, 0, 0, 4)))
             out.append(self._frame(self.mav.system_time_encode(0, self._uptime_ms(now))))
+            out.append(self._gps(now))
         while self._texts_due and now >= self._texts_due[0][0]:
             _, severity, text = self._texts_due.pop(0)
             out.append(self._text(severity, text))
@@ -407,6 +411,8 @@ class FakeVehicle:
                 self._next_heartbeat = min(self._next_heartbeat, now)  # answer a new GCS at once
             self.gcs_heartbeats.append((msg.get_srcSystem(), msg.get_srcComponent(), int(msg.type), int(msg.autopilot)))
             return []
+        if kind == "COMMAND_LONG" and int(msg.target_system) in (0, self.system_id):
+            return self._on_command(msg, now)
         if not kind.startswith("MISSION_"):
             return []
         if int(getattr(msg, "target_system", self.system_id)) not in (0, self.system_id):
@@ -457,6 +463,30 @@ class FakeVehicle:
         self._last_completed = None
         self.log.append(f"{now:.3f} upload of {count} items started")
         return self._send_request(up, now)
+
+    def home_is_set(self, now: float) -> bool:
+        """True once the vehicle has a home (``profile.home_after_s`` after boot)."""
+        return now >= self.booted_at + self.profile.home_after_s
+
+    def _gps(self, now: float) -> bytes:
+        lat, lon, alt_m = self.profile.home
+        fix = 3 if self.home_is_set(now) else 0
+        return self._frame(self.mav.gps_raw_int_encode(int(now * 1e6), fix, lat if fix else 0, lon if fix else 0,
+                                                       int(alt_m * 1000) if fix else 0, 65535, 65535, 0, 65535, 10))
+
+    def _on_command(self, msg, now: float) -> list[bytes]:
+        """``MAV_CMD_REQUEST_MESSAGE`` (HOME_POSITION, 242) and ``MAV_CMD_GET_HOME_POSITION``: ACK, then the home if set."""
+        command = int(msg.command)
+        home = (command == 512 and int(msg.param1) == 242) or command == 410
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        result = 0 if home and self.profile.answers_home else 3  # MAV_RESULT_ACCEPTED / UNSUPPORTED
+        out = [self._frame(self.mav.command_ack_encode(command, result, 0, 0, partner[0], partner[1]))]
+        if result == 0 and self.home_is_set(now):
+            lat, lon, alt_m = self.profile.home
+            self.stats["home sent"] += 1
+            out.append(self._frame(self.mav.home_position_encode(lat, lon, int(round(alt_m * 1000)), 0, 0, 0,
+                                                                 [1, 0, 0, 0], 0, 0, 0)))
+        return out
 
     def _no_space(self, partner, mission_type: int, capacity: int) -> list[bytes]:
         out = [self._ack(partner, NO_SPACE, mission_type)]

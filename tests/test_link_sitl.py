@@ -20,6 +20,7 @@ import pytest
 import gcsplan
 from gcsplan import LinkOptions
 from gcsplan.cli import main
+from gcsplan.link.home import read_home
 from gcsplan.mission.formats import read_mission, write_mission
 from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
@@ -121,12 +122,37 @@ def test_cli_upload_verify_download_then_validate(sitl, tmp_path, capsys):
     back = read_mission(out)
     assert [it.command for it in back.items] == [it.command for it in mission.items]
     capsys.readouterr()
-    status = main(["validate", str(out)])
-    printed = capsys.readouterr().out
-    if status != 0 and "current: no item is current" in printed:
-        pytest.xfail("gcsplan/mission/validate.py asks for an item with current=1, but ArduPilot downloads "
-                     "have current 0 on every item while the mission is not running")
-    assert status == 0, printed
+    status = main(["validate", str(out)])  # ArduPilot downloads have current 0 on every item: clean all the same
+    assert status == 0, capsys.readouterr().out
+
+
+def _home_set(link) -> float:
+    """The SITL's home altitude (m AMSL), waiting (bounded) for it to be set (about 10 s after boot)."""
+    for _ in range(20):
+        home = read_home(link, OPTIONS)
+        if home is not None and home.source == "HOME_POSITION":
+            return home.amsl_m
+    pytest.fail("ArduPlane SITL set no home within 20 requests")
+
+
+def test_cli_checks_the_vehicle_home_before_a_relative_mission(sitl, link, tmp_path, capsys):
+    home_m = _home_set(link)
+    assert abs(home_m - 584.0) < 1.0  # sitl_fixtures.ardupilot_sitl.HOME
+    link.close()  # the command line opens its own
+    for planned_m, status in ((650.0, 1), (584.0, 0)):
+        mission = _mission(10, seed=5)
+        items = (dataclasses.replace(mission.items[0], z_m=planned_m),) + mission.items[1:]
+        path = tmp_path / f"planned-{planned_m:g}.waypoints"
+        write_mission(dataclasses.replace(mission, items=items), path)
+        assert main(["upload", str(path), "--connect", sitl.url, "--json"]) == status
+        captured = capsys.readouterr()
+        if status:
+            assert captured.err == (f"gcsplan: error: upload: home: the vehicle's home is at {home_m:.2f} m AMSL, the "
+                                    f"mission was planned from 650.00 m AMSL: its relative altitudes would be flown "
+                                    f"{650.0 - home_m:.2f} m lower than planned (more than the 5 m tolerance); "
+                                    f"--allow-home-mismatch uploads anyway\n")
+        else:
+            assert json.loads(captured.out)["vehicle_home"]["amsl_m"] == home_m
 
 
 def test_clear_leaves_only_home(link):
