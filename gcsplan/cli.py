@@ -85,10 +85,13 @@ def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
     lat, lon = scenario.frame.enu_to_geodetic(traj.xyz_m[0], traj.xyz_m[1])
     flown = np.vstack((lat, lon, traj.xyz_m[2]))
     summary = mission_summary(result, version=__version__)
+    # The scenario's vehicle type, geofence and rally points go where a format holds them; a
+    # .waypoints file holds mission items only (the .plan next to it has the rest).
+    extra = {"geofence": scenario.geofence, "rally_points": scenario.rally_points}
     written = [
         write_mission(mission, out / "mission.waypoints"),
-        write_mission(mission, out / "mission.plan"),
-        write_mission(mission, out / "mission.geojson", path_lat_lon_alt=flown),
+        write_mission(mission, out / "mission.plan", vehicle_type=scenario.vehicle.kind.mav_type, **extra),
+        write_mission(mission, out / "mission.geojson", path_lat_lon_alt=flown, **extra),
         write_text_atomic(out / "trajectory.csv", trajectory_csv(traj, scenario.frame)),
     ]
     if plot:

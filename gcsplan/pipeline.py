@@ -143,7 +143,8 @@ def check_home_and_takeoff(scenario: Scenario) -> TakeoffCheck:
     The home altitude is ``altitude.home_amsl_m`` (default: the terrain at the start).  The
     takeoff is flown before the mission's speed command, at a speed the plan does not set: the
     climb-out is judged at the steepest gradient the vehicle can fly,
-    ``vehicle.max_climb_m_s / V1`` with ``V1`` the lowest of ``vehicle.speed_m_s``.  Raises
+    ``vehicle.max_climb_m_s / V1`` with ``V1`` the lowest of ``vehicle.speed_m_s``; a multirotor
+    (``vehicle.type``) climbs vertically, so only its home is judged.  Raises
     :class:`~gcsplan.errors.InfeasibleError` naming ``altitude.home_amsl_m`` (an underground
     home) or ``mission.takeoff_alt_m`` (a climb-out into the terrain, with the takeoff
     altitude or climb rate that would clear it).
@@ -153,8 +154,9 @@ def check_home_and_takeoff(scenario: Scenario) -> TakeoffCheck:
     home = ground if scenario.altitude.home_amsl_m is None else float(scenario.altitude.home_amsl_m)
     speed_m_s = scenario.vehicle.speed_min_m_s
     gradient = scenario.vehicle.max_climb_m_s / speed_m_s
+    climb_out = gradient if scenario.vehicle.kind.takes_off_like_a_plane else None  # a multirotor climbs vertically
     check = check_takeoff(scenario.terrain, start, home_amsl_m=home, takeoff_alt_m=scenario.mission.takeoff_alt_m,
-                          climb_gradient=gradient)
+                          climb_gradient=climb_out)
     if not check.home_ok:
         raise InfeasibleError(f"altitude.home_amsl_m: {check.home_reason}")
     if not check.climb_ok:

@@ -247,3 +247,26 @@ def test_random_routes_over_rugged_dems_plan_or_name_fixes_that_work(tmp_path, s
 def _each_fix_plans(sc: Scenario, message: str) -> None:
     for key, value in _changes(message):
         _independent_check(plan_mission(_applied(sc, key, value), planner_options=FAST))
+
+
+def test_a_multirotor_climbs_vertically_so_only_its_home_is_judged(tmp_path):
+    cliff = FunctionTerrain(func=lambda x, y: 300.0 + np.where(np.asarray(x) > -5900.0, 150.0, 0.0) + 0.0 * np.asarray(y),
+                            extent_m=EXTENT, name="cliff")
+    sc = _scenario(tmp_path, terrain=cliff, ceiling=500.0)
+    copter = dataclasses.replace(sc, vehicle=dataclasses.replace(sc.vehicle, kind="multirotor"))
+    result = plan_mission(copter, planner_options=FAST)
+    assert result.takeoff.radius_m == 0.0 and result.takeoff.ok
+
+
+def test_plan_writes_the_vehicle_type_into_the_plan_file(tmp_path, capsys):
+    write_dem(tmp_path / "dem.asc", 0)
+    text = scenario_text("dem.asc", start=(-6.0, -1.0), goal=(6.0, 1.5), speed=(18.0, 25.0), climb=4.0,
+                         descent=3.0, clearance=60.0, ceiling=1200.0, time_max=1600.0, max_length_km=16.0)
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out), "--sweep-points", "0", "--quiet"]) == 0
+    plan = json.loads((out / "mission.plan").read_text())
+    assert plan["mission"]["vehicleType"] == 1  # MAV_TYPE_FIXED_WING, the default vehicle.type
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["speed_limited_by"] == "max_speed" and summary["feasible_speed_range_m_s"][1] == 25.0

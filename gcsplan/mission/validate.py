@@ -628,9 +628,10 @@ def _check_takeoff(mission: Mission, scenario: Scenario) -> list[Violation]:
         alt = {MavFrame.GLOBAL: z - home_amsl, MavFrame.GLOBAL_TERRAIN_ALT: ground + z - home_amsl}.get(frame, z)
     speed = scenario.vehicle.speed_min_m_s
     gradient = scenario.vehicle.max_climb_m_s / speed
+    plane = scenario.vehicle.kind.takes_off_like_a_plane  # a multirotor climbs vertically
     check = check_takeoff(scenario.terrain, home, home_amsl_m=home_amsl,
                           takeoff_alt_m=alt if alt is not None and alt > 0.0 else 1.0,
-                          climb_gradient=gradient if alt is not None and alt > 0.0 else None)
+                          climb_gradient=gradient if plane and alt is not None and alt > 0.0 else None)
     out = []
     if not check.home_ok:
         out.append(Violation(seq=0 if mission.has_home_item else None, field="home_amsl_m", message=check.home_reason))
