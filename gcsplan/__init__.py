@@ -64,6 +64,7 @@ from .scenario import (
     MissionOptions,
     Scenario,
     Vehicle,
+    VehicleType,
     load_scenario,
     parse_scenario,
 )
@@ -85,6 +86,7 @@ from .threats import (
     ThreatField,
     ThreatModel,
 )
+from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
 from .mission.takeoff import TakeoffCheck, check_takeoff
 from .trajectory import (
@@ -182,6 +184,12 @@ __all__ = [
     "limit_changes",
     "check_takeoff",
     "TakeoffCheck",
+    "GeoFence",
+    "FencePolygon",
+    "FenceCircle",
+    "FenceReturnPoint",
+    "RallyPoint",
+    "VehicleType",
     "trajectory_from_plan",
     "trajectory_csv",
     "trajectory_summary",
