@@ -19,17 +19,18 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from pyproj import CRS
+from pyproj.exceptions import CRSError
 
-from . import demfiles
+from . import demfiles, rasters
 from .errors import GcsplanError, ScenarioError
 from .geo import LocalFrame
 from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .terrain import (
     DelaunayTerrain,
     FlatTerrain,
-    GeographicGridTerrain,
-    GridTerrain,
     Terrain,
+    planning_window_m,
     seed_terrain,
 )
 from .threats import (
@@ -377,41 +378,105 @@ def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: f
     return threat.scaled(unit_m)
 
 
-def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float) -> Terrain:
+def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float, *, start: tuple[float, float],
+             goal: tuple[float, float], max_length_m: float | None, area_m: tuple[float, float, float, float] | None,
+             vehicle: Vehicle) -> Terrain:
+    """``[terrain]``: flat, the seed relief, CSV points, or gridded files read through GDAL by the window.
+
+    A gridded source (one file GDAL opens, a directory of tiles, a list of files, a
+    ``.vrt``) is read only over the planning window: the bounding box of the
+    ellipse a path of the longest admissible length can reach (``route.max_length``
+    or ``V2 T2``, else three times ``max(|AB|, V1 T1)``, the planner's default
+    search limit), cut to ``route.area``, widened by ``window_margin_m``.
+    """
     if t is None:
         return FlatTerrain(elevation_m=0.0)
-    source = t.string("source", "flat")
+    raw_source = t.raw("source", "flat")
     method = t.string("method", "bilinear", choices=("bilinear", "triangles"))
-    if source == "flat":
+    if isinstance(raw_source, list):
+        if not raw_source or not all(isinstance(v, str) for v in raw_source):
+            raise t.error("source", f"a list of files must hold at least one file name (strings), got {_fmt(raw_source)}")
+        sources = [str(v) for v in raw_source]
+    elif isinstance(raw_source, str):
+        sources = [raw_source]
+    else:
+        raise t.error("source", f"must be a string or a list of file names, got {_fmt(raw_source)}")
+    source = sources[0]
+    if len(sources) == 1 and source == "flat":
         elevation = t.number("elevation_m", 0.0, check=_finite)
         t.finish()
         return FlatTerrain(elevation_m=elevation)
-    path = Path(source)
-    if not path.is_absolute():
-        path = base_dir / path
-    suffix = path.suffix.lower()
-    if source != "seed" and suffix not in (".hgt", ".asc", ".csv", ".tif", ".tiff"):
-        raise t.error("source", f"must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got {source!r}")
+    keyword = len(sources) == 1 and source == "seed"
+    paths = [] if keyword else [Path(s) if Path(s).is_absolute() else base_dir / s for s in sources]
+    for s, path in zip(sources, paths):
+        if not path.exists() and not path.suffix:
+            raise t.error("source", f"must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got {s!r}")
     if t.has("elevation_m"):
         raise t.error("elevation_m", f"only for source = 'flat', not {source!r}")
-    if source == "seed":
+    if keyword:
         t.finish()
         return seed_terrain(unit_m)
-    if suffix in (".tif", ".tiff"):
-        raise t.error("source", "GeoTIFF terrain is not supported by this version; convert it to .asc or .hgt")
-    crs = t.string("crs", "geographic", choices=("geographic", "local")) if suffix == ".asc" else "geographic"
+    for s, path in zip(sources, paths):
+        if not path.exists():
+            raise t.error("source", f"no such file: {s!r}")
+    if len(paths) == 1 and paths[0].suffix.lower() == ".csv" and paths[0].is_file():
+        t.finish()
+        return _terrain_points(t, paths[0], frame, unit_m)
+    if any(p.suffix.lower() == ".csv" for p in paths):
+        raise t.error("source", "CSV points cannot be mixed with gridded files")
+
+    crs_key = t.string("crs") if t.has("crs") else None
+    fill = t.raw("fill_voids", False)
+    if not isinstance(fill, bool):
+        raise t.error("fill_voids", f"must be true or false, got {_fmt(fill)}")
+    margin_given = t.number("window_margin_m", check=_non_negative) if t.has("window_margin_m") else None
     t.finish()
-    if not path.is_file():
-        raise t.error("source", f"no such file: {source!r}")
+    assumed = None
+    if crs_key is not None and crs_key != "local":
+        try:
+            assumed = CRS.from_epsg(4326) if crs_key == "geographic" else CRS.from_user_input(crs_key)
+        except CRSError:
+            raise t.error("crs", f"must be 'geographic', 'local' or a CRS pyproj knows (e.g. 'EPSG:32616'),"
+                                 f" got {crs_key!r}") from None
+    elif crs_key is None:
+        assumed = CRS.from_epsg(4326)  # undeclared grids are in degrees, as .asc files were before
+    files: list[Path] = []
+    for path in paths:
+        files.extend(rasters.source_paths(path))
+    dem = rasters.open_dem(tuple(files), crs=assumed)
+    if crs_key is not None and dem.declared:
+        same = dem.crs is not None and assumed is not None and dem.crs.equals(assumed, ignore_axis_order=True)
+        if not same:
+            raise t.error("crs", f"{crs_key!r} contradicts the CRS {dem.crs.name if dem.crs else '?'!r} the file declares"
+                                 " (terrain.crs is for files that declare none)")
+    length = _window_length_m(start, goal, max_length_m, vehicle)
+    margin = max(2000.0, 0.1 * length) if margin_given is None else margin_given
+    window_m = planning_window_m(start, goal, length, area_m, margin)
+    grid = rasters.read_window(dem, rasters.source_window(dem, frame, window_m, unit_m))
+    if fill:
+        grid = rasters.fill_voids(grid)
+    else:
+        rasters.check_voids(grid, frame, unit_m)
+    if dem.ellipsoidal:
+        grid = rasters.to_geoid_heights(grid)
+    return rasters.grid_terrain(grid, frame, unit_m=unit_m, method=method)
+
+
+def _window_length_m(start: tuple[float, float], goal: tuple[float, float], max_length_m: float | None,
+                     vehicle: Vehicle) -> float:
+    """The longest path the planner may consider (metres): what bounds the terrain window."""
+    bound = vehicle.speed_max_m_s * vehicle.flight_time_max_s
+    if max_length_m is not None:
+        bound = min(bound, max_length_m)
+    chord = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    if not math.isfinite(bound):
+        bound = 3.0 * max(chord, vehicle.speed_min_m_s * vehicle.flight_time_min_s)
+    return max(bound, chord)
+
+
+def _terrain_points(t: _Table, path: Path, frame: LocalFrame, unit_m: float) -> Terrain:
+    """CSV points ``x,y,h`` or ``lat,lon,h`` as a Delaunay terrain."""
     try:
-        if suffix == ".hgt":
-            grid = demfiles.read_hgt(path)
-            return GeographicGridTerrain(lat_deg=grid.lat_deg, lon_deg=grid.lon_deg, heights_m=grid.heights_m, frame=frame, method=method)
-        if suffix == ".asc":
-            grid = demfiles.read_asc(path, geographic=(crs == "geographic"))
-            if crs == "geographic":
-                return GeographicGridTerrain(lat_deg=grid.lat_deg, lon_deg=grid.lon_deg, heights_m=grid.heights_m, frame=frame, method=method)
-            return GridTerrain(x_m=grid.x_m * unit_m, y_m=grid.y_m * unit_m, heights_m=grid.heights_m, method=method)
         pts = demfiles.read_height_csv(path)
         if pts.kind is demfiles.HeightsKind.LATLON:
             x, y = frame.geodetic_to_enu(pts.a, pts.b)
@@ -575,7 +640,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     vt.finish()
 
     base = Path(base_dir)
-    terrain = _terrain(top.table("terrain"), base, frame, unit_m)
+    terrain = _terrain(top.table("terrain"), base, frame, unit_m, start=start, goal=goal, max_length_m=max_length_m,
+                       area_m=area, vehicle=vehicle)
     ends = np.array([[start[0], goal[0]], [start[1], goal[1]]])
     inside = terrain.contains(ends)
     for label, (px, py), ok in zip(("start", "goal"), (start, goal), inside):

@@ -54,6 +54,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
 from scipy.spatial import Delaunay, QhullError
 
 from gcsplan.errors import OutOfTerrainError
@@ -67,7 +69,9 @@ __all__ = [
     "seed_terrain",
     "GridTerrain",
     "GeographicGridTerrain",
+    "ProjectedGridTerrain",
     "DelaunayTerrain",
+    "planning_window_m",
 ]
 
 Extent = tuple[float, float, float, float]
@@ -388,6 +392,66 @@ def seed_terrain(unit_m: float) -> FunctionTerrain:
     return FunctionTerrain(func=h, name=f"seed relief 1/(1 + 0.5x^2 + (y+1)^2), unit {u:g} m")
 
 
+
+def _inscribed(west_x: NDArray, east_x: NDArray, south_y: NDArray, north_y: NDArray, where: str, axes: str,
+               frame: LocalFrame, margin_m: float = 1e-3) -> Extent:
+    """The axis-aligned local rectangle inside a grid's footprint, from its four edges in local metres.
+
+    Each argument is ``(k,)``: the local x of points along the west and east edges,
+    the local y along the south and north edges.  Valid for footprints whose edges
+    are close to the local axes (grids within a few degrees of north-up), shrunk by
+    ``margin_m``.  Raises ValueError when the grid does not project or is too small.
+    """
+    edges = np.concatenate([west_x, east_x, south_y, north_y])
+    if not np.isfinite(edges).all():
+        raise ValueError(f"{where}: frame: the grid does not project into the local frame {frame!r}")
+    x0, x1 = float(west_x.max()) + margin_m, float(east_x.min()) - margin_m
+    y0, y1 = float(south_y.max()) + margin_m, float(north_y.min()) - margin_m
+    if x0 >= x1 or y0 >= y1:
+        raise ValueError(f"{where}: {axes}: the grid is too small to hold a local rectangle")
+    return (x0, x1, y0, y1)
+
+
+def _provenance(cells_read: int | None, vertical_reference: str) -> str:
+    """The describe() tail of a grid read from a file: cells read and the heights' datum."""
+    tail = "" if cells_read is None else f", {cells_read} cells read"
+    return tail + (f", heights: {vertical_reference}" if vertical_reference else "")
+
+
+def planning_window_m(
+    start_xy_m: tuple[float, float],
+    goal_xy_m: tuple[float, float],
+    max_length_m: float,
+    area_m: Extent | None = None,
+    margin_m: float = 0.0,
+) -> Extent:
+    """The local rectangle a route can reach, widened by ``margin_m`` metres: the terrain a plan needs.
+
+    Every path from start A to goal B of length at most ``max_length_m`` (metres,
+    >= |AB|, finite) lies in the ellipse ``|PA| + |PB| <= L``; its bounding box,
+    intersected with ``area_m`` (metres) when given, is returned as
+    ``(x_min, x_max, y_min, y_max)`` with ``margin_m`` added on every side.
+    """
+    a = np.asarray(start_xy_m, dtype=float)
+    b = np.asarray(goal_xy_m, dtype=float)
+    d = float(np.hypot(*(b - a)))
+    length = float(max_length_m)
+    if not (math.isfinite(length) and length >= d and d > 0.0):
+        raise ValueError(f"planning_window_m: max_length_m: expected finite >= |AB| = {d!r}, got {max_length_m!r}")
+    if not (math.isfinite(margin_m) and margin_m >= 0.0):
+        raise ValueError(f"planning_window_m: margin_m: must be finite and >= 0, got {margin_m!r}")
+    c = 0.5 * (a + b)
+    semi_major = 0.5 * length
+    semi_minor = math.sqrt(max(semi_major**2 - (0.5 * d) ** 2, 0.0))
+    cos, sin = (b - a) / d
+    ex = math.hypot(semi_major * cos, semi_minor * sin)
+    ey = math.hypot(semi_major * sin, semi_minor * cos)
+    box = (float(c[0] - ex), float(c[0] + ex), float(c[1] - ey), float(c[1] + ey))
+    if area_m is not None:
+        box = (max(box[0], area_m[0]), min(box[1], area_m[1]), max(box[2], area_m[2]), min(box[3], area_m[3]))
+    return (box[0] - margin_m, box[1] + margin_m, box[2] - margin_m, box[3] + margin_m)
+
+
 # --------------------------------------------------------------------------- grids
 
 
@@ -408,6 +472,8 @@ class GridTerrain:
     heights_m: NDArray[np.float64]
     method: Interpolation = Interpolation.BILINEAR
     name: str = "grid"
+    vertical_reference: str = ""
+    cells_read: int | None = None
     _x0: float = field(init=False, repr=False)
     _dx: float = field(init=False, repr=False)
     _y0: float = field(init=False, repr=False)
@@ -466,7 +532,7 @@ class GridTerrain:
         ny, nx = self.heights_m.shape
         return (
             f"{self.name}: {nx} x {ny} grid, step {self._dx:g} x {self._dy:g} m, {self.method.value},"
-            f" {_fmt_extent(self.extent_m)}"
+            f" {_fmt_extent(self.extent_m)}{_provenance(self.cells_read, self.vertical_reference)}"
         )
 
 
@@ -495,6 +561,8 @@ class GeographicGridTerrain:
     frame: LocalFrame
     method: Interpolation = Interpolation.BILINEAR
     name: str = "geographic grid"
+    vertical_reference: str = ""
+    cells_read: int | None = None
     _lat0: float = field(init=False, repr=False)
     _dlat: float = field(init=False, repr=False)
     _lon0: float = field(init=False, repr=False)
@@ -522,7 +590,7 @@ class GeographicGridTerrain:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_extent_m", self._inscribed_rectangle())
 
-    def _inscribed_rectangle(self, samples: int = 4097, margin_m: float = 1e-3) -> Extent:
+    def _inscribed_rectangle(self, samples: int = 4097) -> Extent:
         """The local rectangle bounded by the innermost projected points of each grid edge."""
         lat = np.linspace(self.lat_deg[0], self.lat_deg[-1], samples)
         lon = np.linspace(self.lon_deg[0], self.lon_deg[-1], samples)
@@ -530,14 +598,7 @@ class GeographicGridTerrain:
         east_x, _ = self.frame.geodetic_to_enu(lat, np.full(samples, lon[-1]))
         _, south_y = self.frame.geodetic_to_enu(np.full(samples, lat[0]), lon)
         _, north_y = self.frame.geodetic_to_enu(np.full(samples, lat[-1]), lon)
-        edges = np.concatenate([west_x, east_x, south_y, north_y])
-        if not np.isfinite(edges).all():
-            raise ValueError(f"GeographicGridTerrain: frame: the grid does not project into the local frame {self.frame!r}")
-        x0, x1 = float(west_x.max()) + margin_m, float(east_x.min()) - margin_m
-        y0, y1 = float(south_y.max()) + margin_m, float(north_y.min()) - margin_m
-        if x0 >= x1 or y0 >= y1:
-            raise ValueError("GeographicGridTerrain: lat_deg, lon_deg: the grid is too small to hold a local rectangle")
-        return (x0, x1, y0, y1)
+        return _inscribed(west_x, east_x, south_y, north_y, "GeographicGridTerrain", "lat_deg, lon_deg", self.frame)
 
     @property
     def extent_m(self) -> Extent:
@@ -617,6 +678,145 @@ class GeographicGridTerrain:
         return (
             f"{self.name}: {nx} x {ny} geographic grid, step {self._dlon * 3600:g}\" x {self._dlat * 3600:g}\","
             f" {self.method.value}, {self._fmt_geo_extent()}, local {_fmt_extent(self.extent_m)}"
+            f"{_provenance(self.cells_read, self.vertical_reference)}"
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class ProjectedGridTerrain:
+    """Heights on a grid regular in the coordinates of any CRS (UTM, national grids, other datums).
+
+    ``x_src`` (nx,) and ``y_src`` (ny,) are strictly increasing, evenly spaced node
+    coordinates in the units of ``crs`` (a 2D :class:`pyproj.CRS`: eastings and
+    northings in metres, or longitude and latitude in degrees of another datum);
+    ``heights_m`` (ny, nx) metres AMSL, ``heights_m[j, i]`` at ``(x_src[i], y_src[j])``
+    (row 0 southernmost), NaN for voids.  A query in the local frame ``frame`` is
+    unprojected to WGS84 (:meth:`LocalFrame.enu_to_geodetic`), carried into ``crs``
+    by one vectorised pyproj transform (axis order x, y), and interpolated there on
+    the file's own grid with ``method``: the heights are never resampled.  A point
+    has data when its ``crs`` coordinates lie within the grid.
+
+    ``extent_m`` is an axis-aligned local rectangle inside the grid's footprint,
+    found as for :class:`GeographicGridTerrain` (the footprint's edges are within
+    a few degrees of the local axes: grid convergence); ``transform_accuracy_m``
+    is pyproj's stated accuracy of the datum transformation (None when exact or unknown).
+    """
+
+    x_src: NDArray[np.float64]
+    y_src: NDArray[np.float64]
+    heights_m: NDArray[np.float64]
+    crs: CRS
+    frame: LocalFrame
+    method: Interpolation = Interpolation.BILINEAR
+    name: str = "projected grid"
+    vertical_reference: str = ""
+    cells_read: int | None = None
+    _x0: float = field(init=False, repr=False)
+    _dx: float = field(init=False, repr=False)
+    _y0: float = field(init=False, repr=False)
+    _dy: float = field(init=False, repr=False)
+    _to_src: Transformer = field(init=False, repr=False)
+    _extent_m: Extent = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        where = "ProjectedGridTerrain"
+        x, x0, dx = _regular_axis(self.x_src, where, "x_src")
+        y, y0, dy = _regular_axis(self.y_src, where, "y_src")
+        h = _grid_heights(self.heights_m, (y.size, x.size), where)
+        try:
+            method = Interpolation(self.method)
+        except ValueError:
+            raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {self.method!r}") from None
+        if not isinstance(self.frame, LocalFrame):
+            raise ValueError(f"{where}: frame: expected a LocalFrame, got {type(self.frame).__name__}")
+        try:
+            crs = CRS.from_user_input(self.crs)
+        except CRSError as exc:
+            raise ValueError(f"{where}: crs: not a CRS pyproj knows: {exc}") from None
+        if len(crs.axis_info) != 2:
+            raise ValueError(f"{where}: crs: expected a 2D horizontal CRS, got {crs.name!r} with {len(crs.axis_info)} axes")
+        for name, value in (("x_src", x), ("y_src", y), ("heights_m", h), ("method", method), ("crs", crs)):
+            object.__setattr__(self, name, value)
+        for name, value in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_to_src", Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True))
+        object.__setattr__(self, "_extent_m", self._inscribed_rectangle())
+
+    def _inscribed_rectangle(self, samples: int = 4097) -> Extent:
+        xs = np.linspace(self.x_src[0], self.x_src[-1], samples)
+        ys = np.linspace(self.y_src[0], self.y_src[-1], samples)
+        local = []
+        for ex, ey in ((np.full(samples, xs[0]), ys), (np.full(samples, xs[-1]), ys),
+                       (xs, np.full(samples, ys[0])), (xs, np.full(samples, ys[-1]))):
+            lon, lat = self._to_src.transform(ex, ey, direction="INVERSE")
+            local.append(self.frame.geodetic_to_enu(np.asarray(lat), np.asarray(lon)))
+        (west_x, _), (east_x, _), (_, south_y), (_, north_y) = local
+        return _inscribed(west_x, east_x, south_y, north_y, "ProjectedGridTerrain", "x_src, y_src", self.frame)
+
+    @property
+    def extent_m(self) -> Extent:
+        """``(x_min, x_max, y_min, y_max)`` metres, a rectangle inside the grid's footprint."""
+        return self._extent_m
+
+    @property
+    def transform_accuracy_m(self) -> float | None:
+        """pyproj's accuracy of the WGS84 -> ``crs`` transformation, metres (None: exact or unknown)."""
+        acc = float(self._to_src.accuracy)
+        return acc if acc > 0.0 else None
+
+    def to_source(self, xy_m: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Local ``xy_m`` (2, n) metres -> ``(x_src (n,), y_src (n,))`` in the units of ``crs``."""
+        x, y, _ = _points(xy_m)
+        lat, lon = self.frame.enu_to_geodetic(x, y)
+        u, v = self._to_src.transform(lon, lat)
+        return np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+
+    def _fmt_src_extent(self) -> str:
+        return (f"x in [{self.x_src[0]:.3f}, {self.x_src[-1]:.3f}], y in [{self.y_src[0]:.3f}, {self.y_src[-1]:.3f}]"
+                f" of {self.crs.name}")
+
+    def _evaluate(self, u: NDArray, v: NDArray) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        inside = u >= self.x_src[0]
+        inside &= u <= self.x_src[-1]
+        inside &= v >= self.y_src[0]
+        inside &= v <= self.y_src[-1]
+        inside &= np.isfinite(u) & np.isfinite(v)
+        fu = np.where(np.isfinite(u), u, self._x0) - self._x0
+        fu /= self._dx
+        fv = np.where(np.isfinite(v), v, self._y0) - self._y0
+        fv /= self._dy
+        h = _interpolate_regular(self.heights_m.reshape(-1), self.x_src.size, self.y_src.size, fu, fv, self.method)
+        return h, inside
+
+    def height_m(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Heights (m AMSL) interpolated on the source grid, ``(n,)`` for ``xy_m`` (2, n) local metres, 0-d for ``(2,)``.
+
+        Raises OutOfTerrainError where the point's ``crs`` coordinates are outside the grid or next to a void.
+        """
+        x, y, single = _points(xy_m)
+        u, v = self.to_source(np.vstack((x, y)))
+        h, inside = self._evaluate(u, v)
+        for bad, reason in ((~inside, f"is outside the terrain data {self._fmt_src_extent()}"),
+                            (np.isnan(h), "touches a void (no-data) sample of the terrain data")):
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                _raise_bad(x, y, bad, single, reason, where_else=f" = ({u[i]:.3f}, {v[i]:.3f})")
+        return _shape_out(h, single)
+
+    def contains(self, xy_m: ArrayLike) -> NDArray[np.bool_]:
+        """True where the point lies inside the grid in ``crs`` and away from voids, ``(n,)`` (0-d for ``(2,)``)."""
+        x, y, single = _points(xy_m)
+        u, v = self.to_source(np.vstack((x, y)))
+        h, inside = self._evaluate(u, v)
+        inside &= ~np.isnan(h)
+        return _shape_out(inside, single)
+
+    def describe(self) -> str:
+        ny, nx = self.heights_m.shape
+        return (
+            f"{self.name}: {nx} x {ny} grid in {self.crs.name}, step {self._dx:g} x {self._dy:g},"
+            f" {self.method.value}, {self._fmt_src_extent()}, local {_fmt_extent(self.extent_m)}"
+            f"{_provenance(self.cells_read, self.vertical_reference)}"
         )
 
 
