@@ -119,7 +119,7 @@ def _run_pipeline(scenario_path, args: argparse.Namespace):
 
     stages = _Stages(args.verbose)
     scenario = load_scenario(scenario_path)
-    stages.log("load scenario")
+    stages.log("load scenario" + (f" ({n} terrain cells read)" if (n := getattr(scenario.terrain, "cells_read", None)) is not None else ""))
     progress = _Progress("sweep", not args.quiet)
     try:
         result = plan_mission(scenario, planner_options=_planner_options(args), progress=progress)
