@@ -15,14 +15,27 @@ memory allocated during one call beyond what was held before it
 
 Target: 10^6 heights well under a second on a 3601^2 grid.
 
-Run from the repository root: ``python bench/bench_terrain.py`` (a few seconds).
+``--files`` adds what reading DEM files costs (:mod:`gcsplan.rasters`): the same
+3601^2 relief written as a GeoTIFF (float32, 256 x 256 tiles, and GDAL's default
+strips), then, best of ``--repeats``: opening it and reading the window a 20 km x
+20 km planning area needs, against reading the whole tile, with the cells read;
+the scenario's whole terrain load (window, void check, terrain model); and 10^6
+heights on the windowed geographic terrain and on a UTM GeoTIFF of the same
+relief (a :class:`gcsplan.terrain.ProjectedGridTerrain`, one more pyproj transform
+per call).  Issue 13's targets: the window read in under 0.2 s, heights as fast
+as on the geographic grid above (<= 0.25 s for 10^6 points).
+
+Run from the repository root: ``python bench/bench_terrain.py`` (a few seconds),
+``python bench/bench_terrain.py --files`` (about half a minute more).
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -109,11 +122,86 @@ def build_terrains(method: Interpolation) -> tuple[GridTerrain, GeographicGridTe
     return grid, geo
 
 
+def write_geotiff(path: Path, heights_north_first: NDArray[np.float64], crs: str, west: float, north: float,
+                  step: float, tiled: bool) -> Path:
+    """Write a float32 GeoTIFF of ``heights_north_first`` (ny, nx) with its north-west cell corner at (west, north)."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    ny, nx = heights_north_first.shape
+    profile = {"driver": "GTiff", "width": nx, "height": ny, "count": 1, "dtype": "float32", "crs": crs,
+               "transform": from_origin(west, north, step, step)}
+    if tiled:
+        profile.update(tiled=True, blockxsize=256, blockysize=256)
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(heights_north_first.astype(np.float32), 1)
+    return path
+
+
+def best_of(repeats: int, func):
+    """``(best seconds, last result)`` of ``repeats`` calls of ``func()``."""
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = func()
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def bench_files(points: int, repeats: int, seed: int) -> None:
+    """The file half of the benchmark (see the module docstring)."""
+    from pyproj import CRS
+
+    from gcsplan import rasters
+    from gcsplan.terrain import planning_window_m
+
+    idx = np.arange(N_NODES, dtype=float)
+    heights = synthetic_heights_m(idx, idx)[::-1]  # north first, as files hold it
+    step = 1.0 / (N_NODES - 1)
+    frame = LocalFrame(origin_lat_deg=TILE_LAT0_DEG + 0.5, origin_lon_deg=TILE_LON0_DEG + 0.5)
+    # a 20 km x 20 km planning area: a 14 km route with a 16 km length bound, plus the default 2 km margin
+    area = planning_window_m((-7000.0, 0.0), (7000.0, 0.0), 16000.0, (-8000.0, 8000.0, -8000.0, 8000.0), 2000.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        print(f"\n{'file (3601 x 3601)':<26} {'read':<8} {'cells read':>11} {'seconds':>8}")
+        for tiled in (True, False):
+            path = write_geotiff(Path(tmp) / f"tile{int(tiled)}.tif", heights, "EPSG:4326",
+                                 TILE_LON0_DEG - step / 2, TILE_LAT0_DEG + 1 + step / 2, step, tiled)
+            label = "GeoTIFF, 256^2 tiles" if tiled else "GeoTIFF, strips"
+            for what in ("window", "whole"):
+                def read(what=what, path=path):
+                    dem = rasters.open_dem((path,))
+                    window = rasters.source_window(dem, frame, area) if what == "window" else None
+                    return rasters.read_window(dem, window)
+                seconds, grid = best_of(repeats, read)
+                print(f"{label:<26} {what:<8} {grid.cells_read:>11} {seconds:>8.3f}")
+        def load(path=Path(tmp) / "tile1.tif"):
+            dem = rasters.open_dem((path,))
+            grid = rasters.read_window(dem, rasters.source_window(dem, frame, area))
+            rasters.check_voids(grid, frame)
+            return rasters.grid_terrain(grid, frame)
+        seconds, geo = best_of(repeats, load)
+        print(f"{'terrain load (window)':<26} {'':<8} {geo.cells_read:>11} {seconds:>8.3f}")
+
+        # the same relief on a 30 m UTM grid (zone 16N) around the frame's origin
+        e_west, n_north = 680000.0, 4095000.0
+        utm = write_geotiff(Path(tmp) / "utm.tif", heights, CRS.from_epsg(32616).to_wkt(), e_west, n_north, 30.0, True)
+        dem = rasters.open_dem((utm,))
+        proj = rasters.grid_terrain(rasters.read_window(dem, rasters.source_window(dem, frame, area)), frame)
+
+        print(f"\n{'terrain (windowed file)':<26} {'method':<10} {'points':>9} {'seconds':>8} {'ns/point':>9} {'peak MB':>8}")
+        for terrain, label in ((geo, "geographic GeoTIFF"), (proj, "UTM GeoTIFF")):
+            xy = smooth_path(np.random.default_rng(seed), terrain.extent_m, points)
+            seconds, peak_mb, _ = time_heights(terrain, xy, repeats)
+            print(f"{label:<26} {terrain.method.value:<10} {points:>9} {seconds:>8.3f}"
+                  f" {1e9 * seconds / points:>9.1f} {peak_mb:>8.1f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=1_000_000, help="query points per call (default 10^6)")
     parser.add_argument("--repeats", type=int, default=3, help="timed calls, the best is kept (default 3)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the random path (default 1)")
+    parser.add_argument("--files", action="store_true", help="also time reading GeoTIFFs by the window (gcsplan.rasters)")
     args = parser.parse_args(argv)
 
     print(f"{'terrain':<16} {'method':<10} {'points':>9} {'seconds':>8} {'ns/point':>9} {'peak MB':>8}  mean h (m)")
@@ -125,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{terrain.name:<16} {method.value:<10} {args.points:>9} {seconds:>8.3f}"
                 f" {1e9 * seconds / args.points:>9.1f} {peak_mb:>8.1f}  {mean_h:.3f}"
             )
+    if args.files:
+        bench_files(args.points, args.repeats, args.seed)
     return 0
 
 
