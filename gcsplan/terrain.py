@@ -17,7 +17,9 @@ Every terrain answers the same questions about points of the local frame
 The implementations are :class:`FunctionTerrain` (an analytic ``h(x, y)``,
 eq. (2); :func:`seed_terrain` is the seed's model relief), :class:`FlatTerrain`,
 :class:`GridTerrain` (a regular grid in local metres), :class:`GeographicGridTerrain`
-(a grid regular in latitude/longitude, e.g. SRTM) and :class:`DelaunayTerrain`
+(a grid regular in latitude/longitude, e.g. SRTM), :class:`ProjectedGridTerrain`
+(a grid regular in any other CRS, e.g. UTM, interpolated on that grid after a
+pyproj transform of the query points) and :class:`DelaunayTerrain`
 (scattered points, the seed's Delaunay triangulation ``DT(P)`` with barycentric
 weights).  On a grid, ``method="triangles"`` is the seed's own scheme on the
 "vertexes of rectangular mesh": each cell is split into two triangles along its
@@ -41,7 +43,14 @@ or triangle (triangles) has a void (NaN) corner raises the same error with
 mis-shaped ``xy_m`` is a misuse and raises a plain ``ValueError``.  Use
 ``contains`` to test points first.
 
-This module does no I/O; :mod:`gcsplan.demfiles` reads the data files.
+Grids read from files carry two more fields: ``cells_read`` (how many cells the
+reader took from the files: the planning window, not the whole file) and
+``vertical_reference`` (the datum of the heights, e.g. ``"EGM96 height (SRTM)"``);
+``describe()`` ends with both.  :func:`planning_window_m` is the local rectangle a
+route can reach, which is what a reader needs to read.
+
+This module does no I/O; :mod:`gcsplan.rasters` (gridded files, through GDAL) and
+:mod:`gcsplan.demfiles` (CSV points) read the data files.
 """
 
 from __future__ import annotations
@@ -464,7 +473,9 @@ class GridTerrain:
     with ``heights_m[j, i]`` at ``(x_m[i], y_m[j])`` (row 0 southernmost) and
     NaN for voids.  ``method`` is ``"bilinear"`` or ``"triangles"`` (the seed's
     triangles on the rectangular mesh, see the module docstring).  ``extent_m``
-    is the node rectangle.  Arrays are stored read-only; misuse raises ValueError.
+    is the node rectangle.  ``vertical_reference`` and ``cells_read`` describe
+    a grid read from a file (module docstring).  Arrays are stored read-only;
+    misuse raises ValueError.
     """
 
     x_m: NDArray[np.float64]
@@ -552,7 +563,8 @@ class GeographicGridTerrain:
     footprint, found from the projection of a densely sampled boundary and
     shrunk by 1 mm (so conservative by about that much); points of the
     footprint outside it still have data.  Grids straddling the antimeridian
-    are not supported.
+    are not supported.  ``vertical_reference`` and ``cells_read`` describe a
+    grid read from a file (module docstring).
     """
 
     lat_deg: NDArray[np.float64]

@@ -15,7 +15,9 @@ from gcsplan.terrain import (
     GeographicGridTerrain,
     GridTerrain,
     Interpolation,
+    ProjectedGridTerrain,
     Terrain,
+    planning_window_m,
     seed_terrain,
 )
 
@@ -393,3 +395,86 @@ def test_arrays_are_read_only_and_copied(axes):
     pts = np.random.default_rng(9).uniform(0.0, 1.0, (2, 5))
     d = DelaunayTerrain(xy_m=pts, heights_m=np.arange(5.0))
     assert not d.xy_m.flags.writeable and not d.heights_m.flags.writeable
+
+
+# --------------------------------------------------------------------------- projected grids
+
+
+def utm_terrain(method="bilinear"):
+    """A 30 m grid in UTM zone 16N around 36.5 N 84.5 W holding a plane in eastings/northings."""
+    from pyproj import CRS
+
+    e = 715000.0 + 30.0 * np.arange(401)
+    n = 4030000.0 + 30.0 * np.arange(301)
+    h = 700.0 + 0.01 * (e[None, :] - 715000.0) - 0.02 * (n[:, None] - 4030000.0)
+    frame = LocalFrame(origin_lat_deg=36.5, origin_lon_deg=-84.5)
+    return ProjectedGridTerrain(x_src=e, y_src=n, heights_m=h, crs=CRS.from_epsg(32616), frame=frame, method=method)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_projected_grid_reproduces_a_plane_in_its_own_coordinates(method):
+    from pyproj import CRS, Transformer
+
+    t = utm_terrain(method)
+    assert isinstance(t, Terrain)
+    x0, x1, y0, y1 = t.extent_m
+    rng = np.random.default_rng(2)
+    xy = np.vstack((rng.uniform(x0, x1, 300), rng.uniform(y0, y1, 300)))
+    # pyproj's direct pipeline from the frame's transverse Mercator, not the terrain's two steps
+    local = "+proj=tmerc +lat_0=36.5 +lon_0=-84.5 +k_0=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+    e, n = Transformer.from_crs(CRS.from_proj4(local), CRS.from_epsg(32616), always_xy=True).transform(xy[0], xy[1])
+    np.testing.assert_allclose(t.height_m(xy), 700.0 + 0.01 * (e - 715000.0) - 0.02 * (n - 4030000.0), rtol=0, atol=1e-6)
+    assert t.contains(xy).all()
+    corners = np.array([[x0, x1, x1, x0], [y0, y0, y1, y1]])
+    assert t.contains(corners).all()  # the extent lies inside the grid's footprint
+    assert t.transform_accuracy_m is None  # WGS84 to WGS 84 / UTM: no datum shift
+
+
+def test_projected_grid_refuses_points_outside_it():
+    t = utm_terrain()
+    x0, x1, y0, y1 = t.extent_m
+    far = np.array([[0.5 * (x0 + x1), x1 + 5000.0], [0.5 * (y0 + y1), y1]])
+    np.testing.assert_array_equal(t.contains(far), [True, False])
+    with pytest.raises(OutOfTerrainError) as info:
+        t.height_m(far)
+    message = str(info.value)
+    assert message.startswith("terrain: xy_m[:, 1]: (")
+    assert message.endswith("is outside the terrain data x in [715000.000, 727000.000], y in [4030000.000, 4039000.000]"
+                            " of WGS 84 / UTM zone 16N (1 of 2 points)")
+
+
+def test_projected_grid_needs_a_2d_crs():
+    from pyproj import CRS
+
+    with pytest.raises(ValueError) as info:
+        ProjectedGridTerrain(x_src=[0.0, 1.0], y_src=[0.0, 1.0], heights_m=np.zeros((2, 2)), crs=CRS.from_epsg(4979),
+                             frame=LocalFrame(origin_lat_deg=0.0, origin_lon_deg=0.0))
+    assert str(info.value) == "ProjectedGridTerrain: crs: expected a 2D horizontal CRS, got 'WGS 84' with 3 axes"
+
+
+# --------------------------------------------------------------------------- the planning window
+
+
+def test_planning_window_is_the_bounding_box_of_the_reachable_ellipse():
+    # A = (-3, 0), B = (3, 0), L = 10: semi-axes 5 and 4
+    assert planning_window_m((-3.0, 0.0), (3.0, 0.0), 10.0) == pytest.approx((-5.0, 5.0, -4.0, 4.0), abs=1e-12)
+    # rotated: every point of the ellipse lies in the box, and the box touches it on each side
+    a, b, length = np.array([100.0, -50.0]), np.array([700.0, 400.0]), 1400.0
+    box = planning_window_m(tuple(a), tuple(b), length)
+    c, d = 0.5 * (a + b), np.hypot(*(b - a))
+    u = (b - a) / d
+    v = np.array([-u[1], u[0]])
+    t = np.linspace(0.0, 2.0 * np.pi, 20001)
+    p = c[:, None] + 0.5 * length * np.cos(t) * u[:, None] + np.sqrt(0.25 * length**2 - 0.25 * d**2) * np.sin(t) * v[:, None]
+    np.testing.assert_allclose(np.hypot(*(p - a[:, None])) + np.hypot(*(p - b[:, None])), length, rtol=1e-12)
+    assert p[0].min() >= box[0] - 1e-9 and p[0].max() <= box[1] + 1e-9
+    assert p[1].min() >= box[2] - 1e-9 and p[1].max() <= box[3] + 1e-9
+    np.testing.assert_allclose([p[0].min(), p[0].max(), p[1].min(), p[1].max()], box, atol=1e-3)
+
+
+def test_planning_window_is_cut_to_the_area_then_widened():
+    box = planning_window_m((-3.0, 0.0), (3.0, 0.0), 10.0, area_m=(-4.0, 9.0, -1.0, 2.0), margin_m=0.5)
+    assert box == pytest.approx((-4.5, 5.5, -1.5, 2.5), abs=1e-12)
+    with pytest.raises(ValueError) as info:
+        planning_window_m((-3.0, 0.0), (3.0, 0.0), 5.0)
+    assert str(info.value) == "planning_window_m: max_length_m: expected finite >= |AB| = 6.0, got 5.0"
