@@ -344,6 +344,36 @@ def test_ellipsoidal_heights_are_refused_without_the_geoid_grid(tmp_path):
     )
 
 
+@pytest.fixture()
+def constant_geoid(tmp_path):
+    """A stand-in for PROJ's EGM96 grid (its old name, egm96_15.gtx): the geoid 30 m above the ellipsoid everywhere."""
+    import struct
+
+    import pyproj
+
+    d = tmp_path / "proj"
+    d.mkdir()
+    rows, cols = 181, 361  # 1 degree posts over the globe; GTX: big-endian header, float32 rows from the south
+    header = struct.pack(">4d2i", -90.0, -180.0, 1.0, 1.0, rows, cols)
+    (d / "egm96_15.gtx").write_bytes(header + np.full((rows, cols), 30.0, dtype=">f4").tobytes())
+    before = pyproj.datadir.get_data_dir()
+    pyproj.datadir.append_data_dir(str(d))
+    try:
+        yield 30.0
+    finally:
+        pyproj.datadir.set_data_dir(before)
+
+
+def test_ellipsoidal_heights_are_converted_when_the_geoid_grid_is_there(tmp_path, constant_geoid):
+    small_geo(tmp_path / "ell.tif", crs="EPSG:4979")
+    sc = load(tmp_path, '"ell.tif"')
+    assert sc.terrain.vertical_reference == "EGM96 height (converted from ellipsoidal heights)"
+    xy = np.array([[0.0, 1500.0, -2500.0], [0.0, 2000.0, -1000.0]])
+    lat, lon = sc.frame.enu_to_geodetic(xy[0], xy[1])
+    # H (above the geoid) = h (above the ellipsoid) - N, the geoid's height above the ellipsoid
+    np.testing.assert_allclose(sc.terrain.height_m(xy), geo_plane(lat, lon) - constant_geoid, rtol=0, atol=1e-4)
+
+
 def test_a_declared_geoid_is_recorded(tmp_path):
     small_geo(tmp_path / "egm.tif", crs="EPSG:4326+3855")
     t = load(tmp_path, '"egm.tif"').terrain
@@ -400,3 +430,18 @@ def test_source_window_covers_the_local_rectangle(utm_tif):
     assert grid.x[0] <= e0 - 2 * UTM_STEP + 1e-6 and grid.x[-1] >= e1 + 2 * UTM_STEP - 1e-6
     assert grid.y[0] <= n0 - 2 * UTM_STEP + 1e-6 and grid.y[-1] >= n1 + 2 * UTM_STEP - 1e-6
     assert grid.cells_read == grid.heights_m.size
+
+
+def test_cli_plans_and_validates_over_a_utm_geotiff(utm_tif, tmp_path, capsys):
+    text = scenario(f'"{utm_tif}"') + "[altitude]\nclearance_m = 60.0\nceiling_m = 900.0\n"
+    text = text.replace("[vehicle]", '[[threats]]\nmodel = "rational_smooth"\nat = { x = 0.5, y = 0.5 }\n'
+                                     "a = 4.0\nb = 1.0\nc = 1.0\nd = 1.0\nn = 1\n[vehicle]")
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out), "--quiet", "--verbose"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    cells = load(tmp_path, f'"{utm_tif}"').terrain.cells_read
+    assert err[0].startswith(f"gcsplan: load scenario ({cells} terrain cells read): ")
+    assert main(["validate", str(out / "mission.waypoints"), "--scenario", str(path)]) == 0
+    assert capsys.readouterr().out.strip().endswith("no violations")
