@@ -12,7 +12,9 @@ behind it are implementation detail.
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata as _metadata
+from typing import TYPE_CHECKING, Any
 
 from .errors import (
     GcsplanError,
@@ -26,84 +28,196 @@ from .errors import (
     ScenarioError,
     TerrainDataError,
 )
-from .geo import LocalFrame, geodesic_distance_m
-from .link import (
-    ClearResult,
-    Connection,
-    DownloadResult,
-    ItemMismatch,
-    LinkOptions,
-    MissionResult,
-    PymavlinkConnection,
-    UploadResult,
-    VerifyResult,
-    clear_mission,
-    download_mission,
-    open_connection,
-    read_signing_key,
-    upload_mission,
-    verify_mission,
-)
-from .pipeline import MissionPlan, SpeedChoice, plan_mission
-from .planner import (
-    ActiveBound,
-    Candidate,
-    PathPlan,
-    PlannerOptions,
-    PlanningProblem,
-    SpeedRisk,
-    SweepSample,
-    plan_path,
-    problem_from_scenario,
-)
-from .scenario import (
-    AltitudeFrame,
-    AltitudePolicy,
-    Autopilot,
-    EndAction,
-    MissionOptions,
-    Scenario,
-    Vehicle,
-    VehicleType,
-    load_scenario,
-    parse_scenario,
-)
-from .terrain import (
-    DelaunayTerrain,
-    FlatTerrain,
-    FunctionTerrain,
-    GeographicGridTerrain,
-    GridTerrain,
-    Terrain,
-    seed_terrain,
-)
-from .threats import (
-    GaussianThreat,
-    ModifiedRationalThreat,
-    RationalSmoothThreat,
-    RationalThreat,
-    Threat,
-    ThreatField,
-    ThreatModel,
-)
-from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
-from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
-from .mission.takeoff import TakeoffCheck, check_takeoff
-from .trajectory import (
-    AltitudeShortfall,
-    PathStations,
-    ProfileCheck,
-    ProfileSmoothing,
-    Trajectory,
-    TrajectoryOptions,
-    altitude_profile,
-    check_profile,
-    lift_path,
-    path_stations,
-    trajectory_csv,
-    trajectory_from_plan,
-    trajectory_summary,
-)
+
+if TYPE_CHECKING:  # what the lazy names below are, for type checkers
+    from .geo import LocalFrame, geodesic_distance_m
+    from .link import (
+        ClearResult,
+        Connection,
+        DownloadResult,
+        ItemMismatch,
+        LinkOptions,
+        MissionResult,
+        PymavlinkConnection,
+        UploadResult,
+        VerifyResult,
+        clear_mission,
+        download_mission,
+        open_connection,
+        read_signing_key,
+        upload_mission,
+        verify_mission,
+    )
+    from .pipeline import MissionPlan, SpeedChoice, plan_mission
+    from .planner import (
+        ActiveBound,
+        Candidate,
+        PathPlan,
+        PlannerOptions,
+        PlanningProblem,
+        SpeedRisk,
+        SweepSample,
+        plan_path,
+        problem_from_scenario,
+    )
+    from .scenario import (
+        AltitudeFrame,
+        AltitudePolicy,
+        Autopilot,
+        EndAction,
+        MissionOptions,
+        Scenario,
+        Vehicle,
+        VehicleType,
+        load_scenario,
+        parse_scenario,
+    )
+    from .terrain import (
+        DelaunayTerrain,
+        FlatTerrain,
+        FunctionTerrain,
+        GeographicGridTerrain,
+        GridTerrain,
+        Terrain,
+        seed_terrain,
+    )
+    from .threats import (
+        GaussianThreat,
+        ModifiedRationalThreat,
+        RationalSmoothThreat,
+        RationalThreat,
+        Threat,
+        ThreatField,
+        ThreatModel,
+    )
+    from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
+    from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
+    from .mission.takeoff import TakeoffCheck, check_takeoff
+    from .trajectory import (
+        AltitudeShortfall,
+        PathStations,
+        ProfileCheck,
+        ProfileSmoothing,
+        Trajectory,
+        TrajectoryOptions,
+        altitude_profile,
+        check_profile,
+        lift_path,
+        path_stations,
+        trajectory_csv,
+        trajectory_from_plan,
+        trajectory_summary,
+    )
+
+# Every public name but the errors, and the module it lives in: imported on first use
+# (PEP 562), so ``import gcsplan`` and ``gcsplan --help`` do not load scipy, pyproj,
+# pymavlink or matplotlib.
+_LAZY: dict[str, str] = {
+    # geo
+    "LocalFrame": ".geo",
+    "geodesic_distance_m": ".geo",
+    # link
+    "ClearResult": ".link",
+    "Connection": ".link",
+    "DownloadResult": ".link",
+    "ItemMismatch": ".link",
+    "LinkOptions": ".link",
+    "MissionResult": ".link",
+    "PymavlinkConnection": ".link",
+    "UploadResult": ".link",
+    "VerifyResult": ".link",
+    "clear_mission": ".link",
+    "download_mission": ".link",
+    "open_connection": ".link",
+    "read_signing_key": ".link",
+    "upload_mission": ".link",
+    "verify_mission": ".link",
+    # pipeline
+    "MissionPlan": ".pipeline",
+    "SpeedChoice": ".pipeline",
+    "plan_mission": ".pipeline",
+    # planner
+    "ActiveBound": ".planner",
+    "Candidate": ".planner",
+    "PathPlan": ".planner",
+    "PlannerOptions": ".planner",
+    "PlanningProblem": ".planner",
+    "SpeedRisk": ".planner",
+    "SweepSample": ".planner",
+    "plan_path": ".planner",
+    "problem_from_scenario": ".planner",
+    # scenario
+    "AltitudeFrame": ".scenario",
+    "AltitudePolicy": ".scenario",
+    "Autopilot": ".scenario",
+    "EndAction": ".scenario",
+    "MissionOptions": ".scenario",
+    "Scenario": ".scenario",
+    "Vehicle": ".scenario",
+    "VehicleType": ".scenario",
+    "load_scenario": ".scenario",
+    "parse_scenario": ".scenario",
+    # terrain
+    "DelaunayTerrain": ".terrain",
+    "FlatTerrain": ".terrain",
+    "FunctionTerrain": ".terrain",
+    "GeographicGridTerrain": ".terrain",
+    "GridTerrain": ".terrain",
+    "Terrain": ".terrain",
+    "seed_terrain": ".terrain",
+    # threats
+    "GaussianThreat": ".threats",
+    "ModifiedRationalThreat": ".threats",
+    "RationalSmoothThreat": ".threats",
+    "RationalThreat": ".threats",
+    "Threat": ".threats",
+    "ThreatField": ".threats",
+    "ThreatModel": ".threats",
+    # geofence
+    "FenceCircle": ".geofence",
+    "FencePolygon": ".geofence",
+    "FenceReturnPoint": ".geofence",
+    "GeoFence": ".geofence",
+    "RallyPoint": ".geofence",
+    # feasibility
+    "AltitudeLimits": ".feasibility",
+    "LimitChange": ".feasibility",
+    "SpeedSearch": ".feasibility",
+    "fastest_flyable_speed": ".feasibility",
+    "limit_changes": ".feasibility",
+    # mission.takeoff
+    "TakeoffCheck": ".mission.takeoff",
+    "check_takeoff": ".mission.takeoff",
+    # trajectory
+    "AltitudeShortfall": ".trajectory",
+    "PathStations": ".trajectory",
+    "ProfileCheck": ".trajectory",
+    "ProfileSmoothing": ".trajectory",
+    "Trajectory": ".trajectory",
+    "TrajectoryOptions": ".trajectory",
+    "altitude_profile": ".trajectory",
+    "check_profile": ".trajectory",
+    "lift_path": ".trajectory",
+    "path_stations": ".trajectory",
+    "trajectory_csv": ".trajectory",
+    "trajectory_from_plan": ".trajectory",
+    "trajectory_summary": ".trajectory",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gcsplan' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    loaded = {n for n, v in globals().items() if type(v).__name__ == "module" and not n.startswith("_")}
+    return sorted(set(__all__) | loaded)
+
 
 try:
     __version__ = _metadata.version("gcsplan")

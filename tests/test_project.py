@@ -19,6 +19,8 @@ def _public_names(module) -> set[str]:
 
 
 def test_all_lists_exactly_the_public_members():
+    for name in gcsplan.__all__:  # load every lazy name (and the modules behind them) first
+        getattr(gcsplan, name)
     exported = set(gcsplan.__all__) - {"__version__"}
     modules = {n for n in _public_names(gcsplan) if type(getattr(gcsplan, n)).__name__ == "module"}
     assert exported == _public_names(gcsplan) - modules
@@ -78,3 +80,12 @@ def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
     exec(compile(block, "README.md", "exec"), namespace)
     assert (tmp_path / "mission.plan").stat().st_size > 0
     assert namespace["plan"].line_integral > 0.0 and len(namespace["result"].built.mission.items) > 5
+
+
+def test_import_gcsplan_loads_nothing_heavy():
+    # Every public name is loaded on first use: a plain import (and so ``gcsplan --help``)
+    # needs neither scipy, pyproj, pymavlink nor matplotlib.
+    code = ("import sys, gcsplan; heavy = {'scipy', 'pyproj', 'pymavlink', 'matplotlib', 'mavsdk', 'serial', 'rasterio'};"
+            " print(sorted({m.split('.')[0] for m in sys.modules} & heavy))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
