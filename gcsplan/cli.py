@@ -109,8 +109,14 @@ def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
 def _planner_options(args: argparse.Namespace):
     from .planner import PlannerOptions
 
+    # The sweep table (the seed's Fig. 2) is computed only where an output shows it: --sweep,
+    # --sweep-only, --plot (the report and its plot), demo; the optimum does not depend on it.
     points = getattr(args, "sweep_points", None)
-    return PlannerOptions() if points is None else PlannerOptions(sweep_points=points)
+    if points is None:
+        wanted = (getattr(args, "sweep", False) or getattr(args, "sweep_only", False)
+                  or getattr(args, "plot", False) or args.command == "demo")
+        points = PlannerOptions().sweep_points if wanted else 0
+    return PlannerOptions(sweep_points=points)
 
 
 def _run_pipeline(scenario_path, args: argparse.Namespace):
@@ -461,8 +467,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default="gcsplan-out", help="output directory (default: gcsplan-out)")
     p.add_argument("--sweep-only", action="store_true", help="print the sweep over specified speeds as a table, write nothing")
     p.add_argument("--plot", action="store_true", help="also write the plots (PNG) and report.html")
+    p.add_argument("--sweep", action="store_true",
+                   help="also compute the sweep over specified speeds (implied by --plot and --sweep-only)")
     p.add_argument("--sweep-points", metavar="N", type=_count, default=None,
-                   help="specified speeds in the sweep table (default 8; 0: only each class's optimum)")
+                   help="specified speeds in the sweep table (default 8 when the sweep is computed, else 0)")
     _common(p)
     p.set_defaults(func=_cmd_plan)
 

@@ -38,6 +38,7 @@ def plan_summary(plan: PathPlan, *, scenario_name: str = "", version: str = "") 
         "risk": plan.risk,
         "success_probability": plan.success_probability,
         "admissible_length_m": [_num(lo), _num(hi)],
+        "sweep_computed": plan.options.sweep_points > 0,
         "active_bound": plan.active_bound,
         "risk_by_speed": [
             {"speed_m_s": r.speed_m_s, "flight_time_s": r.flight_time_s, "risk": r.risk,

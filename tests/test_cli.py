@@ -107,6 +107,19 @@ def test_plan_writes_the_summary_with_every_documented_field(tmp_path, capsys):
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
+def test_the_sweep_is_computed_only_when_asked_for_and_changes_nothing_else(tmp_path, capsys):
+    plain, swept = tmp_path / "plain", tmp_path / "swept"
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(plain), "--quiet"]) == 0
+    assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--out", str(swept), "--quiet", "--sweep"]) == 0
+    a = json.loads((plain / "summary.json").read_text())
+    b = json.loads((swept / "summary.json").read_text())
+    assert a["sweep_computed"] is False and b["sweep_computed"] is True
+    # Without the sweep only each class's optimum is solved; with it, 8 samples per class more.
+    assert len(b["sweep"]) > len(a["sweep"]) >= 1
+    assert a["line_integral"] == b["line_integral"] and a["path_xy_m"] == b["path_xy_m"]
+    assert (plain / "mission.waypoints").read_text() == (swept / "mission.waypoints").read_text()
+
+
 def test_demo_writes_the_mission_plots_and_report(tmp_path, capsys):
     import json
 
