@@ -397,6 +397,7 @@ def plan_mission(
     takeoff = run.timed("takeoff", check_home_and_takeoff, scenario)
     best = run.plan(problem)
     outcome = run.fly(best)
+    penalties: tuple[GaussianThreat, ...] = ()
     if isinstance(outcome, _Unflyable):
         first = outcome
         why = first.shortfall.message.removeprefix("trajectory: altitude: ")
@@ -414,7 +415,6 @@ def plan_mission(
                 outcome = other
                 break
         rounds = 0
-        penalties: tuple[GaussianThreat, ...] = ()
         last: _Flight | _Unflyable = outcome
         strength = max(best.line_integral, 1e-12)
         while isinstance(outcome, _Unflyable) and isinstance(last, _Unflyable) and rounds < max_detours:
@@ -438,7 +438,7 @@ def plan_mission(
             f"speed {flight.speed.speed_m_s:.4g} m/s, the fastest flyable (limited by {flight.speed.description});"
             f" the planner's fastest admissible speed was {best.speed_m_s:.4g} m/s"
         )
-    flight, built = _build(run, flight)
+    flight, built = _build(run, flight, penalties)  # a slower re-plan keeps the costly stretches
     plan = flight.plan
     bound = plan.active_bound
     if run.tightened and bound == ActiveBound.MAX_LENGTH:
