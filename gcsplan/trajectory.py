@@ -881,7 +881,10 @@ def path_stations(path_m: ArrayLike, terrain: Terrain, *, options: TrajectoryOpt
 
 
 def _check_limits(speed_m_s: float, max_climb_m_s: float, max_descent_m_s: float,
-                  clearance_m: float, ceiling_m: float) -> float:
+                  clearance_m: float, ceiling_m: float, max_bank_deg: float | None = None) -> float:
+    """The speed ``speed_m_s`` as a float once every limit of a lift is checked (``ValueError`` for misuse)."""
+    if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
+        raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
     v = float(speed_m_s)
     if not (math.isfinite(v) and v > 0.0):
         raise ValueError(f"trajectory: speed_m_s: must be finite and > 0, got {speed_m_s!r}")
@@ -926,9 +929,7 @@ def lift_stations(
     options: TrajectoryOptions = TrajectoryOptions(),
 ) -> Trajectory:
     """:func:`lift_path` on stations already computed by :func:`path_stations` (same arguments)."""
-    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m)
-    if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
-        raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
+    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m, max_bank_deg)
     check = check_profile(stations, speed_m_s=v, clearance_m=clearance_m, ceiling_m=ceiling_m,
                           max_climb_m_s=max_climb_m_s, max_descent_m_s=max_descent_m_s)
     if check.shortfall is not None:
@@ -996,9 +997,7 @@ def lift_path(
     cannot be met, :class:`~gcsplan.errors.OutOfTerrainError` when the path
     leaves the terrain data, ``ValueError`` for misuse.
     """
-    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m)
-    if max_bank_deg is not None and not (0.0 < max_bank_deg < 90.0):
-        raise ValueError(f"trajectory: max_bank_deg: must be > 0 and < 90, got {max_bank_deg!r}")
+    v = _check_limits(speed_m_s, max_climb_m_s, max_descent_m_s, clearance_m, ceiling_m, max_bank_deg)
     stations = path_stations(path_m, terrain, options=options)
     return lift_stations(stations, speed_m_s=v, clearance_m=clearance_m, ceiling_m=ceiling_m,
                          max_climb_m_s=max_climb_m_s, max_descent_m_s=max_descent_m_s, threats=threats,
