@@ -21,7 +21,11 @@ from gcsplan.cli import main
 from gcsplan.errors import ScenarioError, TerrainDataError
 from gcsplan.rasters import open_dem, read_window, source_window
 from gcsplan.scenario import parse_scenario
-from gcsplan.terrain import GeographicGridTerrain, ProjectedGridTerrain, planning_window_m
+from gcsplan.terrain import (
+    GeographicGridTerrain,
+    ProjectedGridTerrain,
+    planning_window_m,
+)
 
 LAT0, LON0 = 36.5, -84.5  # the local frame's origin in every test
 
