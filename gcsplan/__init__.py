@@ -78,7 +78,9 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         FunctionTerrain,
         GeographicGridTerrain,
         GridTerrain,
+        ProjectedGridTerrain,
         Terrain,
+        planning_window_m,
         seed_terrain,
     )
     from .threats import (
@@ -163,6 +165,8 @@ _LAZY: dict[str, str] = {
     "FunctionTerrain": ".terrain",
     "GeographicGridTerrain": ".terrain",
     "GridTerrain": ".terrain",
+    "ProjectedGridTerrain": ".terrain",
+    "planning_window_m": ".terrain",
     "Terrain": ".terrain",
     "seed_terrain": ".terrain",
     # threats
@@ -253,6 +257,8 @@ __all__ = [
     "FunctionTerrain",
     "FlatTerrain",
     "GridTerrain",
+    "ProjectedGridTerrain",
+    "planning_window_m",
     "GeographicGridTerrain",
     "DelaunayTerrain",
     "seed_terrain",

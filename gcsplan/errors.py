@@ -48,7 +48,7 @@ class ScenarioError(InputError):
 
 
 class TerrainDataError(InputError):
-    """A terrain data file (SRTM ``.hgt``, ESRI ``.asc``, CSV) that cannot be read."""
+    """A terrain data file (any raster GDAL reads: GeoTIFF, DTED, SRTM ``.hgt``, ESRI ``.asc``, VRT; or CSV points) that cannot be read."""
 
 
 class OutOfTerrainError(InputError):

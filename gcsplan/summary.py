@@ -87,7 +87,9 @@ def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, An
     trajectory's time and the planner's ``T = Ṽ / V`` kept as ``flight_time_2d_s``; the speed
     choice (``speed_limited_by``, e.g. ``"descent at 12.6 km"``, ``speed_limited_at_m``,
     ``feasible_speed_range_m_s``); the home and takeoff (``home_amsl_m``, ``takeoff_radius_m``,
-    ``takeoff_min_height_m``); the trajectory's figures; the mission's item count, deviation,
+    ``takeoff_min_height_m``); the terrain's vertical reference and the cells read from its
+    files (``terrain_vertical_reference``, ``terrain_cells_read``, null for a function or a
+    point set); the trajectory's figures; the mission's item count, deviation,
     leg clearance and frame.
     """
     from .trajectory import trajectory_summary
@@ -101,6 +103,8 @@ def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, An
         "speed_limited_by": speed.description,
         "speed_limited_at_m": speed.limited_at_m,
         "feasible_speed_range_m_s": list(speed.feasible_range_m_s),
+        "terrain_vertical_reference": getattr(result.scenario.terrain, "vertical_reference", None),
+        "terrain_cells_read": getattr(result.scenario.terrain, "cells_read", None),
         "home_amsl_m": result.takeoff.home_amsl_m,
         "takeoff_radius_m": result.takeoff.radius_m,
         "takeoff_min_height_m": result.takeoff.min_height_m,
