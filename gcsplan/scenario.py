@@ -410,7 +410,7 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     paths = [] if keyword else [Path(s) if Path(s).is_absolute() else base_dir / s for s in sources]
     for s, path in zip(sources, paths):
         if not path.exists() and not path.suffix:
-            raise t.error("source", f"must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got {s!r}")
+            raise t.error("source", f"must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got {s!r}")
     if t.has("elevation_m"):
         raise t.error("elevation_m", f"only for source = 'flat', not {source!r}")
     if keyword:

@@ -197,7 +197,7 @@ BAD = [
     ("max_climb_m_s = 5.0", "max_climb_m_s = 0", "s.toml: vehicle.max_climb_m_s: must be > 0, got 0.0"),
     ("max_climb_m_s = 5.0", "max_climb = 5.0", "s.toml: vehicle.max_climb: unknown key"),
     ("max_climb_m_s = 5.0", "max_climb_m_s = 5.0\nmax_bank_deg = 90", "s.toml: vehicle.max_bank_deg: must be > 0 and < 90 degrees, got 90.0"),
-    ('source = "flat"', 'source = "moon"', "s.toml: terrain.source: must be 'flat', 'seed' or a .hgt, .asc, .csv or GeoTIFF file, got 'moon'"),
+    ('source = "flat"', 'source = "moon"', "s.toml: terrain.source: must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got 'moon'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "missing.hgt"', "s.toml: terrain.source: no such file: 'missing.hgt'"),
     ('source = "flat"', 'source = "seed"', "s.toml: terrain.elevation_m: only for source = 'flat', not 'seed'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "seed"\ncrs = "local"', "s.toml: terrain.crs: unknown key"),
