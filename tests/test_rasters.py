@@ -9,6 +9,7 @@ interpolation reproduces a plane exactly, so tolerances are rounding only.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -449,3 +450,35 @@ def test_cli_plans_and_validates_over_a_utm_geotiff(utm_tif, tmp_path, capsys):
     assert err[0].startswith(f"gcsplan: load scenario ({cells} terrain cells read): ")
     assert main(["validate", str(out / "mission.waypoints"), "--scenario", str(path)]) == 0
     assert capsys.readouterr().out.strip().endswith("no violations")
+
+
+def _plan_and_validate(text: str, base: Path, tmp_path: Path, capsys) -> dict:
+    path = base / f"cli-{tmp_path.name}.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    assert main(["validate", str(out / "mission.waypoints"), "--scenario", str(path)]) == 0
+    assert capsys.readouterr().out.strip().endswith("no violations")
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_cli_plans_and_validates_over_a_geographic_geotiff(geo_tif, tmp_path, capsys):
+    summary = _plan_and_validate(scenario(f'"{geo_tif}"'), tmp_path, tmp_path, capsys)
+    assert summary["terrain_cells_read"] > 0
+
+
+def test_cli_plans_and_validates_over_a_dted_tile(tmp_path, capsys):
+    n = 1201
+    r, c = np.mgrid[0:n, 0:n]
+    raw = (300 + c - 2 * (r % 500)).astype(np.int16)
+    transform = from_origin(-85.0 - 0.5 / 1200, 37.0 + 0.5 / 1200, 1 / 1200, 1 / 1200)
+    write_tif(tmp_path / "w085_n36.dt1", raw, crs="EPSG:4326", transform=transform, dtype="int16", driver="DTED")
+    summary = _plan_and_validate(scenario('"w085_n36.dt1"'), tmp_path, tmp_path, capsys)
+    assert summary["terrain_vertical_reference"] == "mean sea level, EGM96 (DTED)"
+
+
+def test_cli_plans_and_validates_over_four_hgt_tiles(tile_dir, tmp_path, capsys):
+    text = scenario('"."', start=(-4.0, -3.0), goal=(3.0, 4.0), max_length_km=11.0)
+    text = text.replace(f"lat = {LAT0}, lon = {LON0}", "lat = 37.0, lon = -84.0")
+    summary = _plan_and_validate(text, tile_dir, tmp_path, capsys)
+    assert 0 < summary["terrain_cells_read"] < 4 * 1201 * 1201
