@@ -27,11 +27,11 @@ from typing import Callable, Optional
 
 from .trajectory import AltitudeShortfall, PathStations, ProfileCheck, check_profile
 
+__all__ = ["AltitudeLimits", "SpeedSearch", "LimitChange", "fastest_flyable_speed", "limit_changes"]
+
 # The smoothed profile flown is a little longer or shorter than the envelope: a slower speed is
 # suggested only when the envelope's time and length keep this much room under the limits.
 _TIME_MARGIN = 1.01
-
-__all__ = ["AltitudeLimits", "SpeedSearch", "LimitChange", "fastest_flyable_speed", "limit_changes"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
