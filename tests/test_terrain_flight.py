@@ -213,9 +213,19 @@ def test_plan_refuses_a_climb_out_into_the_terrain_and_its_fix_works(tmp_path):
 @given(seed=st.integers(0, 3), angle=st.floats(0.0, 2 * math.pi), descent=st.floats(1.5, 4.0),
        ceiling=st.floats(250.0, 450.0))
 def test_random_routes_over_rugged_dems_plan_or_name_fixes_that_work(tmp_path, seed, angle, descent, ceiling):
-    dem = tmp_path / f"dem{seed}.asc"
+    _route_plans_or_its_fixes_work(tmp_path, seed, angle, descent, ceiling, arcsec=3.0)
+
+
+@pytest.mark.parametrize("seed, angle", [(1, 0.7), (3, 2.2)])
+def test_routes_over_one_arc_second_dems_plan_or_name_fixes_that_work(tmp_path, seed, angle):
+    _route_plans_or_its_fixes_work(tmp_path, seed, angle, 3.0, 400.0, arcsec=1.0)
+
+
+def _route_plans_or_its_fixes_work(tmp_path: Path, seed: int, angle: float, descent: float, ceiling: float,
+                                   arcsec: float) -> None:
+    dem = tmp_path / f"dem{seed}-{arcsec:g}.asc"
     if not dem.exists():
-        write_dem(dem, seed)
+        write_dem(dem, seed, arcsec=arcsec, half_size_m=16_000.0 if arcsec >= 3.0 else 9_000.0)
     r = 5.0
     text = scenario_text(dem.name, start=(-r * math.cos(angle), -r * math.sin(angle)),
                          goal=(r * math.cos(angle), r * math.sin(angle)), speed=(16.0, 25.0), climb=4.0,
