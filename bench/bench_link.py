@@ -16,9 +16,20 @@ of ``--repeats``), the item requests answered per item and the messages of the u
 item.  The spec's minimum is one request/item exchange per item (1.0 requests and 2.0
 messages per item, plus MISSION_COUNT and MISSION_ACK).
 
-Target: 1000 items uploaded and verified over loopback in under 2 s without loss.
+Real peers (``--only sitl``, ``--only lossy``): ArduPlane SITL (``GCSPLAN_SITL_BINARY``,
+``GCSPLAN_SITL_DEFAULTS``) loss-free at 50, 200 and 655 items against its floor of one item
+per 50 Hz loop; and 200 items with verify through :class:`sitl_fixtures.proxy.LossyUdpProxy`
+(``--loss``, default 10 % each way) to MAVSDK's server and to ArduPlane, ``--lossy-runs``
+runs each, a new mission every run, every success re-checked against what the peer holds
+(MAVSDK: the mission its server reported; ArduPlane: a loss-free read-back).
 
-Run from the repository root: ``python bench/bench_link.py`` (about ten seconds).
+Targets: 1000 items uploaded and verified over loopback in under 2 s without loss; ArduPlane
+loss-free within 1.1x of its floor; through 10 % loss, 200 items with verify: at least 99 of
+100 runs succeed against each real peer with no false success, median under 15 s (MAVSDK)
+and 30 s (ArduPlane).
+
+Run from the repository root: ``python bench/bench_link.py`` (loopback about ten seconds;
+``--only lossy`` minutes).
 """
 
 from __future__ import annotations
@@ -26,7 +37,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # for sitl_fixtures
@@ -36,6 +49,9 @@ from gcsplan import LinkOptions  # noqa: E402
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink, UdpVehicle  # noqa: E402
 from sitl_fixtures.mavsdk_peer import MavsdkMissionServer, mavsdk_unavailable_reason  # noqa: E402
 from sitl_fixtures.missions import sample_mission  # noqa: E402
+from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary  # noqa: E402
+from sitl_fixtures.links import free_udp_port  # noqa: E402
+from sitl_fixtures.proxy import LossyUdpProxy  # noqa: E402
 
 UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
 
@@ -109,16 +125,148 @@ def bench_simulated_loss(sizes, loss: float, seeds: int) -> None:
                  f"median of {len(runs)} seeds, {loss:.0%} loss each way, simulated s (wall {wall:.2f} s){failed}")
 
 
+@contextmanager
+def _arduplane(port: int):
+    """ArduPlane SITL sending to ``port`` (``GCSPLAN_SITL_BINARY``), in a temporary directory; None without it."""
+    binary = sitl_binary()
+    if binary is None:
+        yield None
+        return
+    with tempfile.TemporaryDirectory(prefix="gcsplan-bench-sitl-") as workdir, \
+            ArduPilotSitl(binary, Path(workdir), port=port) as sitl:
+        yield sitl
+
+
+def _ready(link) -> None:
+    """Wait (bounded) until the freshly booted SITL accepts missions, so timings exclude its boot."""
+    gcsplan.upload_mission(link, _plane_mission(3, 0), LinkOptions(heartbeat_timeout_s=60.0, boot_wait_s=30.0))
+
+
+def _plane_mission(n: int, seed: int):
+    """``n`` items around the SITL home, altitudes with arbitrary decimals (a new mission per seed)."""
+    import random
+
+    from gcsplan.mission.items import Mission, MissionItem
+
+    rng = random.Random(seed)
+    lat0, lon0 = -35.3632621, 149.1652374
+    items = [MissionItem(seq=0, frame=0, command=16, lat_deg=lat0, lon_deg=lon0, z_m=584.0)]
+    items += [MissionItem(seq=i, frame=3, command=16, lat_deg=lat0 + rng.uniform(-0.01, 0.01),
+                          lon_deg=lon0 + rng.uniform(-0.01, 0.01), z_m=round(rng.uniform(20, 300), 3)) for i in range(1, n)]
+    return Mission(items=tuple(items), autopilot="ardupilot")
+
+
+def bench_sitl(sizes, repeats: int) -> None:
+    """Loss-free upload and verify to ArduPlane SITL (its floor: one item per 50 Hz loop, 20 ms)."""
+    port = free_udp_port()
+    with _arduplane(port) as sitl:
+        if sitl is None:
+            print(f"{'arduplane-sitl':<16} skipped: GCSPLAN_SITL_BINARY is not set")
+            return
+        with gcsplan.open_connection(sitl.url, LinkOptions(heartbeat_timeout_s=60.0)) as link:
+            _ready(link)
+            for n in sizes:
+                best_up = best_verify = float("inf")
+                for r in range(repeats):
+                    mission = _plane_mission(n, r)
+                    t0 = time.perf_counter()
+                    result = gcsplan.upload_mission(link, mission, OPTIONS)
+                    t1 = time.perf_counter()
+                    check = gcsplan.verify_mission(link, mission, OPTIONS)
+                    t2 = time.perf_counter()
+                    if not check.ok:
+                        raise SystemExit(f"arduplane-sitl: {check.message}")
+                    best_up, best_verify = min(best_up, t1 - t0), min(best_verify, t2 - t1)
+                _row("arduplane-sitl", n, best_up, best_verify, result,
+                     f"floor {0.02 * n:.2f} s upload (20 ms/item); upload/floor {best_up / (0.02 * n):.2f}")
+
+
+def _lossy_runs(peer: str, link, holds, n: int, runs: int, loss: float) -> None:
+    """``runs`` uploads with ``--verify`` of new ``n``-item missions; each success checked with ``holds``."""
+    times, failures, false_successes = [], [], 0
+    for run in range(runs):
+        mission = _plane_mission(n, 1000 + run)
+        t0 = time.perf_counter()
+        try:
+            result = gcsplan.upload_mission(link, mission, OPTIONS)
+            check = gcsplan.verify_mission(link, mission, OPTIONS, opaque_id=result.opaque_id)
+        except gcsplan.LinkError as exc:
+            failures.append(f"{time.perf_counter() - t0:.0f} s: {exc}")
+            continue
+        elapsed = time.perf_counter() - t0
+        if not check.ok:
+            failures.append(f"{elapsed:.0f} s: {check.message}")
+            continue
+        if not holds(mission):
+            false_successes += 1
+        times.append(elapsed)
+    times.sort()
+    median = f"median {times[len(times) // 2]:.1f} s, worst {times[-1]:.1f} s" if times else "no success"
+    print(f"{peer:<16} {n:>5}  {len(times)}/{runs} succeeded at {loss:.0%} loss each way, {median}, "
+          f"{false_successes} false successes")
+    for failure in failures[:3]:
+        print(f"{'':<23}failed after {failure[:200]}")
+
+
+def bench_lossy_mavsdk(n: int, runs: int, loss: float) -> None:
+    """MAVSDK's mission server behind the lossy proxy (gcsplan upload with verify)."""
+    reason = mavsdk_unavailable_reason()
+    if reason:
+        print(f"{'lossy-mavsdk':<16} skipped: {reason}")
+        return
+    with MavsdkMissionServer() as server, LossyUdpProxy(("127.0.0.1", server.port), loss=loss, seed=1) as proxy, \
+            gcsplan.open_connection(f"udpout:127.0.0.1:{proxy.front_port}", OPTIONS) as link:
+        def holds(mission) -> bool:
+            server.wait_for_mission(len(server.incoming), timeout_s=1.0)
+            if not server.incoming:
+                return False
+            result, items = server.incoming[-1]
+            return [(it[0], it[9], it[10]) for it in items] == [
+                (it.seq, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7))) for it in mission.items]
+
+        _lossy_runs("lossy-mavsdk", link, holds, n, runs, loss)
+
+
+def bench_lossy_sitl(n: int, runs: int, loss: float) -> None:
+    """ArduPlane SITL behind the lossy proxy; each success re-checked by a loss-free download."""
+    gcs_port = free_udp_port()
+    with LossyUdpProxy(("127.0.0.1", gcs_port), loss=0.0, seed=2) as proxy, _arduplane(proxy.front_port) as sitl:
+        if sitl is None:
+            print(f"{'lossy-arduplane':<16} skipped: GCSPLAN_SITL_BINARY is not set")
+            return
+        with gcsplan.open_connection(f"udpin:127.0.0.1:{gcs_port}", LinkOptions(heartbeat_timeout_s=60.0)) as link:
+            _ready(link)
+
+            def holds(mission) -> bool:
+                proxy.loss.update({"to back": 0.0, "to front": 0.0})
+                try:
+                    return gcsplan.verify_mission(link, mission, OPTIONS).ok
+                finally:
+                    proxy.loss.update({"to back": loss, "to front": loss})
+
+            proxy.loss.update({"to back": loss, "to front": loss})
+            _lossy_runs("lossy-arduplane", link, holds, n, runs, loss)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, default=9)
+    parser.add_argument("--lossy-runs", type=int, default=10, help="runs per real peer behind the lossy proxy")
+    parser.add_argument("--loss", type=float, default=0.10, help="datagram loss each way through the proxy")
+    parser.add_argument("--only", choices=("all", "loopback", "sitl", "lossy"), default="all")
     args = parser.parse_args()
     sizes = (100, 1000)
     print(f"{'peer':<16} {'items':>5}  {'upload s':>8}  {'verify s':>8}  {'total s':>8}  {'req/item':>8}  {'msg/item':>8}  {'att':>3}")
-    bench_mavsdk(sizes, args.repeats)
-    bench_fake_udp(sizes, args.repeats)
-    bench_simulated_loss(sizes, 0.10, args.seeds)
+    if args.only in ("all", "loopback"):
+        bench_mavsdk(sizes, args.repeats)
+        bench_fake_udp(sizes, args.repeats)
+        bench_simulated_loss(sizes, 0.10, args.seeds)
+    if args.only in ("all", "sitl"):
+        bench_sitl((50, 200, 655), args.repeats)
+    if args.only in ("all", "lossy"):
+        bench_lossy_mavsdk(200, args.lossy_runs, args.loss)
+        bench_lossy_sitl(200, args.lossy_runs, args.loss)
     print("spec minimum: 1.00 request and 2.00 messages per item (+ MISSION_COUNT and MISSION_ACK); "
           "target: 1000 items uploaded and verified over loopback in under 2 s without loss")
 

@@ -191,6 +191,7 @@ class Fault(Enum):
     ALTER_STORED_ITEM_2 = "item 2 read back 5 m higher than uploaded"
     OPAQUE_ID_CHANGED = "download reports another opaque_id than the upload's ACK"
     DENY_CLEAR = "MISSION_CLEAR_ALL refused (ArduPilot in AUTO)"
+    ABANDON_ONCE_AFTER_ITEM_4 = "leave the first upload silently after item 4 (MAVSDK after 5 lost requests)"
 
 
 _MOCKLINK_INDEX_FAULTS = frozenset({Fault.FIRST_REQUEST_WRONG_SEQ, Fault.SECOND_REQUEST_WRONG_SEQ})
@@ -504,6 +505,10 @@ class FakeVehicle:
         seq = up.current()
         up.last_request_at = now
         if not again:
+            if seq == 5 and self._once(Fault.ABANDON_ONCE_AFTER_ITEM_4):
+                self._upload = None
+                self.log.append(f"{now:.3f} upload abandoned after item 4 (fault)")
+                return []
             if Fault.NO_REQUEST_AFTER_ITEM_0 in self.faults and seq == 1:
                 up.silenced = True
                 self.log.append(f"{now:.3f} not requesting item 1 (fault)")

@@ -46,8 +46,9 @@ def test_200_items_with_10_percent_loss_each_way_succeed_in_99_of_100_seeded_run
     ok = [r for status, r, _ in outcomes if status == "ok"]
     failures = [r for status, r, _ in outcomes if status == "failed"]
     assert len(ok) >= 99, failures
-    # the link really was lossy, and the losses were recovered by repeats
-    assert sum(r.requests for r in ok) > 1.1 * 200 * len(ok)
+    # the link really was lossy, and the losses were recovered by repeats or (ArduPilot) items pushed unasked
+    assert sum(r.requests + 2 * r.pushes for r in ok) > 1.1 * 200 * len(ok)
+    assert (sum(r.pushes for r in ok) > 0) == (name == "ardupilot")
     assert max(r.requests / (r.item_count * r.attempts) for r in ok) < 1.6
 
 

@@ -115,8 +115,9 @@ def test_reboot_mid_upload_restarts_the_upload_and_succeeds(name):
     assert "in reply to repeated item 4" in result.notes[0]
 
 
-def test_lost_final_ack_on_ardupilot_uploads_again():
-    # ArduPilot does not repeat its final ACK and answers a repeated last item with MAV_MISSION_ERROR.
+def test_lost_final_ack_on_ardupilot_is_settled_by_reading_back():
+    # ArduPilot does not repeat its final ACK and answers a repeated last item with MAV_MISSION_ERROR:
+    # a read-back (not a second upload) shows the vehicle holds the mission.
     mission = sample_mission(8)
     vehicle = _vehicle(ARDUPILOT)
     link = SimulatedLink(vehicle)
@@ -130,9 +131,24 @@ def test_lost_final_ack_on_ardupilot_uploads_again():
 
     link._put = lose_first_accepted
     result = gcsplan.upload_mission(link, mission)
-    assert link._dropped and result.attempts == 2
-    assert "no final MISSION_ACK" in result.notes[0] or "MAV_MISSION_ERROR (1) in reply to repeated item 7" in result.notes[0]
+    assert link._dropped and result.attempts == 1 and vehicle.stats["uploads accepted"] == 1
+    assert result.notes[-1] == ("attempt 1: no final MISSION_ACK after all 8 items were sent; the repeated item 7 was "
+                                "answered with MAV_MISSION_ERROR (1); the mission read back is the one uploaded")
+    assert link.sent.count("MISSION_COUNT") == 1 and link.sent.count("MISSION_REQUEST_LIST") == 1
     _assert_holds_exactly(vehicle, mission)
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_lost_final_ack_and_a_different_mission_on_board_uploads_again(name):
+    # The final ACK never comes and the read-back differs (FINAL_ACK_ERROR's ACKs lost): upload again, bounded.
+    profile = PROFILES[name]
+    vehicle = _vehicle(profile, Fault.NO_FINAL_ACK, Fault.ALTER_STORED_ITEM_2)
+    with pytest.raises(LinkTimeoutError) as err:
+        _upload(vehicle, sample_mission(10, _flavour(profile)))
+    assert str(err.value).startswith("upload: no final MISSION_ACK after all 10 items were sent; the repeated item 9 was "
+                                     "answered with MAV_MISSION_ERROR (1) (attempt 3 of 3); read back: the mission read "
+                                     "back differs (item 2: z_m: uploaded 50.74")
+    assert sum(1 for line in vehicle.log if "final ACK withheld" in line) == 3
 
 
 def test_lost_final_ack_on_px4_is_answered_by_a_repeated_ack():
@@ -181,12 +197,11 @@ def test_fence_and_rally_round_trip_independently_of_the_mission(name, mission_t
 
 UPLOAD_FAILURES = {
     Fault.NO_RESPONSE_TO_COUNT: (LinkTimeoutError, "upload: vehicle did not request items 0..9: no reply to MISSION_COUNT after 6 tries (9.0 s)"),
-    Fault.NO_REQUEST_AFTER_ITEM_0: (LinkTimeoutError, "upload: vehicle did not request items 1..9 (no request for 9.0 s after item 0)"),
+    Fault.NO_REQUEST_AFTER_ITEM_0: (LinkTimeoutError, "upload: vehicle did not request items 1..9 (no request for 9.0 s after item 0) (attempt 3 of 3)"),
     Fault.FIRST_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 0: the mission on board is incomplete"),
     Fault.SECOND_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 1: the mission on board is incomplete"),
     Fault.ERROR_ACK_INSTEAD_OF_REQUEST_0: (LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1)"),
     Fault.ERROR_ACK_INSTEAD_OF_REQUEST_1: (LinkError, "upload: vehicle refused item 0 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
-    Fault.NO_FINAL_ACK: (LinkError, "upload: no final MISSION_ACK after all 10 items were sent; the repeated item 9 was answered with MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
     Fault.FINAL_ACK_ERROR: (LinkError, "upload: vehicle refused item 9 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
     Fault.EARLY_ACCEPT_AFTER_ITEM_3: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 4..9: the mission on board is incomplete"),
 }
@@ -198,11 +213,54 @@ def test_upload_fails_naming_the_cause(name, fault):
     profile = PROFILES[name]
     vehicle = _vehicle(profile, fault)
     cls, message = UPLOAD_FAILURES[fault]
+    if fault is Fault.NO_REQUEST_AFTER_ITEM_0 and profile.atomic:
+        # PX4 still holds the silenced transfer when gcsplan starts again: "busy" is its answer
+        cls, message = LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1) (attempt 2 of 3)"
+    if fault is Fault.NO_REQUEST_AFTER_ITEM_0 and not profile.atomic:
+        # ArduPilot checks the sequence, so gcsplan pushes item 1 unasked; this vehicle takes it and goes on
+        result, _ = _upload(vehicle, sample_mission(10, _flavour(profile)))
+        _assert_holds_exactly(vehicle, sample_mission(10, _flavour(profile)))
+        assert result.attempts == 1
+        return
     with pytest.raises(cls) as err:
         _upload(vehicle, sample_mission(10, _flavour(profile)))
     assert str(err.value) == message
-    if fault is not Fault.EARLY_ACCEPT_AFTER_ITEM_3 and fault is not Fault.NO_FINAL_ACK and not fault.name.endswith("WRONG_SEQ"):
+    if fault is not Fault.EARLY_ACCEPT_AFTER_ITEM_3 and not fault.name.endswith("WRONG_SEQ"):
         _assert_unchanged_if_atomic(vehicle, profile)
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_a_transfer_the_vehicle_abandoned_is_started_again(name):
+    profile = PROFILES[name]
+    mission = sample_mission(10, _flavour(profile))
+    vehicle = _vehicle(profile, Fault.ABANDON_ONCE_AFTER_ITEM_4)
+    result, link = _upload(vehicle, mission)
+    _assert_holds_exactly(vehicle, mission)
+    assert any("abandoned after item 4" in line for line in vehicle.log)
+    assert result.attempts == 2 and link.sent.count("MISSION_COUNT") == 2
+    # the fakes answer the repeated item 4, now outside any transfer, with MAV_MISSION_ERROR (as ArduPilot
+    # and PX4 do); MAVSDK stays silent and gcsplan starts again after two timeouts without a request
+    assert result.notes[0] == "attempt 1: MAV_MISSION_ERROR (1) in reply to repeated item 4; uploading again"
+
+
+def test_repeated_items_are_paced_whatever_the_timeout():
+    # A repeated item resets MAVSDK's own re-request timer: never repeat faster than every 1.5 s.
+    vehicle = _vehicle(PX4, Fault.NO_REQUEST_AFTER_ITEM_0)
+    link = SimulatedLink(vehicle)
+    with pytest.raises(LinkTimeoutError):
+        gcsplan.upload_mission(link, sample_mission(10, "px4"), LinkOptions(timeout_s=0.2, retries=3, restarts=0))
+    assert link.sent.count("MISSION_ITEM_INT") == 1 + 3 and link.clock() >= 0.2 + 3 * 1.5
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_no_final_ack_with_the_mission_on_board_is_settled_by_reading_back(name):
+    profile = PROFILES[name]
+    mission = sample_mission(10, _flavour(profile))
+    vehicle = _vehicle(profile, Fault.NO_FINAL_ACK)
+    result, link = _upload(vehicle, mission)
+    _assert_holds_exactly(vehicle, mission)
+    assert result.attempts == 1 and link.sent.count("MISSION_COUNT") == 1
+    assert result.notes[-1].endswith("the mission read back is the one uploaded")
 
 
 def test_error_ack_result_is_named():
@@ -293,8 +351,9 @@ def test_px4_that_gives_up_silently():
         if done == 6:
             link.up.loss = 1.0
 
-    with pytest.raises(LinkTimeoutError, match=r"^upload: vehicle did not request items 6\.\.9 \(no request for 9\.\d s after item \d\)$"):
-        gcsplan.upload_mission(link, sample_mission(10, "px4"), progress=cut)
+    with pytest.raises(LinkTimeoutError, match=r"^upload: vehicle did not request items 0\.\.9: no reply to MISSION_COUNT "
+                                               r"after 6 tries \(9\.0 s\) \(attempt 2 of 3\)$"):
+        gcsplan.upload_mission(link, sample_mission(10, "px4"), progress=cut)  # restarted once the vehicle fell silent
     _assert_unchanged_if_atomic(vehicle, PX4)
 
 
@@ -350,8 +409,8 @@ def test_download_of_empty_ardupilot_mission_is_home_only():
 
 DOWNLOAD_FAILURES = {
     Fault.NO_RESPONSE_TO_REQUEST_LIST: (LinkTimeoutError, "download: no MISSION_COUNT in reply to MISSION_REQUEST_LIST after 6 tries (9.0 s)"),
-    Fault.NO_RESPONSE_TO_REQUEST_0: (LinkTimeoutError, "download: vehicle did not send item 0 of 10 after 6 requests"),
-    Fault.NO_RESPONSE_TO_REQUEST_1: (LinkTimeoutError, "download: vehicle did not send item 1 of 10 after 6 requests"),
+    Fault.NO_RESPONSE_TO_REQUEST_0: (LinkTimeoutError, "download: vehicle did not send item 0 of 10 after 18 requests"),
+    Fault.NO_RESPONSE_TO_REQUEST_1: (LinkTimeoutError, "download: vehicle did not send item 1 of 10 after 18 requests"),
     Fault.WRONG_SEQ_FOR_REQUEST_0: (LinkTimeoutError, "download: vehicle did not send item 0 of 10 after 6 requests (it sent item 1 instead)"),
     Fault.WRONG_SEQ_FOR_REQUEST_1: (LinkTimeoutError, "download: vehicle did not send item 1 of 10 after 6 requests (it sent item 2 instead)"),
     Fault.ERROR_ACK_FOR_REQUEST_0: (LinkError, "download: vehicle refused to send item 0 of 10: MAV_MISSION_ERROR (1)"),
@@ -372,8 +431,8 @@ def test_download_fails_naming_the_cause(name, fault):
 def test_download_while_ardupilot_is_receiving_is_denied():
     vehicle = _vehicle(ARDUPILOT, Fault.NO_REQUEST_AFTER_ITEM_0)
     link = SimulatedLink(vehicle)
-    with pytest.raises(LinkTimeoutError):
-        gcsplan.upload_mission(link, sample_mission(10), LinkOptions(retries=0))
+    with pytest.raises(LinkTimeoutError):  # the bare protocol: no items pushed unasked, no restart
+        run_upload(link, sample_mission(10), LinkOptions(retries=0, restarts=0))
     with pytest.raises(LinkError, match=r"^download: vehicle refused MISSION_REQUEST_LIST: MAV_MISSION_DENIED \(14\)$"):
         gcsplan.download_mission(link)
 

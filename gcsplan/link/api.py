@@ -16,13 +16,14 @@ import os
 from contextlib import contextmanager
 from typing import Callable, Iterator, Optional, Union
 
-from ..errors import InputError
+from ..errors import InputError, LinkError
 from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, is_position_command
 from ..scenario import Autopilot
 from .codec import GLOBAL_FRAMES
 from .connection import Connection
 from .options import LinkOptions
-from .protocol import ClearResult, UploadResult, autopilot_of, mission_type_name, run_clear, run_download, run_upload
+from .protocol import (ClearResult, UploadMachine, UploadResult, autopilot_of, drive, mission_type_name, run_clear,
+                       run_download)
 from .pymavlink_transport import open_connection
 from .verify import VerifyResult, compare_missions
 
@@ -121,7 +122,48 @@ def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     """
     mission = check_mission(mission, "upload")
     with _connected(connection_or_url, options) as link:
-        return run_upload(link, mission, options, progress)
+        return _upload_settled(link, mission, options, progress)
+
+
+def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tuple[Optional[int], str]:
+    """``(opaque_id, "")`` if the vehicle holds ``mission`` as it stores it, else ``(None, why not)``."""
+    try:
+        download = run_download(link, mission.mission_type, options, None, mission.autopilot)
+    except LinkError as exc:
+        return None, str(exc)
+    mismatches, _ = compare_missions(mission, download.mission, autopilot=autopilot_of(link),
+                                     vehicle_type=int(getattr(link, "target_type", 0)))
+    if mismatches:
+        return None, f"the mission read back differs ({mismatches[0]})"
+    return download.opaque_id, ""
+
+
+def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
+                    progress: Optional[Progress]) -> UploadResult:
+    """Upload; when the end is ambiguous (no final ACK), read the mission back before uploading again.
+
+    A lost final ACK costs a read-back instead of a whole second upload (MAVSDK ignores a
+    repeated last item, ArduPilot answers it with MAV_MISSION_ERROR).  Attempts, read-backs
+    included, are bounded by ``options.restarts``.
+    """
+    first_attempt = 1
+    while True:
+        machine = UploadMachine(mission.items, mav=link.mav, target_system=link.target_system,
+                                target_component=link.target_component, mission_type=mission.mission_type,
+                                options=options, progress=progress, first_attempt=first_attempt,
+                                nudge=autopilot_of(link) is Autopilot.ARDUPILOT)
+        try:
+            return drive(link, machine)
+        except LinkError as exc:
+            if not machine.unsettled:
+                raise
+            opaque_id, why = _read_back(link, mission, options)
+            if opaque_id is not None:
+                return machine.settle(link.clock(), opaque_id, f"attempt {machine.attempt}: {str(exc).removeprefix('upload: ')}; "
+                                                               f"the mission read back is the one uploaded")
+            if machine.attempt > options.restarts:
+                raise type(exc)(f"{exc}; read back: {why}") from None
+            first_attempt = machine.attempt + 1
 
 
 def download_mission(connection_or_url: ConnectionOrUrl, mission_type: int = MissionType.MISSION,

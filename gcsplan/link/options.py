@@ -30,12 +30,17 @@ class LinkOptions:
 
     Protocol timing (mavlink.io "Mission Protocol", Timeouts and Retries): ``timeout_s``
     (1.5 s) is the wait for a reply to ``MISSION_COUNT``, ``MISSION_REQUEST_LIST``,
-    ``MISSION_CLEAR_ALL``, for the vehicle's next request during an upload and for its final
-    ``MISSION_ACK``; ``item_timeout_s`` (0.25 s) is the wait for an item during a download;
-    each wait is repeated ``retries`` (5) times, resending what was last sent, before the
-    transfer fails.  ``restarts`` (2): whole uploads started again when the end of a transfer
-    is ambiguous (the final ACK was lost: ArduPilot does not repeat it; or the vehicle left
-    the transfer, e.g. after a reboot).  ``boot_wait_s`` (15 s): how long ``MISSION_COUNT`` is
+    ``MISSION_CLEAR_ALL``, for the vehicle's next request during an upload (a repeated item
+    is never sent sooner than 1.5 s after the last, so as not to reset the vehicle's own
+    re-request timer) and for its final ``MISSION_ACK``; ``item_timeout_s`` (0.25 s) is the
+    longest wait for an item during a download (after three items the wait follows the
+    measured round trip, 3x the slowest of the last 20, at least 0.05 s); each wait is
+    repeated ``retries`` (5) times, resending what was last sent, before the transfer fails.
+    ``restarts`` (2): whole uploads started again when the vehicle left the transfer (two
+    timeouts without a request, or an error in reply to a repeated item, as after a
+    reboot), read-backs that settle an upload whose final ACK did not come (the mission on
+    board is compared with the one sent: equal is success, else the upload starts again),
+    and rounds of ``retries`` more requests for a download item.  ``boot_wait_s`` (15 s): how long ``MISSION_COUNT`` is
     repeated (every 0.5 s) to a vehicle whose mission store is not ready yet: ArduPilot answers
     ``MAV_MISSION_NO_SPACE`` with "Only 0 items are supported" for about 2 s after boot.  A
     NO_SPACE that names a real capacity ("Only 655 items are supported") fails at once.

@@ -30,10 +30,18 @@ What the upload survives, and how it fails:
   MAV_MISSION_RESULT and the item.  The generic ``MAV_MISSION_ERROR`` is also what ArduPilot
   and PX4 answer to an item that arrives outside a transfer (a copy the link duplicated or
   delayed), so it counts only if the vehicle then falls silent until the deadline;
-* when the end of a transfer is ambiguous (no final ACK: ArduPilot does not repeat it and
-  answers a repeated last item with ``MAV_MISSION_ERROR``; or an error in reply to an item
-  gcsplan repeated on its own, as a vehicle that rebooted mid-upload sends), the whole upload
-  starts again, at most ``LinkOptions.restarts`` times.
+* a vehicle that falls silent mid-transfer (MAVSDK abandons one after 5 unanswered
+  requests; a rebooted vehicle answers a repeated item with an error) gets the whole upload
+  again, at most ``LinkOptions.restarts`` times; repeated items are paced (never sooner
+  than 1.5 s apart) so as not to reset the vehicle's own re-request timer;
+* when no final ACK comes after every item was sent (ArduPilot does not repeat it and
+  answers a repeated last item with ``MAV_MISSION_ERROR``; MAVSDK ignores it), the machine
+  ends *unsettled* (:attr:`UploadMachine.unsettled`): :func:`gcsplan.link.upload_mission`
+  then reads the mission back and calls it a success only if the vehicle holds it
+  (:meth:`UploadMachine.settle`), else uploads again.
+
+Downloads wait for each item as long as the measured round trip suggests (not a fixed
+250 ms), and a run of losses on one item gets more rounds of requests before failing.
 """
 
 from __future__ import annotations
@@ -82,6 +90,18 @@ _CAPACITY_TEXT = re.compile(r"only (\d+) items are supported", re.IGNORECASE)
 _BOOTING_UPTIME_S = 10.0
 # Pause between MISSION_COUNTs to a vehicle whose mission store is not ready yet.
 _NOT_READY_RETRY_S = 0.5
+# After all items were sent, this many timeouts without the final ACK leave the outcome to a read-back.
+_SETTLE_AFTER_TIMEOUTS = 1
+# While items remain, this many timeouts without a request count as an abandoned transfer (restart).
+_ABANDONED_AFTER_TIMEOUTS = 2
+# A repeated item is never sent sooner than this after the last one (seconds).
+_MIN_ITEM_RESEND_S = 1.5
+# Download: item waits follow the measured round trip once this many were seen, over the last window.
+_ROUND_TRIPS_BEFORE_ADAPTING = 3
+_ROUND_TRIP_WINDOW = 20
+_MIN_ITEM_WAIT_S = 0.05
+_MIN_NUDGE_S = 0.08
+_MAX_PUSHES = 3  # per item
 
 
 def mission_type_name(mission_type: int) -> str:
@@ -114,7 +134,8 @@ class UploadResult:
     answered, repeats included (the spec's minimum is ``item_count``); ``resends``: messages
     gcsplan repeated after a timeout; ``ignored_acks``: ``INVALID_SEQUENCE`` ACKs taken as
     noise; ``messages_sent``/``messages_received``: mission-protocol messages of the transfer;
-    ``notes``: what was survived, one line each.
+    ``notes``: what was survived, one line each; ``pushes``: times items k and k + 1 were
+    sent unasked after a few silent round trips (sequence-checking vehicles only).
     """
 
     mission_type: int
@@ -130,6 +151,7 @@ class UploadResult:
     messages_sent: int
     messages_received: int
     notes: tuple[str, ...] = ()
+    pushes: int = 0
 
     @property
     def requests_per_item(self) -> float:
@@ -313,7 +335,8 @@ class UploadMachine(_Machine):
     """Upload ``items`` (one mission type, ``seq`` equal to the index) to the target."""
 
     def __init__(self, items: Sequence[MissionItem], *, mav: Any, target_system: int, target_component: int,
-                 mission_type: int, options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None):
+                 mission_type: int, options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None,
+                 first_attempt: int = 1, nudge: bool = False):
         super().__init__(mav=mav, target_system=target_system, target_component=target_component,
                          mission_type=mission_type, options=options, progress=progress)
         self.items = tuple(items)
@@ -321,7 +344,15 @@ class UploadMachine(_Machine):
         self._count_msg = mav.mission_count_encode(self.target_system, self.target_component, self.count, self.mission_type)
         self._item_msgs = [item_to_message(mav, it, self.target_system, self.target_component) for it in self.items]
         self._max_repeats = max(100, 10 * (options.retries + 1))
-        self.attempt = 0
+        self.attempt = first_attempt - 1
+        self.unsettled = False
+        self.nudge = nudge  # push items unasked after a few silent round trips (sequence-checking vehicles only)
+        self.pushes = 0
+        self._nudge_at: Optional[float] = None
+        self._nudged: Counter[int] = Counter()
+        self._pushed: set[int] = set()
+        self._sent_at: Optional[float] = None
+        self._round_trips: list[float] = []
         self.requests = 0
         self.ignored_acks = 0
         self.notes: list[str] = []
@@ -362,6 +393,9 @@ class UploadMachine(_Machine):
         self._solicited = True
         self._pending = None
         self._no_space_at, self._paused = None, False
+        self._nudge_at, self._sent_at = None, None
+        self._nudged.clear()
+        self._pushed.clear()
         self._silent_since = now
         self._wait(now, self.options.timeout_s)
         if self.progress is not None:
@@ -394,6 +428,7 @@ class UploadMachine(_Machine):
             target_component=self.target_component, opaque_id=opaque_id, elapsed_s=now - self.started_at,
             attempts=self.attempt, requests=self.requests, resends=self.resends, ignored_acks=self.ignored_acks,
             messages_sent=self.messages_sent, messages_received=self.messages_received, notes=tuple(self.notes),
+            pushes=self.pushes,
         )
         return []
 
@@ -414,6 +449,11 @@ class UploadMachine(_Machine):
         self._repeats[seq] += 1
         if self._repeats[seq] > self._max_repeats:
             return self._fail(now, f"vehicle requested item {seq} {self._repeats[seq]} times without moving on{self._attempts()}")
+        if seq - 1 in self._pushed and seq - 1 not in self._requested:
+            # a sequence-checking vehicle only moves on to seq once it stored seq - 1: the pushed copy was taken
+            self._requested.add(seq - 1)
+        if seq == (self._last_sent or 0) + 1 and self._solicited and self._sent_at is not None:
+            self._round_trips.append(now - self._sent_at)
         if seq not in self._requested:
             self._requested.add(seq)
             if self.progress is not None:
@@ -422,9 +462,45 @@ class UploadMachine(_Machine):
         self._last_sent = seq
         self._solicited = True
         self._silent_since = now
+        self._sent_at = now
         self.tries = 0
         self._wait(now, self.options.timeout_s)
+        self._nudge_at = None
+        if self.nudge and self.phase is _Phase.ITEMS and seq + 1 < self.count and self._nudged[seq] < _MAX_PUSHES:
+            self._nudge_at = now + self._nudge_wait() * (1 + self._nudged[seq])
+            self.deadline = min(self.deadline, self._nudge_at)
         return [self._item_msgs[seq]]
+
+    def _nudge_wait(self) -> float:
+        """Seconds without the next request before items are pushed: 4x the slowest recent round trip."""
+        if len(self._round_trips) < _ROUND_TRIPS_BEFORE_ADAPTING:
+            return self.options.timeout_s / 2
+        slowest = max(self._round_trips[-_ROUND_TRIP_WINDOW:])
+        return min(self.options.timeout_s / 2, max(_MIN_NUDGE_S, 4.0 * slowest))
+
+    def _push(self, now: float) -> list:
+        """No request came within a few round trips after item k: send k again and k + 1 unasked.
+
+        Only for vehicles that check the sequence (ArduPilot): if item k was lost it takes k
+        and then k + 1; if its request for k + 1 was lost it answers k with INVALID_SEQUENCE
+        (noise) and takes k + 1.  Either way the loss costs a round trip, not the vehicle's
+        1 s re-request timer.  A vehicle that does not check the sequence (MAVSDK's server)
+        would store k + 1 in the place of k, so :attr:`nudge` is off for it.
+        """
+        k = self._last_sent
+        self._nudge_at = None
+        self.tries -= 1  # not a timeout of the vehicle: the regular wait goes on
+        self._wait(self._silent_since, self.options.timeout_s)
+        if k is None or k + 1 >= self.count:
+            return []
+        self._nudged[k] += 1
+        self._sent_at = None  # the next request's delay is no clean round trip
+        self._pushed.add(k + 1)
+        self.pushes += 1
+        if self._nudged[k] < _MAX_PUSHES:  # the push may be lost too: again, later each time
+            self._nudge_at = now + self._nudge_wait() * (1 + self._nudged[k])
+            self.deadline = min(self.deadline, self._nudge_at)
+        return [self._item_msgs[k], self._item_msgs[k + 1]]
 
     def _on_ack(self, result: int, msg: Any, now: float) -> list:
         if self.count == 0 and self.phase is _Phase.COUNT_SENT:
@@ -439,21 +515,23 @@ class UploadMachine(_Machine):
                 # a late duplicate of the previous attempt's ACK: that attempt is history
                 self.notes.append("ignored an ACCEPTED that arrived before any request of a new attempt")
                 return []
-            missing = self._missing()
+            missing = self._missing() - self._pushed  # a pushed last item, taken by a sequence-checking vehicle
             if not missing:
                 self._forget_pending()
                 return self._succeed(now, opaque_id_of(msg))
             return self._fail(now, f"vehicle sent MAV_MISSION_ACCEPTED before requesting items {seq_ranges(missing)}: "
                                    f"the mission on board is incomplete{self._attempts()}")
+        if not self._solicited and self.phase is _Phase.FINAL_ACK and self._refusal is None:
+            # ArduPilot answers a repeated last item with MAV_MISSION_ERROR once it has finished
+            # the transfer: its final ACK was probably lost.  Only a read-back can tell.
+            return self._unsettle(now, f"no final MISSION_ACK after all {self.count} items were sent; the repeated item "
+                                       f"{self._last_sent} was answered with {result_name(result)}")
         if not self._solicited and self.phase is not _Phase.COUNT_SENT:
             again = self._restart(now, f"{result_name(result)} in reply to repeated item {self._last_sent}")
             if again is not None:
                 return again
             if self._refusal is not None:
                 return self._fail(now, self._refusal + self._attempts())
-            if self.phase is _Phase.FINAL_ACK:
-                return self._fail(now, f"no final MISSION_ACK after all {self.count} items were sent; the repeated item "
-                                       f"{self._last_sent} was answered with {result_name(result)}{self._attempts()}")
             return self._fail(now, f"vehicle answered repeated item {self._last_sent} of {self.count} with {result_name(result)}: "
                                    f"it may have left the transfer{self._attempts()}")
         if result == MissionResult.NO_SPACE and self.phase is _Phase.COUNT_SENT:
@@ -501,8 +579,10 @@ class UploadMachine(_Machine):
         when the mission is too big.  A NO_SPACE without such a text counts as "not ready"
         only from a vehicle that reports less than :data:`_BOOTING_UPTIME_S` of uptime.
         """
-        capacity, says = None, None
-        if self._capacity is not None and self._capacity[2] >= self._no_space_at - _EXPLAIN_S:
+        capacity: Optional[int] = None
+        says: Optional[str] = None
+        refused_at = self._no_space_at if self._no_space_at is not None else now
+        if self._capacity is not None and self._capacity[2] >= refused_at - _EXPLAIN_S:
             capacity, says = self._capacity[0], self._capacity[1]
         self._no_space_at = None
         no_space = result_name(MissionResult.NO_SPACE)
@@ -526,6 +606,9 @@ class UploadMachine(_Machine):
         return []
 
     def _on_timeout(self, now: float) -> list:
+        if self._nudge_at is not None and now >= self._nudge_at and self.phase is _Phase.ITEMS:
+            return self._push(now)
+        self._nudge_at = None
         if self._no_space_at is not None:
             return self._judge_no_space(now)
         if self._paused:
@@ -551,24 +634,40 @@ class UploadMachine(_Machine):
             self.resends += 1
             self._wait(now, self.options.timeout_s)
             return [self._count_msg]
+        silent = now - self._silent_since
+        if self.phase is _Phase.FINAL_ACK and self.tries > min(retries, _SETTLE_AFTER_TIMEOUTS) and self._refusal is None:
+            return self._unsettle(now, f"no final MISSION_ACK within {silent:.1f} s after all {self.count} items were sent")
+        if self.phase is _Phase.ITEMS and self.tries > min(retries, _ABANDONED_AFTER_TIMEOUTS) and self._refusal is None:
+            # MAVSDK abandons a transfer silently after 5 unanswered requests 0.5 s apart; PX4 after 5 s.
+            again = self._restart(now, f"vehicle stopped requesting after item {self._last_sent} ({silent:.1f} s)")
+            if again is not None:
+                return again
         if self.tries > retries:
-            silent = now - self._silent_since
-            if self.phase is _Phase.FINAL_ACK:
-                again = self._restart(now, f"no final MISSION_ACK within {silent:.1f} s")
-                if again is not None:
-                    return again
             if self._refusal is not None:
                 return self._fail(now, self._refusal + self._attempts())
-            if self.phase is _Phase.FINAL_ACK:
-                return self._fail(now, f"no final MISSION_ACK within {silent:.1f} s after all {self.count} items were sent "
-                                       f"{self.attempt} times", timeout=True)
             return self._fail(now, f"vehicle did not request items {seq_ranges(self._missing())} "
                                    f"(no request for {silent:.1f} s after item {self._last_sent}){self._attempts()}", timeout=True)
-        # Repeat the last item: it, or the request that followed it, may have been lost.
+        # Repeat the last item: it, or the request that followed it, may have been lost.  Never faster
+        # than _MIN_ITEM_RESEND_S: a repeated item resets the vehicle's own re-request timer (MAVSDK).
         self.resends += 1
         self._solicited = False
-        self._wait(now, self.options.timeout_s)
+        self._wait(now, max(self.options.timeout_s, _MIN_ITEM_RESEND_S))
         return [self._item_msgs[self._last_sent]] if self._last_sent is not None else []
+
+    def _unsettle(self, now: float, message: str) -> list:
+        """End an upload whose outcome only a read-back can settle (see :attr:`unsettled`)."""
+        self.unsettled = True
+        return self._fail(now, message + self._attempts(), timeout=True)
+
+    def settle(self, now: float, opaque_id: int, note: str) -> UploadResult:
+        """Turn an unsettled upload into a success: the mission read back is the one uploaded."""
+        if not self.unsettled:
+            raise LinkError(f"{self._what}: only an unsettled upload can be settled")
+        self.unsettled = False
+        self._error = None
+        self.notes.append(note)
+        self._succeed(now, opaque_id)
+        return self._result
 
 
 class DownloadMachine(_Machine):
@@ -585,6 +684,23 @@ class DownloadMachine(_Machine):
         self.requests = 0
         self.items: list[MissionItem] = []
         self._wrong: Optional[int] = None
+        self._asked_at = 0.0           # when the current item was first requested
+        self._round_trips: list[float] = []
+        self.resumes = 0
+        self._asked_seq = -1
+        self._asks = 0
+
+    def _item_wait(self) -> float:
+        """Seconds to wait for an item: 3x the slowest of the last round trips, within [0.05 s, item_timeout_s].
+
+        On a lossy link most of a download's time is spent waiting for items that were lost:
+        a wait that follows the measured round trip (1 ms to MAVSDK, 20 ms to ArduPilot's
+        50 Hz loop) instead of the spec's fixed 250 ms costs far less per loss.
+        """
+        if len(self._round_trips) < _ROUND_TRIPS_BEFORE_ADAPTING:
+            return self.options.item_timeout_s
+        slowest = max(self._round_trips[-_ROUND_TRIP_WINDOW:])
+        return min(self.options.item_timeout_s, max(_MIN_ITEM_WAIT_S, 3.0 * slowest))
 
     @property
     def _what(self) -> str:
@@ -595,6 +711,8 @@ class DownloadMachine(_Machine):
 
     def _request(self, seq: int) -> Any:
         self.requests += 1
+        self._asks = self._asks + 1 if seq == self._asked_seq else 1
+        self._asked_seq = seq
         return self.mav.mission_request_int_encode(self.target_system, self.target_component, seq, self.mission_type)
 
     def start(self, now: float) -> list:
@@ -633,6 +751,7 @@ class DownloadMachine(_Machine):
                 return self._finish(now)
             self.phase = _Phase.RECEIVING
             self.tries = 0
+            self._asked_at = now
             self._wait(now, self.options.item_timeout_s)
             return [self._request(0)]
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -645,13 +764,16 @@ class DownloadMachine(_Machine):
                     self._wrong = seq
                 return []  # out of sequence: dropped, the expected item is requested again
             self.items.append(message_to_item(msg))
+            if self.tries == 0:  # answered at the first request: a clean round trip
+                self._round_trips.append(now - self._asked_at)
             if self.progress is not None:
                 self.progress(len(self.items), self.count)
             if len(self.items) == self.count:
                 return self._finish(now)
             self.tries = 0
             self._wrong = None
-            self._wait(now, self.options.item_timeout_s)
+            self._asked_at = now
+            self._wait(now, self._item_wait())
             return [self._request(len(self.items))]
         if kind == "MISSION_ACK":
             result = int(msg.type)
@@ -672,12 +794,19 @@ class DownloadMachine(_Machine):
             self._wait(now, self.options.timeout_s)
             return [self._request_list()]
         seq = len(self.items)
+        if self.tries > retries and self.resumes < self.options.restarts and self._wrong is None:
+            # a run of losses, not a vehicle that refuses: ask again for the same item, paced at the full timeout
+            self.resumes += 1
+            self.tries = 0
+            self.resends += 1
+            self._wait(now, self.options.timeout_s)
+            return [self._request(seq)]
         if self.tries > retries:
             instead = f" (it sent item {self._wrong} instead)" if self._wrong is not None else ""
-            return self._fail(now, f"vehicle did not send item {seq} of {self.count} after {retries + 1} requests{instead}",
+            return self._fail(now, f"vehicle did not send item {seq} of {self.count} after {self._asks} requests{instead}",
                               timeout=True)
         self.resends += 1
-        self._wait(now, self.options.item_timeout_s)
+        self._wait(now, self._item_wait() * (1 + self.tries) if self.tries < 3 else self.options.item_timeout_s)
         return [self._request(seq)]
 
 
