@@ -238,3 +238,26 @@ def test_verify_of_a_partial_ardupilot_upload_shows_the_difference():
         run_upload(link, dataclasses.replace(bad, items=tuple(items)))  # past the API's own check
     check = gcsplan.verify_mission(link, bad)
     assert not check.ok and {m.seq for m in check.mismatches} >= {6, 7, 8}
+
+
+def test_a_stale_mission_error_does_not_fail_the_read_back():
+    # ArduPilot answers a late copy of an uploaded item with MAV_MISSION_ERROR; it may reach gcsplan
+    # after the upload, while it waits for the MISSION_COUNT of its read-back.
+    mission = sample_mission(10)
+    vehicle = FakeVehicle(ARDUPILOT, uptime_s=UP_S)
+    link = SimulatedLink(vehicle)
+    gcsplan.upload_mission(link, mission)
+    stale = vehicle.mav.mission_ack_encode(255, 190, 1, 0).pack(vehicle.mav)
+    link._inbox.extend(link._parser.parse_buffer(stale))
+    check = gcsplan.verify_mission(link, mission)
+    assert check.ok, check.message
+
+
+def test_a_mission_error_repeated_for_the_repeated_request_fails_the_download():
+    vehicle = FakeVehicle(ARDUPILOT, faults=[Fault.ERROR_ACK_FOR_REQUEST_1], uptime_s=UP_S,
+                          preload={0: expected_wire(sample_mission(10))})
+    link = SimulatedLink(vehicle)
+    with pytest.raises(gcsplan.LinkError) as err:
+        gcsplan.download_mission(link)
+    assert str(err.value) == "download: vehicle refused to send item 1 of 10: MAV_MISSION_ERROR (1)"
+    assert link.sent.count("MISSION_REQUEST_INT") == 3  # items 0 and 1, and 1 again

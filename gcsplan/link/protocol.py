@@ -687,6 +687,7 @@ class DownloadMachine(_Machine):
         self._asked_at = 0.0           # when the current item was first requested
         self._round_trips: list[float] = []
         self.resumes = 0
+        self._stale_error: Optional[str] = None
         self._asked_seq = -1
         self._asks = 0
 
@@ -745,6 +746,7 @@ class DownloadMachine(_Machine):
                 return []  # a duplicate, answering a repeated MISSION_REQUEST_LIST
             self.count = int(msg.count)
             self.opaque_id = opaque_id_of(msg)
+            self._stale_error = None
             if self.progress is not None:
                 self.progress(0, self.count)
             if self.count == 0:
@@ -764,6 +766,7 @@ class DownloadMachine(_Machine):
                     self._wrong = seq
                 return []  # out of sequence: dropped, the expected item is requested again
             self.items.append(message_to_item(msg))
+            self._stale_error = None
             if self.tries == 0:  # answered at the first request: a clean round trip
                 self._round_trips.append(now - self._asked_at)
             if self.progress is not None:
@@ -777,15 +780,24 @@ class DownloadMachine(_Machine):
             return [self._request(len(self.items))]
         if kind == "MISSION_ACK":
             result = int(msg.type)
-            if result == MissionResult.ACCEPTED:
+            if result in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
                 return []
             if self.phase is _Phase.LIST_SENT:
-                return self._refuse(now, f"vehicle refused MISSION_REQUEST_LIST: {result_name(result)}")
-            return self._refuse(now, f"vehicle refused to send item {len(self.items)} of {self.count}: {result_name(result)}")
+                message = f"vehicle refused MISSION_REQUEST_LIST: {result_name(result)}"
+            else:
+                message = f"vehicle refused to send item {len(self.items)} of {self.count}: {result_name(result)}"
+            if result == MissionResult.ERROR and self._stale_error is None:
+                # ArduPilot also answers a late copy of an uploaded item with MAV_MISSION_ERROR: final only if
+                # it answers the repeated request too
+                self._stale_error = message
+                return []
+            return self._refuse(now, message)
         return []
 
     def _on_timeout(self, now: float) -> list:
         retries = self.options.retries
+        if self.tries > retries and self._stale_error is not None:
+            return self._fail(now, self._stale_error)
         if self.phase is _Phase.LIST_SENT:
             if self.tries > retries:
                 return self._fail(now, f"no MISSION_COUNT in reply to MISSION_REQUEST_LIST after {retries + 1} tries "
