@@ -10,8 +10,10 @@ Every error gcsplan raises on purpose derives from :class:`GcsplanError`::
     │   └── MissionFormatError                a mission file that cannot be read or written
     ├── PlanningError                         no admissible, converged plan
     │   └── InfeasibleError (also ValueError) limits that no path can meet
-    └── LinkError                             a MAVLink transfer that failed
-        └── LinkTimeoutError (also TimeoutError)
+    ├── LinkError                             a MAVLink transfer that failed
+    │   └── LinkTimeoutError (also TimeoutError)
+    └── RehearsalError                        a SITL rehearsal that could not start or fly
+        └── RehearsalTimeoutError (also TimeoutError)
 
 Messages are one line, ``<where>: <field>: <reason>``, e.g.
 ``scenario.toml: threats[2].b: must be > 0, got -5.0``.  The command line maps
@@ -32,6 +34,8 @@ __all__ = [
     "InfeasibleError",
     "LinkError",
     "LinkTimeoutError",
+    "RehearsalError",
+    "RehearsalTimeoutError",
 ]
 
 
@@ -73,3 +77,11 @@ class LinkError(GcsplanError):
 
 class LinkTimeoutError(LinkError, TimeoutError):
     """The vehicle did not answer within the timeout and retries."""
+
+
+class RehearsalError(GcsplanError):
+    """A SITL rehearsal failed: the simulator would not start, arm, take the mode or fly the mission."""
+
+
+class RehearsalTimeoutError(RehearsalError, TimeoutError):
+    """A SITL rehearsal did not finish within its wall-time limit."""

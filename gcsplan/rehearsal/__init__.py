@@ -1,0 +1,27 @@
+"""Rehearse a mission in the user's ArduPilot SITL: fly it, record the track, measure it against the plan.
+
+:func:`rehearse_mission` runs the simulator and returns a :class:`RehearsalResult` (the
+run is in :mod:`.run`); the figures (flown clearance, time below it, deviation from the
+legs) are pure functions in :mod:`.figures`; the profile plot is in :mod:`.plot`, which
+alone imports matplotlib.
+"""
+
+from .figures import ClearanceMinimum, along_track_m, clearance_minimum, flown_clearance_m, leg_deviation_m, time_fraction_below
+from .run import (FlownTrack, RehearsalResult, analyse, default_time_limit_s, planned_flight_time_s, planned_positions,
+                  rehearse_mission)
+
+__all__ = [
+    "rehearse_mission",
+    "RehearsalResult",
+    "FlownTrack",
+    "ClearanceMinimum",
+    "analyse",
+    "planned_positions",
+    "planned_flight_time_s",
+    "default_time_limit_s",
+    "along_track_m",
+    "flown_clearance_m",
+    "clearance_minimum",
+    "time_fraction_below",
+    "leg_deviation_m",
+]
