@@ -25,6 +25,8 @@ from .errors import (
     MissionFormatError,
     OutOfTerrainError,
     PlanningError,
+    RehearsalError,
+    RehearsalTimeoutError,
     ScenarioError,
     TerrainDataError,
 )
@@ -49,6 +51,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         verify_mission,
     )
     from .pipeline import MissionPlan, SpeedChoice, plan_mission
+    from .rehearsal import ClearanceMinimum, FlownTrack, RehearsalResult, rehearse_mission
     from .planner import (
         ActiveBound,
         Candidate,
@@ -138,6 +141,11 @@ _LAZY: dict[str, str] = {
     "MissionPlan": ".pipeline",
     "SpeedChoice": ".pipeline",
     "plan_mission": ".pipeline",
+    # rehearsal (SITL)
+    "ClearanceMinimum": ".rehearsal",
+    "FlownTrack": ".rehearsal",
+    "RehearsalResult": ".rehearsal",
+    "rehearse_mission": ".rehearsal",
     # planner
     "ActiveBound": ".planner",
     "Candidate": ".planner",
@@ -241,6 +249,8 @@ __all__ = [
     "InfeasibleError",
     "LinkError",
     "LinkTimeoutError",
+    "RehearsalError",
+    "RehearsalTimeoutError",
     # geodesy
     "LocalFrame",
     "geodesic_distance_m",
@@ -329,4 +339,9 @@ __all__ = [
     "VerifyResult",
     "ItemMismatch",
     "MissionResult",
+    # rehearsal in SITL
+    "rehearse_mission",
+    "RehearsalResult",
+    "FlownTrack",
+    "ClearanceMinimum",
 ]
