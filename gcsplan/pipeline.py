@@ -211,10 +211,15 @@ class _Run:
         self.timings.append((name, time.perf_counter() - t0))
         return out
 
-    def plan(self, problem: PlanningProblem, penalties: tuple[GaussianThreat, ...] = ()) -> PathPlan:
-        """The 2D plan of ``problem``, on its field plus ``penalties`` when there are any."""
+    def plan(self, problem: PlanningProblem, penalties: tuple[GaussianThreat, ...] = (),
+             warm: Optional[PathPlan] = None) -> PathPlan:
+        """The 2D plan of ``problem``, on its field plus ``penalties`` when there are any.
+
+        ``warm``: the plan of ``problem`` with a looser length bound, continued to the new one
+        when :func:`~gcsplan.planner.plan_path` finds that it applies (no penalties only).
+        """
         if not penalties:
-            return self.timed("plan", plan_path, problem, self.planner_options, self.progress)
+            return self.timed("plan", plan_path, problem, self.planner_options, self.progress, warm=warm)
         costly = replace(problem, threats=ThreatField(problem.threats.sources + penalties))
         return self.timed("plan", plan_path, costly, self.planner_options, self.progress).rated_on(problem)
 
@@ -277,7 +282,7 @@ class _Run:
                 # Flown slower than the range allows: the re-plan keeps the speed (and the reason) it found.
                 problem = replace(problem, speed_range_m_s=(v1, speed))
                 held = found.limiting or held
-            plan = self.plan(problem, penalties)
+            plan = self.plan(problem, penalties, warm=plan)
         raise AssertionError("unreachable")  # pragma: no cover - the loop returns on its last attempt
 
 

@@ -88,6 +88,8 @@ _POLISH_COARSE_SEGMENTS = 50
 _POLISH_SEGMENTS = 400
 # Coarsely polished classes within this factor of the best known value are polished finely.
 _POLISH_KEEP = 1.02
+# Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
+_WARM_MAX_CHANGE = 0.01
 
 
 class ActiveBound:
@@ -225,7 +227,8 @@ class PathPlan:
     ``length_range_m`` the admissible ``(Ṽ_min, Ṽ_max)``; ``active_bound`` an :class:`ActiveBound`
     name; ``speed_risks`` the chosen path at admissible speeds (the seed's V = 2 / V = 4
     comparison); ``sweep`` every BVP solve; ``candidates`` the best path of each homotopy class,
-    ``chosen`` the index of the chosen one.
+    ``chosen`` the index of the chosen one; ``warm_started`` whether :func:`plan_path` continued
+    a previous plan's classes to this problem's bound (its ``warm`` argument) instead of planning afresh.
     """
 
     problem: PlanningProblem
@@ -245,6 +248,7 @@ class PathPlan:
     sweep: tuple[SweepSample, ...]
     candidates: tuple[Candidate, ...]
     chosen: int
+    warm_started: bool = False
 
     @property
     def j_aux(self) -> float:
@@ -633,7 +637,8 @@ def _speed_risks(problem: PlanningProblem, length: float, integral: float) -> tu
     return tuple(out)
 
 
-def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi, bound, sweep, candidates, chosen) -> PathPlan:
+def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi, bound, sweep, candidates, chosen,
+              warm_started: bool = False) -> PathPlan:
     v = fastest_speed(problem, length)
     risk = integral / v
     return PathPlan(
@@ -641,7 +646,7 @@ def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi
         terminal_miss_m=miss, multiplier_per_s=multiplier, speed_m_s=v, flight_time_s=length / v, risk=risk,
         success_probability=math.exp(-risk), length_range_m=(lo, hi), active_bound=bound,
         speed_risks=_speed_risks(problem, length, integral), sweep=tuple(sweep), candidates=tuple(candidates),
-        chosen=chosen,
+        chosen=chosen, warm_started=warm_started,
     )
 
 
@@ -802,13 +807,30 @@ def _bound_name(problem: PlanningProblem, path: NDArray[np.float64], length: flo
     return ActiveBound.NONE
 
 
+def _length_range(problem: PlanningProblem, options: PlannerOptions) -> tuple[float, float, str]:
+    """``(Ṽ_min, Ṽ_max, name of the upper bound)`` searched: :func:`length_bounds` capped at the search limit."""
+    lo, hi, upper_name = length_bounds(problem)
+    limit = options.length_limit_factor * lo
+    if hi > limit:
+        hi, upper_name = limit, ActiveBound.SEARCH_LIMIT
+    return lo, hi, upper_name
+
+
 def plan_path(
     problem: PlanningProblem, options: PlannerOptions = PlannerOptions(),
-    progress: Optional[Callable[[int, int], None]] = None,
+    progress: Optional[Callable[[int, int], None]] = None, *, warm: Optional[PathPlan] = None,
 ) -> PathPlan:
     """The risk-optimal 2D path of ``problem`` (module docstring), with the sweep and candidates.
 
     ``progress(done, total)``, if given, is called as the sweep's solves complete.
+
+    ``warm``: a previous plan of the same problem with a looser upper length bound (the
+    pipeline's re-plan for the 3D length, which tightens the 2D bound by well under 1 %).  When
+    it applies (:func:`_warm_plan`: same field, ends, area and options, an upper bound no
+    looser, and at most ``_WARM_MAX_CHANGE`` below the chosen path's length), each of its candidates that the new bound
+    excludes is continued to that bound from its own path, instead of redoing the grid geodesics
+    and every class; the result has ``warm_started`` set.  Otherwise, or when a continuation
+    fails where it could matter, the problem is planned afresh.
 
     Raises :class:`~gcsplan.errors.InfeasibleError` when no path length is admissible (naming
     the numbers) and :class:`~gcsplan.errors.PlanningError` when no candidate converged (saying
@@ -816,10 +838,13 @@ def plan_path(
     """
     if not isinstance(options, PlannerOptions):
         raise TypeError(f"planner: options: expected PlannerOptions, got {type(options).__name__}")
-    lo, hi, upper_name = length_bounds(problem)
-    limit = options.length_limit_factor * lo
-    if hi > limit:
-        hi, upper_name = limit, ActiveBound.SEARCH_LIMIT
+    if warm is not None and not isinstance(warm, PathPlan):
+        raise TypeError(f"planner: warm: expected PathPlan or None, got {type(warm).__name__}")
+    lo, hi, upper_name = _length_range(problem, options)
+    if warm is not None:
+        warmed = _warm_plan(problem, options, warm)
+        if warmed is not None:
+            return warmed
     box = _search_box(problem, hi)
     graph = build_grid_graph(problem.threats, box, options.grid_cells)
     peak = float(np.max(graph.mean_rate)) if graph.mean_rate.size else 0.0
@@ -953,3 +978,150 @@ def plan_path(
     bound = _bound_name(problem, path, best.length_m, mult, lo, hi, upper_name)
     return _assemble(problem, options, path, best.length_m, best.product, best.miss_m, mult, lo, hi, bound,
                      sweep, candidates, 0)
+
+
+# --------------------------------------------------------------------------- warm start
+
+
+def _warm_applies(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan, lo: float, hi: float) -> bool:
+    """Whether ``warm`` is ``problem`` with a looser upper bound (``lo``, ``hi`` metres: ``problem``'s range).
+
+    The new bound ``hi`` may cut ``warm``'s chosen path by at most ``_WARM_MAX_CHANGE`` of its length.
+    """
+    old = warm.problem
+    same_field = old.threats is problem.threats or old.threats.sources == problem.threats.sources
+    old_lo, old_hi = warm.length_range_m
+    return (
+        options == warm.options and same_field
+        and np.array_equal(old.start_m, problem.start_m) and np.array_equal(old.goal_m, problem.goal_m)
+        and old.area_m == problem.area_m and abs(lo - old_lo) <= 1e-12 * lo
+        and (1.0 - _WARM_MAX_CHANGE) * warm.path_length_m <= hi <= old_hi * (1.0 + 1e-12)
+        and len(warm.candidates) > 0 and math.isfinite(warm.multiplier_per_s)
+    )
+
+
+def _warm_scaling(problem: PlanningProblem, hi: float) -> Optional[Scaling]:
+    """The BVP's scaling for a warm start: the peak of f on a 41 x 41 lattice over the search box (``None``: f = 0)."""
+    x0, x1, y0, y1 = _search_box(problem, hi)
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
+    peak = float(np.max(problem.threats.value(np.vstack((gx.ravel(), gy.ravel())))))
+    if not (math.isfinite(peak) and peak > 0.0):
+        return None
+    return Scaling(origin_m=problem.start_m, length_m=problem.chord_m, rate_per_s=peak)
+
+
+def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> Optional[_ClassBest]:
+    """Candidate ``c`` of a looser plan continued to the upper bound ``ctx.hi``, or ``None``.
+
+    Off the area's edge: the fixed-length BVP at ``ctx.hi`` started from ``c``'s path and
+    multiplier (:func:`~gcsplan.planner.bvp.initial_state`).  Held by the area, or where that
+    solve fails: the fine polish (as :func:`_polish_classes` makes it) started from ``c``'s path.
+    """
+    problem, scaling, lo, hi = ctx.problem, ctx.scaling, ctx.lo, ctx.hi
+    area = problem.area_m
+    guess = GridPath(path_m=c.path_m, length_m=c.path_length_m, line_integral=c.grid_line_integral,
+                     multiplier_per_s=c.multiplier_per_s)
+    mult = max(c.multiplier_per_s, 0.0)
+    if area is None or not touches_area(c.path_m, area):
+        nodes = int(min(max(2 * c.path_m.shape[1] - 1, 61), 801))
+        s0, y0 = initial_state(c.path_m, mult / scaling.rate_per_s, hi / scaling.length_m, problem.threats,
+                               scaling, nodes)
+        st = _fixed(ctx, s0, y0, hi)
+        tried.append(st)
+        if st.converged:
+            return _ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
+                              multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
+                              signature=c.signature)
+    fine = polish_path(problem.threats, c.path_m, area_m=area, length_range_m=(lo, hi), multiplier_per_s=mult,
+                       segments=_POLISH_SEGMENTS, coarsest_segments=2 * _POLISH_COARSE_SEGMENTS)
+    if fine.length_violation_m > 1e-6 * problem.chord_m:
+        return None
+    product = line_integral_of_polyline(problem.threats, fine.path_m)
+    return _ClassBest(state=None, polished=fine, product=product, length_m=fine.length_m,
+                      multiplier_per_s=fine.multiplier_per_s, miss_m=0.0, guess=guess, signature=c.signature)
+
+
+def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan) -> Optional[PathPlan]:
+    """``problem`` planned from ``warm``, a plan of it with a looser upper bound, or ``None`` (plan afresh).
+
+    The optimum over a smaller set that contains the larger set's optimum is that optimum; so a
+    candidate of ``warm`` whose length meets the new bound is still its class's best and is
+    kept, and only the others are continued (:func:`_warm_class`).  The classes ``warm`` did not
+    refine cost more than ``class_cost_ratio`` times the best on the grid, far beyond what
+    shortening the chosen path by ``_WARM_MAX_CHANGE`` adds.  ``None`` when the warm start does not apply
+    (:func:`_warm_applies`), when a candidate whose continuation failed was cheaper than the new
+    best (it might still win), or when the straight segment would now win.  The sweep is
+    ``warm``'s samples inside the new range (a BVP solve at a given ``Ṽ`` does not depend on the
+    bound) plus the continued classes' solves at the new bound; nothing is traced again, so the
+    chosen path is the same with and without a sweep.
+    """
+    lo, hi, upper_name = _length_range(problem, options)
+    if not _warm_applies(problem, options, warm, lo, hi):
+        return None
+    scaling = _warm_scaling(problem, hi)
+    if scaling is None:
+        return None
+    ctx = _Context(problem=problem, options=options, scaling=scaling, lo=lo, hi=hi)
+    tried: list[_State] = []
+    optima: list[tuple[_ClassBest, int]] = []  # continued classes, with their index in ``warm``
+    failed: list[float] = []
+    kept: list[Candidate] = []
+    for c in warm.candidates:
+        if lo * (1.0 - 1e-9) <= c.path_length_m <= hi * (1.0 + 1e-9):
+            kept.append(c)
+            continue
+        best = _warm_class(ctx, c, tried)
+        if best is None:
+            failed.append(c.line_integral)
+        else:
+            optima.append((best, c.index))
+    values = [o.product for o, _k in optima] + [c.line_integral for c in kept]
+    if not values:
+        return None
+    top = min(values)
+    if any(v < top for v in failed):
+        return None
+    if lo <= problem.chord_m * (1.0 + 1e-12):
+        seg = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
+                         np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
+        if line_integral_of_polyline(problem.threats, seg, samples_per_segment=4096) < top:
+            return None
+    entries: list[tuple[float, int, Optional[_ClassBest], Optional[Candidate]]] = (
+        [(o.product, k, o, None) for o, k in optima] + [(c.line_integral, c.index, None, c) for c in kept])
+    entries.sort(key=lambda e: e[0])
+    candidates: list[Candidate] = []
+    sweep: list[SweepSample] = []
+    renumber: dict[int, int] = {}
+    for i, (_value, old_index, o, c) in enumerate(entries):
+        renumber[old_index] = i
+        if c is not None:
+            candidates.append(replace(c, index=i))
+            continue
+        if o.polished is not None:
+            path = o.polished.path_m
+            converged, reason = o.polished.converged, "" if o.polished.converged else f"polish: {o.polished.message}"
+        else:
+            path = o.state.sol.path_m(np.linspace(0.0, 1.0, 401))
+            path.setflags(write=False)
+            converged, reason = True, ""
+            sweep.append(o.state.sample(i))
+        candidates.append(Candidate(
+            index=i, signature=o.signature, path_m=path, path_length_m=o.length_m, line_integral=o.product,
+            terminal_miss_m=o.miss_m, multiplier_per_s=o.multiplier_per_s, grid_line_integral=o.guess.line_integral,
+            converged=converged, reason=reason,
+        ))
+    # A BVP solve at a given Ṽ does not depend on the bound: warm's samples inside the new range stay.
+    sweep.extend(replace(smp, candidate=renumber[smp.candidate]) for smp in warm.sweep
+                 if smp.candidate in renumber and smp.specified_speed_m <= hi * (1.0 + 1e-9))
+    sweep.sort(key=lambda smp: (smp.specified_speed_m, smp.candidate))
+    _value, _old, o, c = entries[0]
+    if c is not None:
+        # Still admissible, the old choice stands, with its dense path when it was warm's choice.
+        path = warm.path_m if c is warm.candidates[warm.chosen] else c.path_m
+        length, product, miss, mult = c.path_length_m, c.line_integral, c.terminal_miss_m, c.multiplier_per_s
+    else:
+        path = o.polished.path_m if o.polished is not None else _dense_path(ctx, o.state)
+        length, product, miss, mult = o.length_m, o.product, o.miss_m, o.multiplier_per_s
+    bound = _bound_name(problem, path, length, mult, lo, hi, upper_name)
+    return _assemble(problem, options, path, length, product, miss, mult, lo, hi, bound, sweep, candidates, 0,
+                     warm_started=True)
