@@ -453,6 +453,64 @@ class _Stages:
         self.t0 = time.perf_counter()
 
 
+def _cmd_rehearse(args: argparse.Namespace) -> int:
+    from .mission.formats import read_mission
+    from .rehearsal import rehearse_mission
+    from .scenario import load_scenario
+
+    mission = read_mission(args.mission)
+    scenario = load_scenario(args.scenario)
+    if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
+        raise InputError(f"--plot: {args.plot}: no such directory")  # refused before SITL starts
+    stages = _Stages(args.verbose)
+    current = ["check the mission"]
+
+    def stage_started(name: str) -> None:  # --verbose logs each stage when the next one starts
+        stages.log(f"rehearse: {current[0]}")
+        current[0] = name
+
+    result = rehearse_mission(mission, scenario, sitl=args.sitl, defaults=args.defaults, speedup=args.speedup,
+                              time_limit_s=args.time_limit, progress=stage_started)
+    stages.log(f"rehearse: {current[0]}")
+    summary = {"mission": args.mission, "scenario": args.scenario, **result.summary()}
+    if args.plot is not None:
+        from .rehearsal.plot import write_rehearsal_plot
+
+        summary["plot"] = str(write_rehearsal_plot(result, args.plot))
+        stages.log("plot")
+    missing = [w for w in result.waypoints if w not in result.reached]
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    elif not args.quiet:
+        reached = len(result.waypoints) - len(missing)
+        print(f"{args.mission}: {reached}/{len(result.waypoints)} waypoints reached"
+              f"{' in order' if result.all_reached else ''}, flight {result.flight_time_s:.0f} s, "
+              f"wall {result.wall_time_s:.0f} s at {result.speedup:g}x")
+        low = result.minimum
+        if low is not None:
+            lat, lon = result.minimum_lat_lon_deg
+            print(f"lowest clearance past the first waypoint: {low.clearance_m:.1f} m (requested "
+                  f"{result.requested_clearance_m:g} m) at {low.distance_m / 1000:.2f} km along the track "
+                  f"({lat:.6f}, {lon:.6f}), t = {low.time_s:.1f} s")
+        stretches = result.below_requested_stretches()
+        print(f"below {result.requested_clearance_m:g} m: {100 * result.fraction_below:.1f} % of the flight past the "
+              f"first waypoint" + (", at " + ", ".join(f"{a / 1000:.2f}-{b / 1000:.2f} km ({c:.1f} m)"
+                                                      for a, b, c in stretches) if stretches else ""))
+        dev = summary["horizontal_deviation_m"], summary["vertical_deviation_m"]
+        print(f"deviation from the legs: horizontal median {dev[0]['median']} m, max {dev[0]['max']} m; vertical "
+              f"median {dev[1]['median']} m, max {dev[1]['max']} m (most below the plan {dev[1]['most_below_plan']} m)")
+        for note in result.notes:
+            print(f"note: {note}")
+        if args.plot is not None:
+            print(f"wrote {summary['plot']}")
+    if missing or not result.all_reached:
+        what = f"waypoints {', '.join(map(str, missing))} not reached" if missing else "waypoints reached out of order"
+        print(f"gcsplan: error: rehearse: flight: {what} (reached: {', '.join(map(str, result.reached))})",
+              file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``gcsplan`` and its subcommands."""
     parser = _Parser(
@@ -513,6 +571,18 @@ def build_parser() -> argparse.ArgumentParser:
     _link_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_download)
+
+    p = sub.add_parser("rehearse", help="fly a mission in an ArduPilot SITL and measure the flown clearance and track")
+    p.add_argument("mission", metavar="MISSION", help="mission file (.waypoints or .plan) with its home")
+    p.add_argument("--scenario", metavar="S", required=True, help="scenario giving the terrain and the requested clearance")
+    p.add_argument("--sitl", metavar="BINARY", required=True, help="ArduPilot SITL executable, e.g. build/sitl/bin/arduplane")
+    p.add_argument("--defaults", metavar="PARM", help="SITL parameter defaults file (--defaults), e.g. plane.parm")
+    p.add_argument("--speedup", metavar="X", type=float, default=10.0, help="simulation speed-up (default 10)")
+    p.add_argument("--time-limit", metavar="S", type=float, default=None,
+                   help="wall seconds for the whole run (default: 60 + twice the planned flight time / speed-up)")
+    p.add_argument("--plot", metavar="FILE", help="write the flown against the planned profile over the terrain (PNG)")
+    _common(p)
+    p.set_defaults(func=_cmd_rehearse)
     return parser
 
 
