@@ -190,6 +190,39 @@ def test_cli_missing_binary_is_one_line_exit_2(tmp_path, capsys):
                    f"SITL executable, e.g. build/sitl/bin/arduplane)\n")
 
 
+def test_cli_mission_without_home_is_one_line_exit_2(tmp_path, capsys):
+    (tmp_path / "short.toml").write_text(_scenario_text())
+    write_mission(_plan(gcsplan.load_scenario(tmp_path / "short.toml")), tmp_path / "m.plan")
+    plan = json.loads((tmp_path / "m.plan").read_text())
+    del plan["mission"]["plannedHomePosition"]
+    (tmp_path / "nohome.plan").write_text(json.dumps(plan))
+    status = main(["rehearse", str(tmp_path / "nohome.plan"), "--scenario", str(tmp_path / "short.toml"),
+                   "--sitl", str(tmp_path / "no-such-arduplane")])
+    assert status == 2
+    assert capsys.readouterr().err == f"gcsplan: error: {tmp_path / 'nohome.plan'}: mission.plannedHomePosition: missing\n"
+
+
+def test_a_px4_mission_is_refused(tmp_path):
+    scenario = _ridge_scenario(tmp_path)
+    mission = dataclasses.replace(_plan(scenario), autopilot="px4")
+    with pytest.raises(gcsplan.InputError, match=r"^rehearse: mission: autopilot: ArduPilot SITL flies ArduPilot missions"):
+        gcsplan.rehearse_mission(mission, scenario, sitl="/nonexistent/arduplane")
+
+
+def test_a_simulator_that_exits_at_once_is_one_line_exit_1(tmp_path, capsys, started):
+    fake = tmp_path / "arduplane"
+    fake.write_text("#!/bin/sh\necho 'cannot open eeprom.bin'\nexit 3\n")
+    fake.chmod(0o755)
+    (tmp_path / "short.toml").write_text(_scenario_text())
+    write_mission(_plan(gcsplan.load_scenario(tmp_path / "short.toml")), tmp_path / "m.waypoints")
+    status = main(["rehearse", str(tmp_path / "m.waypoints"), "--scenario", str(tmp_path / "short.toml"),
+                   "--sitl", str(fake)])
+    assert status == 1
+    assert capsys.readouterr().err == ("gcsplan: error: rehearse: sitl: exited with status 3 before its first heartbeat "
+                                       "(cannot open eeprom.bin)\n")
+    assert len(started) == 1
+
+
 def test_default_time_limit_follows_the_planned_time(tmp_path):
     scenario = _ridge_scenario(tmp_path)
     mission = _plan(scenario)

@@ -39,9 +39,9 @@ from typing import Any, Callable, Optional
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError, LinkError, OutOfTerrainError, RehearsalError, RehearsalTimeoutError
+from ..errors import InputError, LinkTimeoutError, OutOfTerrainError, RehearsalError, RehearsalTimeoutError
 from ..mission.items import MavCmd, MavFrame, Mission, canonical_frame
-from ..scenario import Scenario
+from ..scenario import Autopilot, Scenario
 from .figures import (ClearanceMinimum, along_track_m, clearance_minimum, flown_clearance_m, leg_deviation_m,
                       time_fraction_below)
 
@@ -55,6 +55,7 @@ _MSG_GLOBAL_POSITION_INT = 33
 _MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 _MAV_MODE_FLAG_SAFETY_ARMED = 128
 _FIXED_WING, _GROUND_ROVER = 1, 10
+_MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 _AUTO_PLANE_ROVER, _AUTO_COPTER = 10, 3
 _SLOWEST_GUESS_M_S = 10.0  # when a mission says no speed: ArduPlane's AIRSPEED_MIN default, a pessimistic pace
 
@@ -298,6 +299,9 @@ def _check(mission: object, scenario: object) -> tuple[Mission, Scenario]:
         raise InputError(f"rehearse: scenario: expected a Scenario, got {type(scenario).__name__}")
     if mission.mission_type != 0:
         raise InputError(f"rehearse: mission: mission_type: only missions (0) are flown, got {mission.mission_type}")
+    if mission.autopilot is not Autopilot.ARDUPILOT:
+        raise InputError(f"rehearse: mission: autopilot: ArduPilot SITL flies ArduPilot missions (item 0 is home), "
+                         f"got a {mission.autopilot.value} mission: plan it with mission.autopilot = \"ardupilot\"")
     if not _has_home(mission):
         raise InputError("rehearse: mission: home: the mission has no home position (an ArduPilot mission's item 0; "
                          "a PX4 mission needs one: gcsplan export --home LAT,LON,ALT)")
@@ -433,6 +437,25 @@ def _until_accepted(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadli
     raise _timeout(deadline, f"the vehicle did not accept {what} ({why}{'; ' + repr(text) if text else ''})")
 
 
+def _connect(process: Any, deadline: _Deadline) -> Any:
+    """The link to SITL once its first heartbeat is heard; fails at once if the process exits meanwhile."""
+    from ..link import LinkOptions, open_connection
+
+    while True:
+        status = process.exited()
+        if status is not None:
+            tail = process.log_tail(1).strip()
+            raise RehearsalError(f"rehearse: sitl: exited with status {status} before its first heartbeat"
+                                 + (f" ({tail})" if tail else ""))
+        left = deadline.left()
+        if left <= 0:
+            raise _timeout(deadline, "no heartbeat from the simulator")
+        try:
+            return open_connection(process.url, LinkOptions(heartbeat_timeout_s=max(0.1, min(2.0, left))))
+        except LinkTimeoutError:
+            continue
+
+
 def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.PathLike[str],
                      defaults: Optional[str | os.PathLike[str]] = None, speedup: float = 10.0,
                      time_limit_s: Optional[float] = None, position_rate_hz: float = 5.0,
@@ -452,7 +475,7 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
     when SITL dies or disarms mid-mission; :class:`LinkError` from the link.  SITL is always
     stopped before this returns or raises.
     """
-    from ..link import LinkOptions, open_connection, upload_mission
+    from ..link import LinkOptions, upload_mission
     from ..link.sitl import SitlHome, SitlProcess, check_sitl_binary
 
     mission, scenario = _check(mission, scenario)
@@ -475,13 +498,11 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
                               defaults=defaults)
         with process:
             say("start SITL")
-            options = LinkOptions(heartbeat_timeout_s=max(1.0, min(30.0, deadline.left())))
-            try:
-                link = open_connection(process.url, options)
-            except LinkError as exc:
-                raise RehearsalError(f"rehearse: sitl: {exc}" + (f" (SITL: {process.log_tail(1).strip()})"
-                                                                  if process.exited() is not None else "")) from None
+            link = _connect(process, deadline)
             with link:
+                if link.target_autopilot != _MAV_AUTOPILOT_ARDUPILOTMEGA:
+                    raise RehearsalError(f"rehearse: sitl: the simulator's heartbeat says MAV_AUTOPILOT "
+                                         f"{link.target_autopilot}, not ArduPilot (3)")
                 say("wait for home")
                 _wait_home(link, recorder, process, deadline)
                 say("upload")
