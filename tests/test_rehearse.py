@@ -28,8 +28,16 @@ from gcsplan.link import sitl as sitl_module
 from gcsplan.mission.formats import write_mission
 from gcsplan.mission.items import Mission
 from gcsplan.planner import PlannerOptions
-from gcsplan.rehearsal import (FlownTrack, along_track_m, analyse, clearance_minimum, default_time_limit_s,
-                               flown_clearance_m, leg_deviation_m, time_fraction_below)
+from gcsplan.rehearsal import (
+    FlownTrack,
+    along_track_m,
+    analyse,
+    clearance_minimum,
+    default_time_limit_s,
+    flown_clearance_m,
+    leg_deviation_m,
+    time_fraction_below,
+)
 from sitl_fixtures.ardupilot_sitl import sitl_binary
 
 BINARY = sitl_binary()
@@ -272,7 +280,7 @@ def test_every_waypoint_is_reached_in_order(ridge_flight):
 
 @needs_sitl
 def test_reported_clearance_equals_an_independent_recomputation(ridge_flight):
-    _, scenario, result = ridge_flight
+    _, _, result = ridge_flight
     track = result.track
     # The local frame rebuilt with pyproj from the scenario's origin, and the ridge's closed form.
     to_local = Transformer.from_crs("EPSG:4326", f"+proj=tmerc +lat_0={LAT0} +lon_0={LON0} +k_0=1 +x_0=0 +y_0=0 "

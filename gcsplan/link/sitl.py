@@ -20,13 +20,13 @@ import math
 import os
 import socket
 import subprocess
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
 
 from ..errors import InputError, RehearsalError
 
-__all__ = ["SitlHome", "SitlProcess", "free_udp_port", "check_sitl_binary"]
+__all__ = ["SitlHome", "SitlProcess", "check_sitl_binary", "free_udp_port"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -96,8 +96,8 @@ class SitlProcess:
     """
 
     def __init__(self, binary: str | os.PathLike[str], workdir: str | os.PathLike[str], *, home: SitlHome,
-                 speedup: float = 1.0, defaults: Optional[str | os.PathLike[str]] = None, model: Optional[str] = None,
-                 port: Optional[int] = None, instance: Optional[int] = None, extra_args: Sequence[str] = (),
+                 speedup: float = 1.0, defaults: str | os.PathLike[str] | None = None, model: str | None = None,
+                 port: int | None = None, instance: int | None = None, extra_args: Sequence[str] = (),
                  stop_timeout_s: float = 10.0):
         if isinstance(speedup, bool) or not isinstance(speedup, (int, float)) or not (math.isfinite(speedup) and speedup > 0):
             raise InputError(f"sitl: speedup: must be a finite number > 0, got {speedup!r}")
@@ -113,7 +113,7 @@ class SitlProcess:
         self.instance = int(instance) if instance is not None else 20 + self.port % 70
         self.extra_args = tuple(extra_args)
         self.stop_timeout_s = float(stop_timeout_s)
-        self.process: Optional[subprocess.Popen[bytes]] = None
+        self.process: subprocess.Popen[bytes] | None = None
 
     @property
     def url(self) -> str:
@@ -121,7 +121,7 @@ class SitlProcess:
         return f"udpin:127.0.0.1:{self.port}"
 
     @property
-    def pid(self) -> Optional[int]:
+    def pid(self) -> int | None:
         """The process id once started, else None."""
         return None if self.process is None else self.process.pid
 
@@ -134,7 +134,7 @@ class SitlProcess:
             cmd += ["--defaults", str(self.defaults)]
         return cmd + list(self.extra_args)
 
-    def start(self) -> "SitlProcess":
+    def start(self) -> SitlProcess:
         """Start the process; :class:`RehearsalError` if the OS refuses."""
         self.workdir.mkdir(parents=True, exist_ok=True)
         try:
@@ -145,7 +145,7 @@ class SitlProcess:
             raise RehearsalError(f"sitl: {self.binary}: cannot start: {exc.strerror or exc}") from None
         return self
 
-    def exited(self) -> Optional[int]:
+    def exited(self) -> int | None:
         """The exit status if the process has ended, else None."""
         return None if self.process is None else self.process.poll()
 
@@ -169,7 +169,7 @@ class SitlProcess:
             process.kill()
             process.wait(timeout=self.stop_timeout_s)
 
-    def __enter__(self) -> "SitlProcess":
+    def __enter__(self) -> SitlProcess:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -6,22 +6,36 @@ legs) are pure functions in :mod:`.figures`; the profile plot is in :mod:`.plot`
 alone imports matplotlib.
 """
 
-from .figures import ClearanceMinimum, along_track_m, clearance_minimum, flown_clearance_m, leg_deviation_m, time_fraction_below
-from .run import (FlownTrack, RehearsalResult, analyse, default_time_limit_s, planned_flight_time_s, planned_positions,
-                  rehearse_mission)
+from .figures import (
+                  ClearanceMinimum,
+                  along_track_m,
+                  clearance_minimum,
+                  flown_clearance_m,
+                  leg_deviation_m,
+                  time_fraction_below,
+)
+from .run import (
+                  FlownTrack,
+                  RehearsalResult,
+                  analyse,
+                  default_time_limit_s,
+                  planned_flight_time_s,
+                  planned_positions,
+                  rehearse_mission,
+)
 
 __all__ = [
-    "rehearse_mission",
-    "RehearsalResult",
-    "FlownTrack",
-    "ClearanceMinimum",
-    "analyse",
-    "planned_positions",
-    "planned_flight_time_s",
-    "default_time_limit_s",
-    "along_track_m",
-    "flown_clearance_m",
-    "clearance_minimum",
-    "time_fraction_below",
-    "leg_deviation_m",
+                  "ClearanceMinimum",
+                  "FlownTrack",
+                  "RehearsalResult",
+                  "along_track_m",
+                  "analyse",
+                  "clearance_minimum",
+                  "default_time_limit_s",
+                  "flown_clearance_m",
+                  "leg_deviation_m",
+                  "planned_flight_time_s",
+                  "planned_positions",
+                  "rehearse_mission",
+                  "time_fraction_below",
 ]

@@ -22,10 +22,10 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "ClearanceMinimum",
     "along_track_m",
-    "flown_clearance_m",
     "clearance_minimum",
-    "time_fraction_below",
+    "flown_clearance_m",
     "leg_deviation_m",
+    "time_fraction_below",
 ]
 
 

@@ -32,21 +32,39 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError, LinkTimeoutError, OutOfTerrainError, RehearsalError, RehearsalTimeoutError
+from ..errors import (
+    InputError,
+    LinkTimeoutError,
+    OutOfTerrainError,
+    RehearsalError,
+    RehearsalTimeoutError,
+)
 from ..mission.items import MavCmd, MavFrame, Mission, canonical_frame
 from ..scenario import Autopilot, Scenario
-from .figures import (ClearanceMinimum, along_track_m, clearance_minimum, flown_clearance_m, leg_deviation_m,
-                      time_fraction_below)
+from .figures import (
+    ClearanceMinimum,
+    along_track_m,
+    clearance_minimum,
+    flown_clearance_m,
+    leg_deviation_m,
+    time_fraction_below,
+)
 
-__all__ = ["FlownTrack", "RehearsalResult", "rehearse_mission", "planned_positions", "default_time_limit_s",
-           "planned_flight_time_s"]
+__all__ = [
+    "FlownTrack",
+    "RehearsalResult",
+    "default_time_limit_s",
+    "planned_flight_time_s",
+    "planned_positions",
+    "rehearse_mission",
+]
 
 _MAV_CMD_DO_SET_MODE = 176
 _MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -133,7 +151,7 @@ class RehearsalResult:
     clearance_m: NDArray[np.float64]
     past_first_waypoint: NDArray[np.bool_]
     requested_clearance_m: float
-    minimum: Optional[ClearanceMinimum]
+    minimum: ClearanceMinimum | None
     fraction_below: float
     horizontal_m: NDArray[np.float64]
     vertical_m: NDArray[np.float64]
@@ -150,7 +168,7 @@ class RehearsalResult:
             object.__setattr__(self, name, _readonly(getattr(self, name)))
 
     @property
-    def minimum_lat_lon_deg(self) -> Optional[tuple[float, float]]:
+    def minimum_lat_lon_deg(self) -> tuple[float, float] | None:
         """Where the lowest clearance was flown, ``(lat_deg, lon_deg)``, or None."""
         if self.minimum is None:
             return None
@@ -159,10 +177,10 @@ class RehearsalResult:
 
     def summary(self) -> dict[str, Any]:
         """The figures as plain JSON-ready values (metres, seconds, degrees; NaN as None)."""
-        def num(x: float) -> Optional[float]:
+        def num(x: float) -> float | None:
             return None if not math.isfinite(x) else round(float(x), 3)
 
-        def stats(values: NDArray[np.float64]) -> dict[str, Optional[float]]:
+        def stats(values: NDArray[np.float64]) -> dict[str, float | None]:
             v = values[np.isfinite(values)]
             if v.size == 0:
                 return {"median": None, "p95": None, "max": None}
@@ -238,13 +256,13 @@ def planned_positions(mission: Mission, scenario: Scenario) -> tuple[tuple[int, 
             continue
         at_home = item.lat_deg == 0.0 and item.lon_deg == 0.0
         frame = canonical_frame(item.frame)
-        z = item.z_m + (mission.home_amsl_m if frame == MavFrame.GLOBAL_RELATIVE_ALT else 0.0)
+        item_amsl_m = item.z_m + (mission.home_amsl_m if frame == MavFrame.GLOBAL_RELATIVE_ALT else 0.0)
         if frame == MavFrame.GLOBAL_TERRAIN_ALT:
             terrain_items.append(len(seqs))
         seqs.append(item.seq)
         lat.append(mission.home_lat_deg if at_home else item.lat_deg)
         lon.append(mission.home_lon_deg if at_home else item.lon_deg)
-        alt.append(z)
+        alt.append(item_amsl_m)
     x, y = scenario.frame.geodetic_to_enu(np.array(lat), np.array(lon))
     z = np.array(alt, dtype=float)
     if terrain_items:
@@ -383,7 +401,7 @@ class _Recorder:
         return ""
 
 
-def _pump(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, timeout_s: float) -> Optional[Any]:
+def _pump(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, timeout_s: float) -> Any | None:
     """One message from the vehicle (fed to the recorder), or None after ``timeout_s``; fails if SITL died."""
     status = sitl.exited()
     if status is not None:
@@ -414,7 +432,7 @@ def _wait_home(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline) -
     raise _timeout(deadline, "the vehicle set no home (HOME_POSITION: GPS fix and EKF origin)")
 
 
-def _acked(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, command: int, wait_s: float) -> Optional[int]:
+def _acked(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, command: int, wait_s: float) -> int | None:
     """The result of the vehicle's COMMAND_ACK for ``command`` within ``wait_s``, or None."""
     end = min(time.monotonic() + wait_s, deadline.end)
     while time.monotonic() < end:
@@ -426,7 +444,7 @@ def _acked(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, comma
 
 def _until_accepted(link: Any, recorder: _Recorder, sitl: Any, deadline: _Deadline, what: str, command: int,
                     *params: float) -> None:
-    result: Optional[int] = None
+    result: int | None = None
     while deadline.left() > 0:
         _command(link, command, *params)
         result = _acked(link, recorder, sitl, deadline, command, 1.0)
@@ -457,9 +475,9 @@ def _connect(process: Any, deadline: _Deadline) -> Any:
 
 
 def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.PathLike[str],
-                     defaults: Optional[str | os.PathLike[str]] = None, speedup: float = 10.0,
-                     time_limit_s: Optional[float] = None, position_rate_hz: float = 5.0,
-                     workdir: Optional[str | os.PathLike[str]] = None, progress: Optional[Progress] = None) -> RehearsalResult:
+                     defaults: str | os.PathLike[str] | None = None, speedup: float = 10.0,
+                     time_limit_s: float | None = None, position_rate_hz: float = 5.0,
+                     workdir: str | os.PathLike[str] | None = None, progress: Progress | None = None) -> RehearsalResult:
     """Fly ``mission`` in the ArduPilot SITL executable ``sitl`` over ``scenario``'s terrain and measure it.
 
     ``defaults``: a SITL parameter file (``--defaults``, e.g. ArduPilot's ``plane.parm``);
@@ -544,7 +562,7 @@ def recorder_track(recorder: _Recorder) -> FlownTrack:
 
 
 def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached: tuple[int, ...],
-            reached_times_s: tuple[float, ...], planned: Optional[tuple[tuple[int, ...], NDArray[np.float64]]] = None,
+            reached_times_s: tuple[float, ...], planned: tuple[tuple[int, ...], NDArray[np.float64]] | None = None,
             wall_time_s: float = math.nan, speedup: float = math.nan, command: tuple[str, ...] = ()) -> RehearsalResult:
     """The figures of a flown ``track`` of ``mission`` over ``scenario`` (no I/O: usable on a synthetic track).
 
