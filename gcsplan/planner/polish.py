@@ -59,6 +59,8 @@ Box = tuple[float, float, float, float]
 _SPACING_WEIGHT = 0.1
 # Outer iterations of the augmented Lagrangian per level.
 _OUTER = 25
+# L-BFGS-B's relative reduction tolerance on the levels that only start the next one.
+_LEVEL_FTOL = 1e-8
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -216,7 +218,7 @@ def _bounds(level: _Level, area_m: Optional[Box], inner: int) -> Optional[list[t
 
 
 def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Optional[Box], multiplier: float,
-                 max_iterations: int) -> tuple[NDArray[np.float64], float, float, bool, str]:
+                 max_iterations: int, ftol: float = 1e-10) -> tuple[NDArray[np.float64], float, float, bool, str]:
     """One level: the augmented Lagrangian over L-BFGS-B; returns path, multiplier, violation, ok, message."""
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
@@ -232,7 +234,7 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Optional[Bo
     message = "augmented Lagrangian: no convergence"
     for _ in range(_OUTER if bounded else 1):
         res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
-                       options={"maxiter": max_iterations, "maxcor": 20, "ftol": 1e-10, "gtol": 1e-7})
+                       options={"maxiter": max_iterations, "maxcor": 20, "ftol": ftol, "gtol": 1e-7})
         u = res.x
         length = _length(_vertices(level, u))
         g_hi, g_lo = length - hi, lo - length
@@ -260,13 +262,17 @@ def polish_path(
     field: ThreatField, path_m: NDArray[np.float64], *, area_m: Optional[Box],
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
     segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
+    ftol: float = 1e-10,
 ) -> PolishedPath:
     """The best polyline near ``path_m`` ``(2, n)`` (A first, B last) inside ``area_m`` (module docstring).
 
     ``length_range_m`` ``(L_min, L_max)`` metres (``L_max`` may be ``inf``; ``L_min <= |AB|``
     does not constrain); ``multiplier_per_s`` the starting length multiplier (``H`` of (19));
     ``segments`` the final number of segments, reached by doubling from ``coarsest_segments``;
-    ``gauss_points`` per segment; ``max_iterations`` of L-BFGS-B per inner solve.  Points of
+    ``gauss_points`` per segment; ``max_iterations`` of L-BFGS-B per inner solve; ``ftol`` its
+    relative reduction tolerance on the final level (the levels before it, which only start the
+    next one, stop at ``_LEVEL_FTOL``: measured, 1e-8 there changes the final value by < 1e-7
+    relative and saves a third of the polish).  Points of
     ``path_m`` outside the area are moved to its nearest point first.  Non-convergence is reported
     in the result, not raised.
     """
@@ -298,7 +304,8 @@ def polish_path(
         level = _Level(field=field, start_m=a, goal_m=b, origin_m=0.5 * (a + b), scale_m=chord, value_scale=scale,
                        spacing_weight=_SPACING_WEIGHT * scale * m / max(_length(p), chord) ** 2,
                        length_range_m=(lo, hi), gauss_points=gauss_points)
-        p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations)
+        level_ftol = ftol if m == segments else max(ftol, _LEVEL_FTOL)
+        p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations, level_ftol)
     p.setflags(write=False)
     value = polyline_integral_and_gradient(field, p, gauss_points)[0]
     return PolishedPath(path_m=p, line_integral=value, length_m=_length(p), multiplier_per_s=multiplier,

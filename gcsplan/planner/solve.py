@@ -86,6 +86,8 @@ _SPREAD_LIMIT = 1e-3
 # Segments of the coarse and of the final polish of a class held by the planning area.
 _POLISH_COARSE_SEGMENTS = 50
 _POLISH_SEGMENTS = 400
+# L-BFGS-B's tolerance for the coarse polish, a screening (its values are compared at 2 %).
+_COARSE_FTOL = 1e-8
 # Coarsely polished classes within this factor of the best known value are polished finely.
 _POLISH_KEEP = 1.02
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
@@ -124,7 +126,10 @@ class PlannerOptions:
     ``class_cost_ratio``: classes whose grid line integral exceeds the best class's by more
     than this factor are not refined (they cannot win; the BVP solves are the planner's cost);
     ``sweep_points``: specified speeds sampled for the sweep table (0: no sweep);
-    ``tol``: ``solve_bvp`` tolerance; ``max_nodes``: its mesh limit;
+    ``tol``: ``solve_bvp`` tolerance (the line integral is stationary at an extremal, so its error
+    is second order in the path's: measured, 1e-5 instead of 1e-6 moves the chosen value by
+    < 3e-8 relative on the seed's and on 10- and 100-threat fields, and cuts the solves by a
+    third); ``max_nodes``: its mesh limit;
     ``terminal_weight``: the seed's ``k`` of (18)/(21) in 1/(s m²), or ``None`` for the hard
     terminal condition ``x(1) = B`` (the limit ``k -> ∞``);
     ``terminal_tolerance_m``: largest terminal miss ``|x(1) - B|`` of a converged sample, metres;
@@ -137,7 +142,7 @@ class PlannerOptions:
     homotopy_threats: int = 3
     class_cost_ratio: float = 1.5
     sweep_points: int = 8
-    tol: float = 1e-6
+    tol: float = 1e-5
     max_nodes: int = 2000
     terminal_weight: Optional[float] = None
     terminal_tolerance_m: float = 1e-3
@@ -696,7 +701,7 @@ def _coarse_polish(ctx: _Context, guess: GridPath, st: Optional[_State]) -> Opti
     problem = ctx.problem
     mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
     done = polish_path(problem.threats, _smooth(guess.path_m), area_m=problem.area_m, length_range_m=(ctx.lo, ctx.hi),
-                       multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS)
+                       multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS, ftol=_COARSE_FTOL)
     if done.length_violation_m > 1e-6 * problem.chord_m:
         return None
     return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
