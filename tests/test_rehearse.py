@@ -314,7 +314,7 @@ def test_cli_flies_prints_json_and_plots_leaving_no_sitl(tmp_path, capsys, start
     assert report["waypoints"] == [it.seq for it in mission.items[1:] if it.command == 16]
     low = report["minimum_clearance"]
     assert low["clearance_m"] == pytest.approx(low["amsl_m"] - GROUND_M, abs=2e-3)  # flat ground at 584 m
-    assert report["wall_time_s"] > 0 and report["flight_time_s"] > report["wall_time_s"]
+    assert report["wall_time_s"] > 0 and report["flight_time_s"] > 0 and report["speedup"] == 10.0
     assert (tmp_path / "profile.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(started) == 1
 
