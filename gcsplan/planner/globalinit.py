@@ -303,7 +303,7 @@ def cut_edges(graph: GridGraph, origin_m: NDArray[np.float64], direction: NDArra
 
 def homotopy_grid_paths(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    centres_m: NDArray[np.float64],
+    centres_m: NDArray[np.float64], iterations: int = 6, forced_iterations: int = 3,
 ) -> tuple[tuple[GridPath, tuple[int, ...]], ...]:
     """Length-constrained grid paths, one per distinct homotopy class, best (grid cost) first.
 
@@ -311,12 +311,15 @@ def homotopy_grid_paths(
     centres in ``centres_m`` ``(2, K)`` the path forced to those sides by cuts (a ray from each
     centre, perpendicular to AB, on the side the path must not pass); each with its
     :func:`winding_signature` about ``centres_m``.  Paths longer than ``max_length_m`` (a
-    class the bound does not admit on this grid) are left out.
+    class the bound does not admit on this grid) are left out.  ``iterations`` and
+    ``forced_iterations``: bisection steps on ``λ`` of the free class and of the forced ones
+    (measured on the seed's example and on 10- and 100-threat fields: 8 and 5 find the same
+    classes and optima with 25 % more Dijkstra runs).
     """
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])
     found: dict[tuple[int, ...], GridPath] = {}
-    trials = [length_constrained_grid_path(graph, start_m, goal_m, max_length_m)]
+    trials = [length_constrained_grid_path(graph, start_m, goal_m, max_length_m, iterations=iterations)]
     # The forced classes start their λ search at the free class's λ, with fewer bisection steps:
     # the BVP meets the bound exactly, the grid only has to find the class's basin.
     hint = trials[0].multiplier_per_s if trials[0] is not None else None
@@ -327,8 +330,8 @@ def homotopy_grid_paths(
         for i in range(k):
             blocked |= cuts[i][(choice >> i) & 1]
         # A start or goal sitting on a cut disconnects them: that class is left out.
-        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked, iterations=5,
-                                                   multiplier_hint=hint))
+        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked,
+                                                   iterations=forced_iterations, multiplier_hint=hint))
     for p in trials:
         if p is None or p.length_m > max_length_m * (1.0 + 1e-9):
             continue

@@ -541,6 +541,19 @@ def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> Option
         return _finish_at(ctx, free, hi if free.length_m > hi else lo, tried)
     if st.sol.multiplier_per_s > 0.0 and length0 >= hi * (1 - 1e-12):
         return st
+    if st.sol.multiplier_per_s > 0.0 and guess.multiplier_per_s > 0.0 and math.isfinite(hi):
+        # Longer is cheaper, and the grid's own geodesic needed λ > 0 to meet the bound: continue
+        # to the bound first.  Where H is still > 0 there the bound is the class's optimum (KKT)
+        # and the free-length solve, which would run past it, is saved (measured: 1.7 -> 0.5 M
+        # field evaluations on the seed's example); else the free optimum lies between, and is
+        # solved from the bound's solution.
+        at_hi = _continue(ctx, st, hi, tried)
+        if at_hi.converged and at_hi.sol.multiplier_per_s > 0.0:
+            return at_hi
+        if at_hi.converged:
+            free = _free(ctx, *_restart(at_hi, at_hi.length_m), at_hi.length_m)
+            tried.append(free)
+            return free if in_range(free) else at_hi
     free = _free(ctx, *_restart(st, length0), length0)
     tried.append(free)
     if in_range(free):
