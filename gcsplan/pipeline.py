@@ -30,7 +30,9 @@ what the separate stages do not see:
    those of the scenario's own field (:meth:`~gcsplan.planner.PathPlan.rated_on`).
 5. **Nothing flies.**  The error names the risk-optimal path's first unflyable stretch (distance
    along the path and position) and the smallest change of each single limit that makes that
-   path flyable (:func:`gcsplan.feasibility.limit_changes`).
+   path flyable (:func:`gcsplan.feasibility.limit_changes`), each verified by planning the
+   scenario again with it (a path re-planned for the new limit can differ: then the value that
+   re-plan asks for is taken, at most three rounds; a change that never plans is left out).
 
 Every fallback is recorded in ``MissionPlan.notes``.  The extra work is paid only when the
 first trajectory is infeasible.
@@ -45,7 +47,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .errors import InfeasibleError, PlanningError
+from .errors import GcsplanError, InfeasibleError, PlanningError
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
 from .mission.build import BuiltMission, mission_from_scenario
 from .mission.takeoff import TakeoffCheck, check_takeoff
@@ -317,7 +319,73 @@ def _penalty(fail: _Unflyable, strength: float, chord_m: float) -> GaussianThrea
     return GaussianThreat(x_m=x, y_m=y, alpha=alpha, beta=beta, gamma=beta)
 
 
-def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int) -> InfeasibleError:
+class _NothingFlies(InfeasibleError):
+    """No flyable trajectory (internal carrier): the one-line reason and the changes it suggests."""
+
+    def __init__(self, reason: str, changes: tuple[LimitChange, ...]):
+        self.reason = reason
+        self.changes = changes
+        super().__init__(_nothing_flies_message(reason, changes))
+
+
+def _nothing_flies_message(reason: str, changes: tuple[LimitChange, ...]) -> str:
+    if changes:
+        return f"{reason}; any one of these makes it flyable: " + ", ".join(str(c) for c in changes)
+    return f"{reason}; no change of a single limit makes it flyable"
+
+
+# Where each suggested change goes in a scenario: (part, field).
+_CHANGE_FIELDS = {
+    "altitude.ceiling_m": ("altitude", "ceiling_m"),
+    "altitude.clearance_m": ("altitude", "clearance_m"),
+    "vehicle.max_climb_m_s": ("vehicle", "max_climb_m_s"),
+    "vehicle.max_descent_m_s": ("vehicle", "max_descent_m_s"),
+    "vehicle.speed_m_s[0]": ("vehicle", "speed_min_m_s"),
+}
+
+# Rounds of planning again with a suggested change, each taking the value the re-plan asks for.
+_CHANGE_ROUNDS = 3
+
+
+def _with_change(scenario: Scenario, key: str, value: float) -> Optional[Scenario]:
+    """``scenario`` with one limit changed, or None when the value is not a valid limit there."""
+    part, name = _CHANGE_FIELDS[key]
+    try:
+        return replace(scenario, **{part: replace(getattr(scenario, part), **{name: value})})
+    except ValueError:
+        return None
+
+
+def _verified_changes(run: _Run, changes: tuple[LimitChange, ...]) -> tuple[LimitChange, ...]:
+    """The changes that, applied alone, make the scenario plan: each is planned again with it, and
+    when the re-plan meets another unflyable stretch the value it asks for is taken instead (a
+    path re-planned for the new limit can differ from the one the change was computed on); a
+    change that still fails after :data:`_CHANGE_ROUNDS` rounds is left out."""
+    out = []
+    for change in changes:
+        value = change.value
+        for _ in range(_CHANGE_ROUNDS):
+            changed = _with_change(run.scenario, change.key, value)
+            if changed is None:
+                break
+            try:
+                plan_mission(changed, planner_options=run.planner_options, trajectory_options=run.trajectory_options,
+                             max_replans=run.max_replans, _suggest=False)
+            except _NothingFlies as exc:
+                again = [c.value for c in exc.changes if c.key == change.key]
+                if not again:
+                    break
+                step = 0.1 if change.relation == ">=" else -0.1
+                value = max(again[0], value + step) if step > 0 else min(again[0], value + step)
+                continue
+            except GcsplanError:
+                break
+            out.append(replace(change, value=round(value, 1)))
+            break
+    return tuple(out)
+
+
+def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int, suggest: bool) -> _NothingFlies:
     """The error when no path flies: where the risk-optimal path fails, what was tried, what would fix it."""
     sc = run.scenario
     sf = first.shortfall
@@ -326,16 +394,13 @@ def _nothing_flies(run: _Run, first: _Unflyable, tried: int, rounds: int) -> Inf
         first.stations, run.limits, speed, min_speed_m_s=sc.vehicle.speed_min_m_s,
         max_time_s=sc.vehicle.flight_time_max_s, max_length_m=math.inf if sc.max_length_m is None else sc.max_length_m,
     )
-    if changes:
-        fix = "any one of these makes it flyable: " + ", ".join(str(c) for c in changes)
-    else:
-        fix = "no change of a single limit makes it flyable"
+    if suggest:
+        changes = _verified_changes(run, changes)
     paths = f"{tried} other path{'' if tried == 1 else 's'}"
     replans = f"{rounds} re-plan{'' if rounds == 1 else 's'} around the unflyable stretches"
-    return InfeasibleError(
-        f"{sf.message} {_where(sc, first.stations, sf.index)}, even at the slowest admissible speed"
-        f" {speed:.4g} m/s; {paths} and {replans} found nothing flyable; {fix}"
-    )
+    reason = (f"{sf.message} {_where(sc, first.stations, sf.index)}, even at the slowest admissible speed"
+              f" {speed:.4g} m/s; {paths} and {replans} found nothing flyable")
+    return _NothingFlies(reason, changes)
 
 
 # Speed steps (relative) tried below the fastest flyable speed when the mission cannot be built there.
@@ -391,6 +456,7 @@ def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
     progress: Optional[Callable[[int, int], None]] = None, max_replans: int = 3, max_detours: int = 3,
+    _suggest: bool = True,
 ) -> MissionPlan:
     """Plan ``scenario`` end to end (module docstring).  Raises what the stages raise.
 
@@ -436,7 +502,7 @@ def plan_mission(
                 )
                 outcome = last
         if isinstance(outcome, _Unflyable):
-            raise _nothing_flies(run, first, tried, rounds)
+            raise _nothing_flies(run, first, tried, rounds, _suggest)
     flight = outcome
     if flight.speed.limited_at_m is not None:
         run.notes.append(
