@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from scipy.integrate import simpson
 
 from ..errors import PlanningError
+from ._blas import single_blas_thread
 from .bvp import BvpSolution, Scaling, initial_state, solve_fixed_length, solve_free_length
 from .globalinit import (
     GridPath,
@@ -858,6 +859,14 @@ def plan_path(
         raise TypeError(f"planner: options: expected PlannerOptions, got {type(options).__name__}")
     if warm is not None and not isinstance(warm, PathPlan):
         raise TypeError(f"planner: warm: expected PathPlan or None, got {type(warm).__name__}")
+    # One BLAS thread: the planner's dense algebra is small (see gcsplan.planner._blas).
+    with single_blas_thread():
+        return _plan(problem, options, progress, warm)
+
+
+def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[Callable[[int, int], None]],
+          warm: Optional[PathPlan]) -> PathPlan:
+    """:func:`plan_path` after its argument checks."""
     lo, hi, upper_name = _length_range(problem, options)
     if warm is not None:
         warmed = _warm_plan(problem, options, warm)
