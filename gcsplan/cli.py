@@ -333,17 +333,22 @@ def _check_vehicle_home(link, mission, options, args):
     return home
 
 
+_CLEAR_TYPES = {"auto": 0, "mission": 0, "fence": 1, "rally": 2, "all": 255}
+
+
 def _cmd_upload(args: argparse.Namespace) -> int:
     from .link import clear_mission, open_connection, upload_mission, verify_mission
     from .link.api import check_mission
+    from .mission.fence_items import uploads_for
     from .mission.formats import read_mission
 
     options = _link_options(args)
     if args.clear:
         if args.mission:
             raise _UsageError("gcsplan upload: --clear takes no MISSION")
-        result = clear_mission(args.connect, options=options)
-        print(_as_json(result) if args.json else f"{args.connect}: mission cleared")
+        result = clear_mission(args.connect, _CLEAR_TYPES[args.type], options=options)
+        what = {"auto": "mission", "all": "mission, fence and rally points"}.get(args.type, args.type)
+        print(_as_json(result) if args.json else f"{args.connect}: {what} cleared")
         return EXIT_OK
     if not args.mission:
         raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
@@ -351,35 +356,57 @@ def _cmd_upload(args: argparse.Namespace) -> int:
     mission = check_mission(read_mission(args.mission), args.mission)  # before any byte goes on the link
     if not (args.home_tolerance >= 0.0):
         raise InputError(f"--home-tolerance: must be a number >= 0, got {args.home_tolerance}")
-    progress = _Progress("upload", not args.quiet and not args.json)
+    # The fence and rally points first, so the mission is never flown against an old fence.
+    transfers, left_out = uploads_for(mission, args.type, args.mission)
+    for note in left_out:
+        if not args.quiet:
+            print(f"gcsplan: note: {note}", file=sys.stderr)
+    for piece in transfers:
+        check_mission(piece, args.mission)
+    results = []
     with open_connection(args.connect, options) as link:
         stages.log("connect (heartbeat)")
         home = _check_vehicle_home(link, mission, options, args)
-        try:
-            uploaded = upload_mission(link, mission, options, progress)
-        finally:
-            progress.close()
-        stages.log("upload")
-        verified = None
-        if args.verify:
-            progress = _Progress("verify", not args.quiet and not args.json)
+        for piece in transfers:
+            kind = _TYPE_NAMES[piece.mission_type]
+            progress = _Progress(f"upload {kind}", not args.quiet and not args.json)
             try:
-                verified = verify_mission(link, mission, options, progress, opaque_id=uploaded.opaque_id)
+                uploaded = upload_mission(link, piece, options, progress)
             finally:
                 progress.close()
-            stages.log("verify")
+            stages.log(f"upload {kind}")
+            verified = None
+            if args.verify:
+                progress = _Progress(f"verify {kind}", not args.quiet and not args.json)
+                try:
+                    verified = verify_mission(link, piece, options, progress, opaque_id=uploaded.opaque_id)
+                finally:
+                    progress.close()
+                stages.log(f"verify {kind}")
+            results.append((kind, uploaded, verified))
+    failed = [v for _k, _u, v in results if v is not None and not v.ok]
     if args.json:
-        print(_as_json({"upload": uploaded, "verify": verified, "vehicle_home": home}))
+        out = {"vehicle_home": home, "transfers": [{"type": k, "upload": u, "verify": v} for k, u, v in results]}
+        mission_part = [(u, v) for k, u, v in results if k == "mission"]
+        if mission_part:  # the mission's own figures stay where they were
+            out["upload"], out["verify"] = mission_part[0]
+        print(_as_json(out))
     elif not args.quiet:
-        print(f"{args.mission}: {uploaded.item_count} items accepted by system {uploaded.target_system}"
-              f" in {uploaded.elapsed_s:.2f} s")
-        if verified is not None:
-            print(verified.message)
-    if verified is not None and not verified.ok:
+        for kind, uploaded, verified in results:
+            what = "items" if kind == "mission" else f"{kind} items"
+            print(f"{args.mission}: {uploaded.item_count} {what} accepted by system {uploaded.target_system}"
+                  f" in {uploaded.elapsed_s:.2f} s")
+            if verified is not None:
+                print(verified.message)
+    if failed:
         if args.json or args.quiet:
-            print(f"gcsplan: error: {verified.message}", file=sys.stderr)
+            for verified in failed:
+                print(f"gcsplan: error: {verified.message}", file=sys.stderr)
         return EXIT_FAILURE
     return EXIT_OK
+
+
+_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 
 def _cmd_download(args: argparse.Namespace) -> int:
@@ -388,28 +415,42 @@ def _cmd_download(args: argparse.Namespace) -> int:
 
     from .link import download_mission, open_connection
     from .link.home import read_home
+    from .mission.fence_items import with_downloads
     from .mission.formats import format_of, write_mission
     from .scenario import Autopilot
 
+    if args.type not in ("mission", "all"):
+        raise _UsageError(f"gcsplan download: --type: expected 'mission' or 'all', got {args.type!r}")
     format_of(args.out)  # an unwritable extension is refused before the link is opened
     options = _link_options(args)
-    progress = _Progress("download", not args.quiet and not args.json)
     home = None
+    extra: dict[int, object] = {}
     with open_connection(args.connect, options) as link:
-        try:
-            mission = download_mission(link, options=options, progress=progress)
-        finally:
-            progress.close()
+        for mission_type in ((0, 1, 2) if args.type == "all" else (0,)):
+            progress = _Progress(f"download {_TYPE_NAMES[mission_type]}", not args.quiet and not args.json)
+            try:
+                got = download_mission(link, mission_type, options=options, progress=progress)
+            finally:
+                progress.close()
+            if mission_type == 0:
+                mission = got
+            else:
+                extra[mission_type] = got
         if mission.autopilot is Autopilot.PX4 and mission.mission_type == 0 and not math.isfinite(mission.home_amsl_m):
             home = read_home(link, options)  # PX4 has no home item: ask for HOME_POSITION
             if home is not None:
                 mission = dataclasses.replace(mission, home_lat_deg=home.lat_deg, home_lon_deg=home.lon_deg,
                                               home_amsl_m=home.amsl_m)
+    if extra:
+        mission = with_downloads(mission, extra.get(1), extra.get(2), args.connect)  # type: ignore[arg-type]
     path = write_mission(mission, args.out)
     if args.json:
-        print(_as_json({"connect": args.connect, "out": str(path), "items": len(mission), "vehicle_home": home}))
+        print(_as_json({"connect": args.connect, "out": str(path), "items": len(mission), "vehicle_home": home,
+                        "fence_items": len(extra[1]) if 1 in extra else None,  # type: ignore[arg-type]
+                        "rally_items": len(extra[2]) if 2 in extra else None}))  # type: ignore[arg-type]
     elif not args.quiet:
-        print(f"{args.connect}: wrote {len(mission)} items to {path}")
+        more = "".join(f", {len(m)} {_TYPE_NAMES[t]} items" for t, m in sorted(extra.items()))  # type: ignore[arg-type]
+        print(f"{args.connect}: wrote {len(mission)} items{more} to {path}")
     return EXIT_OK
 
 
@@ -561,6 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--verify", action="store_true", help="read the mission back and compare it item by item")
     p.add_argument("--clear", action="store_true", help="clear the vehicle's mission instead of uploading")
+    p.add_argument("--type", choices=("auto", "mission", "fence", "rally", "all"), default="auto",
+                   help="what to upload (or clear): auto (default) what the file holds, fence and rally points first;"
+                        " all also clears the vehicle's of a type the file lacks")
     _link_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_upload)
@@ -568,6 +612,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("download", help="download the vehicle's mission over MAVLink")
     p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string")
     p.add_argument("--out", metavar="FILE", required=True, help="mission file to write (.waypoints or .plan)")
+    p.add_argument("--type", choices=("mission", "all"), default="mission",
+                   help="mission (default) or all: also the fence and rally points (a .plan holds them)")
     _link_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_download)

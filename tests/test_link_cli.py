@@ -71,3 +71,28 @@ def test_upload_and_verify_over_a_serial_port(tmp_path, capsys, form):
         assert main(["upload", str(path), "--connect", url, "--verify", "--quiet"]) == 0, capsys.readouterr().err
         assert wire_keys(vehicle.holds(0)) == wire_keys(expected_wire(mission))
         assert vehicle.error is None
+
+
+def test_upload_and_download_carry_a_plans_fence_and_rally_points(tmp_path, capsys):
+    from gcsplan.mission.formats import read_mission
+
+    source = Path(__file__).resolve().parent / "golden" / "fenced.plan"
+    planned = read_mission(source)
+    assert not planned.geofence.is_empty and planned.rally_points
+    with UdpVehicle(FakeVehicle(ARDUPILOT, uptime_s=60.0)) as vehicle:
+        assert main(["upload", str(source), "--connect", vehicle.url, "--verify", "--quiet"]) == 0
+        # what the vehicle holds: the mission, and the fence and rally items (uploaded first)
+        assert len(vehicle.holds(0)) == len(planned.items)
+        assert len(vehicle.holds(1)) > 0 and len(vehicle.holds(2)) == len(planned.rally_points)
+        back = tmp_path / "back.plan"
+        assert main(["download", "--connect", vehicle.url, "--out", str(back), "--type", "all", "--quiet"]) == 0
+        got = read_mission(back)
+        assert got.geofence.polygons == planned.geofence.polygons
+        assert got.geofence.circles == planned.geofence.circles
+        assert [(p.lat_deg, p.lon_deg) for p in got.rally_points] == [(p.lat_deg, p.lon_deg) for p in planned.rally_points]
+        # --type mission leaves the fence on the vehicle alone and says what stayed off the link
+        capsys.readouterr()
+        assert main(["upload", str(source), "--connect", vehicle.url, "--type", "mission"]) == 0
+        assert "gcsplan: note: " in capsys.readouterr().err
+        assert main(["upload", "--clear", "--type", "all", "--connect", vehicle.url, "--quiet"]) == 0
+        assert vehicle.holds(0) == () and vehicle.holds(1) == () and vehicle.holds(2) == ()
