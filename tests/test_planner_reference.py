@@ -133,3 +133,36 @@ def test_a_fine_field_of_300_small_threats_matches_the_reference():
     check(plan, ref)
     assert plan.active_bound == ActiveBound.MAX_LENGTH
     assert plan.path_length_m == pytest.approx(28e3, rel=1e-6)
+
+
+def bench_field(count, seed):
+    """``random_threat_field(count, 20000, seed)`` of bench/fmm_baseline.py (the bench needs scikit-fmm)."""
+    rng = np.random.default_rng(seed)
+    threats = []
+    for i in range(count):
+        x, y = rng.uniform(0.0, 20000.0, 2)
+        if i % 2 == 0:
+            rx, ry = rng.uniform(300.0, 1500.0, 2)
+            threats.append(GaussianThreat(x_m=x, y_m=y, alpha=rng.uniform(0.5, 2.0), beta=rx**-2, gamma=ry**-2))
+        else:
+            r = rng.uniform(200.0, 1000.0)
+            threats.append(RationalSmoothThreat(x_m=x, y_m=y, a=rng.uniform(0.5, 2.0), b=1.0, c=r**-2, d=r**-2, n=1))
+    return ThreatField(tuple(threats))
+
+
+@pytest.mark.parametrize("seed", [1, 7])
+def test_ten_threat_fields_of_the_bench_match_the_reference_to_1e_4(seed):
+    # Seed 1: the optimum (1836.25 at the 30 km bound) lies in a class whose grid geodesics are all
+    # too long at the λ the bracket jumps over; the three cut threats do not separate it, so only
+    # the too-long grid path seeds it (globalinit._bracketed_grid_paths).  Before, the plan was the
+    # 8 % worse class of 1983.7, free at 28.8 km.
+    field = bench_field(10, seed)
+    a, b = np.array([1000.0, 1000.0]), np.array([19000.0, 19000.0])
+    plan = plan_path(problem(field, a, b, 30e3, speeds=(15.0, 25.0)), PlannerOptions(sweep_points=0))
+    ref = reference_optimum(field, a, b, 30e3)
+    best = min(ref.extrapolated_line_integral, ref.line_integral)
+    assert abs(plan.line_integral - best) <= 1e-4 * best
+    assert plan.line_integral <= ref.line_integral * (1.0 + 1e-6)
+    if seed == 1:
+        assert plan.active_bound == ActiveBound.MAX_LENGTH
+        assert plan.line_integral == pytest.approx(1836.2523, rel=1e-6)

@@ -41,6 +41,9 @@ __all__ = [
 Box = tuple[float, float, float, float]
 
 # 16-connected neighbourhood (one direction of each undirected edge).
+# The longest too-long grid path kept as a class seed, in multiples of the length bound.
+_OVERLONG = 1.1
+
 _OFFSETS = ((1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2))
 
 
@@ -187,10 +190,26 @@ def length_constrained_grid_path(
     from ``multiplier_hint`` (per second; e.g. the ``λ`` of a neighbouring homotopy class).
     Returns the shortest path found if no ``λ`` meets the bound (grid too coarse for it).
     """
+    return _bracketed_grid_paths(graph, start_m, goal_m, max_length_m, blocked, iterations, multiplier_hint)[0]
+
+
+def _bracketed_grid_paths(
+    graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
+    blocked: Optional[NDArray[np.bool_]], iterations: int, multiplier_hint: Optional[float],
+) -> tuple[Optional[GridPath], Optional[GridPath]]:
+    """:func:`length_constrained_grid_path` and the path at the largest ``λ`` tried that was too long.
+
+    The second (``None`` when ``λ = 0`` meets the bound) matters where the relaxation has a
+    duality gap: as ``λ`` crosses the bracket the geodesic jumps from a class whose paths are
+    all too long on the grid to a shorter, costlier class, and the too-long one may hold the
+    optimum of the bounded problem (measured: a 10-threat field whose optimum, 1836 hazard·m at
+    the 30 km bound, lies in the too-long class; the shorter class's best is 1984).
+    """
     search = _Search(graph, start_m, goal_m, blocked)
     free = search.path(0.0)
     if free is None or free.length_m <= max_length_m:
-        return free
+        return free, None
+    over = free
     hinted = multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0
     factor = 2.0 if hinted else 4.0
     lo = 0.0
@@ -200,25 +219,25 @@ def length_constrained_grid_path(
         for _ in range(40):
             p = search.path(hi / factor)
             if p.length_m > max_length_m:
-                lo = hi / factor
+                lo, over = hi / factor, p
                 break
             hi, best = hi / factor, p
     else:
         for _ in range(40):
-            lo, hi = hi, hi * factor
+            lo, hi, over = hi, hi * factor, best
             best = search.path(hi)
             if best.length_m <= max_length_m:
                 break
         else:
-            return best
+            return best, over
     for _ in range(iterations):
         mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
         p = search.path(mid)
         if p.length_m <= max_length_m:
             hi, best = mid, p
         else:
-            lo = mid
-    return best
+            lo, over = mid, p
+    return best, over
 
 
 def winding_signature(path_m: NDArray[np.float64], points_m: NDArray[np.float64]) -> tuple[int, ...]:
@@ -311,7 +330,9 @@ def homotopy_grid_paths(
     centres in ``centres_m`` ``(2, K)`` the path forced to those sides by cuts (a ray from each
     centre, perpendicular to AB, on the side the path must not pass); each with its
     :func:`winding_signature` about ``centres_m``.  Paths longer than ``max_length_m`` (a
-    class the bound does not admit on this grid) are left out.  ``iterations`` and
+    class the bound does not admit on this grid) are left out, but for one: the free class's
+    path just above the bound where the ``λ`` search jumped to another class (a duality gap,
+    see :func:`_bracketed_grid_paths`), last, when it is at most ``_OVERLONG`` times the bound.  ``iterations`` and
     ``forced_iterations``: bisection steps on ``λ`` of the free class and of the forced ones
     (measured on the seed's example and on 10- and 100-threat fields: 8 and 5 find the same
     classes and optima with 25 % more Dijkstra runs).
@@ -319,7 +340,8 @@ def homotopy_grid_paths(
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])
     found: dict[tuple[int, ...], GridPath] = {}
-    trials = [length_constrained_grid_path(graph, start_m, goal_m, max_length_m, iterations=iterations)]
+    first, over = _bracketed_grid_paths(graph, start_m, goal_m, max_length_m, None, iterations, None)
+    trials = [first]
     # The forced classes start their λ search at the free class's λ, with fewer bisection steps:
     # the BVP meets the bound exactly, the grid only has to find the class's basin.
     hint = trials[0].multiplier_per_s if trials[0] is not None else None
@@ -340,5 +362,10 @@ def homotopy_grid_paths(
         old = found.get(sig)
         if old is None or cost < old.line_integral + old.multiplier_per_s * old.length_m:
             found[sig] = p
-    ranked = sorted(found.items(), key=lambda kv: kv[1].line_integral)
-    return tuple((p, sig) for sig, p in ranked)
+    ranked = [(p, sig) for sig, p in sorted(found.items(), key=lambda kv: kv[1].line_integral)]
+    if over is not None and over.length_m <= _OVERLONG * max_length_m:
+        # The free class's too-long path where the relaxation jumped classes (_bracketed_grid_paths),
+        # for the BVP to shorten to the bound.  Its signature may be an admissible path's: the
+        # difference can lie at a threat that has no cut.
+        ranked.append((over, winding_signature(over.path_m, centres_m)))
+    return tuple(ranked)

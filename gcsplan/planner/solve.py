@@ -895,7 +895,9 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
     tried: list[_State] = []
     optima: list[_ClassBest] = []
     todo: list[tuple[GridPath, Optional[_State], Optional[tuple[PolishedPath, float]]]] = []
-    best_grid = min((g.line_integral for g, _ in classes), default=0.0)
+    # A too-long class seed (globalinit._bracketed_grid_paths) does not set the cutoff: its value is that of a longer path.
+    best_grid = min((g.line_integral for g, _ in classes if g.length_m <= hi * (1.0 + _GRID_SLACK) * (1.0 + 1e-9)),
+                    default=min((g.line_integral for g, _ in classes), default=0.0))
     exact_end = options.terminal_weight is None
     cutoff = options.class_cost_ratio * best_grid
     for guess, _sig in classes:
