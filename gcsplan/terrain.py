@@ -221,6 +221,14 @@ def _regular_axis(values: ArrayLike, where: str, name: str) -> tuple[NDArray[np.
     return _readonly(a), float(a[0]), float(step)
 
 
+def _interpolation(value: object, where: str) -> Interpolation:
+    """``value`` as an :class:`Interpolation`, or ``ValueError`` naming ``where`` and the value."""
+    try:
+        return Interpolation(value)
+    except ValueError:
+        raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {value!r}") from None
+
+
 def _grid_heights(heights: ArrayLike, shape: tuple[int, int], where: str) -> NDArray[np.float64]:
     """Validate ``(ny, nx)`` heights: finite or NaN (voids), not all voids."""
     h = np.asarray(heights, dtype=float)
@@ -495,10 +503,7 @@ class GridTerrain:
         x, x0, dx = _regular_axis(self.x_m, where, "x_m")
         y, y0, dy = _regular_axis(self.y_m, where, "y_m")
         h = _grid_heights(self.heights_m, (y.size, x.size), where)
-        try:
-            method = Interpolation(self.method)
-        except ValueError:
-            raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {self.method!r}") from None
+        method = _interpolation(self.method, where)
         for name, value in (("x_m", x), ("y_m", y), ("heights_m", h), ("method", method)):
             object.__setattr__(self, name, value)
         for name, value in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
@@ -590,10 +595,7 @@ class GeographicGridTerrain:
         if lon[0] < -180.0 or lon[-1] > 180.0:
             raise ValueError(f"{where}: lon_deg: must be within [-180, 180], got [{float(lon[0])!r}, {float(lon[-1])!r}]")
         h = _grid_heights(self.heights_m, (lat.size, lon.size), where)
-        try:
-            method = Interpolation(self.method)
-        except ValueError:
-            raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {self.method!r}") from None
+        method = _interpolation(self.method, where)
         if not isinstance(self.frame, LocalFrame):
             raise ValueError(f"{where}: frame: expected a LocalFrame, got {type(self.frame).__name__}")
         for name, value in (("lat_deg", lat), ("lon_deg", lon), ("heights_m", h), ("method", method)):
@@ -735,10 +737,7 @@ class ProjectedGridTerrain:
         x, x0, dx = _regular_axis(self.x_src, where, "x_src")
         y, y0, dy = _regular_axis(self.y_src, where, "y_src")
         h = _grid_heights(self.heights_m, (y.size, x.size), where)
-        try:
-            method = Interpolation(self.method)
-        except ValueError:
-            raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {self.method!r}") from None
+        method = _interpolation(self.method, where)
         if not isinstance(self.frame, LocalFrame):
             raise ValueError(f"{where}: frame: expected a LocalFrame, got {type(self.frame).__name__}")
         try:
