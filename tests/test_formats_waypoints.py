@@ -237,7 +237,7 @@ def test_read_mission_dispatches_and_passes_the_flavour(tmp_path):
     assert read_mission(path, autopilot=Autopilot.ARDUPILOT).autopilot is Autopilot.ARDUPILOT
     with pytest.raises(MissionFormatError) as info:
         read_mission(tmp_path / "missing.waypoints")
-    assert str(info.value) == f"{tmp_path / 'missing.waypoints'}: cannot read: No such file or directory"
+    assert str(info.value) == f"{tmp_path / 'missing.waypoints'}: no such mission file"
     bad = tmp_path / "latin1.waypoints"
     bad.write_bytes(b"QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t3\t1 \xe9\n")
     with pytest.raises(MissionFormatError) as info:

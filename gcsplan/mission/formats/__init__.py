@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 from ...atomicio import write_text_atomic
 from ...errors import MissionFormatError
 from ...geofence import GeoFence, RallyPoint
+from ...inputfiles import read_input_bytes
 from ...scenario import Autopilot
 from ..items import MavType, Mission
 from . import geojson, qgc_plan, waypoints
@@ -39,6 +40,7 @@ from .convert import Conversion, HomePosition, prepare_conversion, unrecorded
 
 __all__ = [
     "FORMATS",
+    "MAX_MISSION_BYTES",
     "Conversion",
     "HomePosition",
     "MavType",
@@ -53,6 +55,10 @@ __all__ = [
     "write_mission",
 ]
 
+#: Largest mission file read, bytes (64 MiB): 65 535 items, the most MAVLink can number, are
+#: about 6 MB as ``.waypoints`` and 30 MB as ``.plan``.
+MAX_MISSION_BYTES = 64 * 1024 * 1024
+
 #: File extension -> format name; ``geojson`` is written only.
 FORMATS = {".waypoints": "waypoints", ".plan": "plan", ".geojson": "geojson"}
 
@@ -66,30 +72,32 @@ def format_of(path: str | os.PathLike[str]) -> str:
     return FORMATS[suffix]
 
 
-def read_mission(path: str | os.PathLike[str], *, autopilot: Autopilot | str | None = None) -> Mission:
+def read_mission(path: str | os.PathLike[str], *, autopilot: Autopilot | str | None = None,
+                 writable: bool = False) -> Mission:
     """Read the mission file at ``path`` (``.waypoints`` or ``.plan``).
 
     ``autopilot`` is the flavour of a ``.waypoints`` file (which does not record it); None
     infers it (see :func:`gcsplan.mission.formats.waypoints.loads`).  A ``.plan`` names its
-    flavour and must agree with ``autopilot`` if given.  Raises MissionFormatError for an
-    unreadable file, naming it.
+    flavour and must agree with ``autopilot`` if given.  With ``writable`` the items are also
+    held to what every writer needs (:func:`check_writable`), each refusal naming this file and
+    the item's line or JSON path: the check to make before converting the mission to another
+    file (``gcsplan export``); without it, values a vehicle would refuse are kept for
+    :func:`gcsplan.mission.validate.validate_mission` to report.  Raises MissionFormatError for
+    a file that is missing, a directory, unreadable, larger than :data:`MAX_MISSION_BYTES` or
+    not UTF-8, naming it.
     """
     kind = format_of(path)
     if kind == "geojson":
         raise MissionFormatError(f"{path}: extension: GeoJSON is written only; read a .waypoints or .plan file")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise MissionFormatError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    raw = read_input_bytes(path, what="mission file", max_bytes=MAX_MISSION_BYTES, error=MissionFormatError)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise MissionFormatError(f"{path}: encoding: not UTF-8 text (byte {exc.start})") from None
     source = str(path)
     if kind == "waypoints":
-        return waypoints.loads(text, source, autopilot=autopilot)
-    mission = qgc_plan.loads(text, source)
+        return waypoints.loads(text, source, autopilot=autopilot, writable=writable)
+    mission = qgc_plan.loads(text, source, writable=writable)
     if autopilot is not None and Autopilot(autopilot) is not mission.autopilot:
         raise MissionFormatError(
             f"{path}: mission.firmwareType: the plan is for {mission.autopilot.value}, not {Autopilot(autopilot).value}"

@@ -14,6 +14,7 @@ import numpy as np
 
 from ...errors import MissionFormatError
 from ...geofence import describe_rally
+from ...inputfiles import quote_value
 from ..items import MavFrame, Mission, MissionItem, MissionType, canonical_frame
 
 # Differences below these are representation noise (MISSION_ITEM_INT resolution, 1 mm).
@@ -45,35 +46,46 @@ def _refuse(source: str, seq: int | None, field: str, reason: str) -> MissionFor
     return MissionFormatError(f"{where}: {field}: {reason}")
 
 
-def _check_item(source: str, index: int, item: MissionItem) -> None:
+def item_problem(index: int, item: MissionItem) -> tuple[str, str] | None:
+    """``(field, reason)`` of the first thing that keeps ``item``, at place ``index``, from being written; None if nothing.
+
+    The structural checks of :func:`check_writable` for one item: ``seq == index``, mission
+    type 0, ``current`` and ``autocontinue`` 0 or 1, frame and command >= 0, no infinite value,
+    and for a position command a global frame, latitude/longitude in range and a finite altitude.
+    """
     if item.seq != index:
-        raise _refuse(source, index, "seq", f"expected {index} (items must be in seq order), got {item.seq}")
+        return "seq", f"expected {index} (items must be in seq order), got {quote_value(item.seq)}"
     if item.mission_type != int(MissionType.MISSION):
-        raise _refuse(source, index, "mission_type", f"only mission items (0) can be written, got {item.mission_type}")
+        return "mission_type", f"only mission items (0) can be written, got {quote_value(item.mission_type)}"
     for name in ("current", "autocontinue"):
         value = getattr(item, name)
         if value not in (0, 1):
-            raise _refuse(source, index, name, f"must be 0 or 1, got {value}")
+            return name, f"must be 0 or 1, got {quote_value(value)}"
     if item.frame < 0:
-        raise _refuse(source, index, "frame", f"must be >= 0, got {item.frame}")
+        return "frame", f"must be >= 0, got {quote_value(item.frame)}"
     if item.command < 0:
-        raise _refuse(source, index, "command", f"must be >= 0, got {item.command}")
+        return "command", f"must be >= 0, got {quote_value(item.command)}"
     for name in ("param1", "param2", "param3", "param4", "lat_deg", "lon_deg", "z_m"):
         value = getattr(item, name)
         if math.isinf(value):
-            raise _refuse(source, index, name, f"must be finite or NaN, got {value}")
+            return name, f"must be finite or NaN, got {value}"
     if item.has_position:
         frame = canonical_frame(item.frame)
         if frame not in _GLOBAL_FRAMES:
-            raise _refuse(
-                source, index, "frame", f"a position command needs MAV_FRAME 0, 3 or 10 (or 5, 6, 11), got {item.frame}"
-            )
+            return "frame", f"a position command needs MAV_FRAME 0, 3 or 10 (or 5, 6, 11), got {quote_value(item.frame)}"
         if not (-90.0 <= item.lat_deg <= 90.0):
-            raise _refuse(source, index, "lat_deg", f"must be within [-90, 90] degrees, got {item.lat_deg}")
+            return "lat_deg", f"must be within [-90, 90] degrees, got {item.lat_deg}"
         if not (-180.0 <= item.lon_deg <= 180.0):
-            raise _refuse(source, index, "lon_deg", f"must be within [-180, 180] degrees, got {item.lon_deg}")
+            return "lon_deg", f"must be within [-180, 180] degrees, got {item.lon_deg}"
         if not math.isfinite(item.z_m):
-            raise _refuse(source, index, "z_m", f"must be finite, got {item.z_m}")
+            return "z_m", f"must be finite, got {item.z_m}"
+    return None
+
+
+def _check_item(source: str, index: int, item: MissionItem) -> None:
+    problem = item_problem(index, item)
+    if problem is not None:
+        raise _refuse(source, index, *problem)
 
 
 def check_writable(mission: Mission, source: str) -> None:

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from enum import IntEnum
 from typing import Any
 
@@ -59,6 +60,7 @@ from ...geofence import (
     RallyPoint,
     latlon_problem,
 )
+from ...inputfiles import MAX_QUOTED_CHARS, quote_value
 from ...scenario import Autopilot
 from ..items import (
     MavAutopilot,
@@ -70,7 +72,7 @@ from ..items import (
     home_item,
     is_position_command,
 )
-from ._common import ALTITUDE_TOLERANCE_M, check_writable
+from ._common import ALTITUDE_TOLERANCE_M, check_writable, item_problem
 
 __all__ = ["AltitudeMode", "MavType", "dumps", "loads"]
 
@@ -254,17 +256,32 @@ class _Reader:
         return value
 
     def integer(self, value: Any, path: str) -> int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
+        """An integer (``3`` or ``3.0``) of at most 20 digits."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(path, f"expected an integer, got {_show(value)}")
+        if isinstance(value, float) and not value.is_integer():
+            raise self.error(path, f"expected an integer, got {_show(value)}")
+        if abs(value) >= 1e20:
+            raise self.error(path, f"expected an integer of at most 20 digits, got {_show(value)}")
         return int(value)
 
     def number(self, value: Any, path: str) -> float:
-        """A number; null is NaN (QGroundControl's convention)."""
+        """A finite number; null is NaN (QGroundControl's convention).
+
+        A number too large for a float (``1e400``, which JSON parses to infinity) is refused.
+        """
         if value is None:
             return math.nan
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(path, f"expected a number or null, got {_show(value)}")
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            number = math.inf
+        if not math.isfinite(number):
+            shown = quote_value(value.text)[1:-1] if isinstance(value, _Overflow) else _show(value)
+            raise self.error(path, f"{shown} is out of the range of a float")
+        return number
 
     def version(self, obj: dict, path: str, expected: int) -> None:
         key = f"{path}.version" if path else "version"
@@ -288,8 +305,14 @@ def _kind(value: Any) -> str:
 
 
 def _show(value: Any) -> str:
-    text = json.dumps(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+    """``value`` in JSON notation for an error line, cut as :func:`gcsplan.inputfiles.quote_value` cuts."""
+    try:
+        text = json.dumps(value)
+    except (ValueError, OverflowError):  # a float JSON cannot write, an int too long to print
+        return quote_value(value)
+    if len(text) <= MAX_QUOTED_CHARS:
+        return text
+    return f"{text[: MAX_QUOTED_CHARS - 3]}... ({len(text)} characters)"
 
 
 def _read_item(r: _Reader, raw: Any, path: str) -> tuple[dict[str, Any], int | None, str | None]:
@@ -298,7 +321,8 @@ def _read_item(r: _Reader, raw: Any, path: str) -> tuple[dict[str, Any], int | N
     kind = r.get(obj, path, "type")
     if kind == "ComplexItem":
         name = obj.get("complexItemType", "?")
-        raise r.error(f"{path}.type", f"ComplexItem ({name}) is not supported; save it as simple items first")
+        shown = name if isinstance(name, str) and len(name) <= 40 else _show(name)
+        raise r.error(f"{path}.type", f"ComplexItem ({shown}) is not supported; save it as simple items first")
     if kind != "SimpleItem":
         raise r.error(f"{path}.type", f"expected \"SimpleItem\", got {_show(kind)}")
     auto = r.get(obj, path, "autoContinue")
@@ -358,10 +382,17 @@ def _read_item(r: _Reader, raw: Any, path: str) -> tuple[dict[str, Any], int | N
     return fields, jump_id, note
 
 
+def _key_path(path: str, key: str) -> str:
+    """``path.key``, or ``path["key"]`` (cut) for a key that is not a short identifier."""
+    if len(key) <= 40 and key.isidentifier() and key.isascii():
+        return f"{path}.{key}"
+    return f"{path}[{_show(key)}]"
+
+
 def _only_keys(r: _Reader, obj: dict, path: str, known: tuple[str, ...]) -> None:
     for key in obj:
         if key not in known:
-            raise r.error(f"{path}.{key}", f"unknown key; expected only {', '.join(known)} (gcsplan would not carry it)")
+            raise r.error(_key_path(path, key), f"unknown key; expected only {', '.join(known)} (gcsplan would not carry it)")
 
 
 def _position(r: _Reader, raw: Any, path: str, with_altitude: bool) -> tuple[float, ...]:
@@ -374,7 +405,7 @@ def _position(r: _Reader, raw: Any, path: str, with_altitude: bool) -> tuple[flo
     for i, v in enumerate(values):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise r.error(f"{path}[{i}]", f"expected a number, got {_show(v)}")
-        numbers.append(float(v))
+        numbers.append(r.number(v, f"{path}[{i}]"))
     problem = latlon_problem(numbers[0], numbers[1])
     if problem:
         index = 0 if problem[0] == "lat_deg" else 1
@@ -412,7 +443,7 @@ def _read_circle(r: _Reader, raw: Any, path: str) -> FenceCircle:
     _only_keys(r, circle, f"{path}.circle", ("center", "radius"))
     lat, lon = _position(r, r.get(circle, f"{path}.circle", "center"), f"{path}.circle.center", with_altitude=False)
     radius = r.get(circle, f"{path}.circle", "radius")
-    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not (math.isfinite(radius) and radius > 0):
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not (abs(radius) < 1e300 and radius > 0):
         raise r.error(f"{path}.circle.radius", f"must be a number > 0 (metres), got {_show(radius)}")
     return FenceCircle(lat_deg=lat, lon_deg=lon, radius_m=float(radius), inclusion=inclusion)
 
@@ -446,18 +477,65 @@ def _read_rally(r: _Reader, top: dict) -> tuple[RallyPoint, ...]:
     return tuple(out)
 
 
-def loads(text: str, source: str = "mission.plan") -> Mission:
+class _Overflow(float):
+    """A JSON number too large for a float (``1e400``): infinity, remembering the text it was read from."""
+
+    text: str
+
+
+def _parse_float(text: str) -> float:
+    value = float(text)
+    if math.isinf(value):
+        big = _Overflow(value)
+        big.text = text
+        return big
+    return value
+
+
+class _NotJson(ValueError):
+    """``NaN``, ``Infinity`` or ``-Infinity`` in the text: Python's extension of JSON, not JSON."""
+
+
+def _refuse_constant(name: str) -> Any:
+    raise _NotJson(name)
+
+
+def _parse_json(text: str, source: str) -> Any:
+    """The JSON value of ``text`` (a leading byte-order mark skipped), or MissionFormatError naming the line."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    try:
+        return json.loads(text, parse_constant=_refuse_constant, parse_float=_parse_float)
+    except json.JSONDecodeError as exc:
+        raise MissionFormatError(f"{source}:{exc.lineno}: json: {exc.msg} (column {exc.colno})") from None
+    except _NotJson as exc:
+        raise MissionFormatError(f"{source}: json: {exc} is not a JSON number (a .plan writes an unknown number as null)") from None
+    except RecursionError:
+        raise MissionFormatError(f"{source}: json: nested too deeply to be a .plan") from None
+    except ValueError:  # the one other ValueError json raises: an integer longer than Python converts
+        raise MissionFormatError(f"{source}: json: an integer of more than {sys.get_int_max_str_digits()} digits") from None
+
+
+#: MissionItem field -> its place in a SimpleItem, for messages.
+_ITEM_KEY = {"param1": "params[0]", "param2": "params[1]", "param3": "params[2]", "param4": "params[3]",
+             "lat_deg": "params[4]", "lon_deg": "params[5]", "z_m": "params[6]", "autocontinue": "autoContinue"}
+_HOME_KEY = {"lat_deg": "[0]", "lon_deg": "[1]", "z_m": "[2]"}
+
+
+def loads(text: str, source: str = "mission.plan", *, writable: bool = False) -> Mission:
     """Read a ``.plan`` JSON text; ``source`` names it in errors.
 
     Raises MissionFormatError ``SOURCE:LINE: json: reason`` for text that is not JSON and
     ``SOURCE: PATH: reason`` (e.g. ``m.plan: mission.items[3].frame: expected an integer,
-    got "x"``) for a plan that is not one gcsplan can read faithfully.
+    got "x"``) for a plan that is not one gcsplan can read faithfully: among them numbers
+    that are not finite (``NaN``/``Infinity``, which are not JSON, and ``1e400``, which a
+    float cannot hold; null is the unknown number).  With ``writable``, an item no writer
+    could write (see :func:`~gcsplan.mission.formats.check_writable`: a position out of range,
+    a position command in a local frame...) is refused too, naming its JSON path
+    (``m.plan: mission.items[3].params[4]: must be within [-90, 90] degrees, got 91.0``).
     """
     r = _Reader(source)
-    try:
-        top = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MissionFormatError(f"{source}:{exc.lineno}: json: {exc.msg} (column {exc.colno})") from None
+    top = _parse_json(text, source)
     top = r.object(top, "plan")
     file_type = r.get(top, "", "fileType")
     if file_type != "Plan":
@@ -514,9 +592,17 @@ def loads(text: str, source: str = "mission.plan") -> Mission:
     for k, fields in enumerate(parsed):
         current = 1 if (k == 0 and flavour is Autopilot.PX4) else 0
         items.append(MissionItem(seq=k + offset, current=current, **fields))
+    if writable:
+        for index, item in enumerate(items):
+            problem = item_problem(index, item)
+            if problem is not None:
+                field, reason = problem
+                if index < offset:
+                    raise r.error(f"mission.plannedHomePosition{_HOME_KEY.get(field, '')}", reason)
+                raise r.error(f"mission.items[{index - offset}].{_ITEM_KEY.get(field, field)}", reason)
     geofence = _read_geofence(r, top)
     rally_points = _read_rally(r, top)
-    return Mission(
+    result = Mission(
         items=tuple(items),
         autopilot=flavour,
         home_lat_deg=home_lat,
@@ -529,3 +615,6 @@ def loads(text: str, source: str = "mission.plan") -> Mission:
         geofence=geofence,
         rally_points=rally_points,
     )
+    if writable:
+        check_writable(result, source)
+    return result

@@ -22,11 +22,14 @@ and refuses only what it cannot parse, as ``FILE:LINE: FIELD: reason``.
 from __future__ import annotations
 
 import math
+import re
+from typing import Any
 
 from ...errors import MissionFormatError
+from ...inputfiles import quote_value
 from ...scenario import Autopilot
 from ..items import MavCmd, MavFrame, Mission, MissionItem, canonical_frame
-from ._common import check_mission_only, check_writable, format_degrees, format_number
+from ._common import check_mission_only, check_writable, format_degrees, format_number, item_problem
 
 __all__ = ["HEADER", "dumps", "loads"]
 
@@ -82,45 +85,77 @@ def dumps(mission: Mission, *, source: str = "mission.waypoints") -> str:
     return "\n".join(lines) + "\n"
 
 
+_INTEGER = re.compile(r"[+-]?[0-9]{1,20}")
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+
+
 def _parse(source: str, lineno: int, name: str, kind: type, token: str) -> int | float:
-    try:
-        return kind(token)
-    except ValueError:
-        expected = "an integer" if kind is int else "a number"
-        shown = token if len(token) <= 40 else token[:37] + "..."
-        raise MissionFormatError(f"{source}:{lineno}: {name}: expected {expected}, got {shown!r}") from None
+    """The number of ``token``: an ASCII integer of at most 20 digits, or a decimal number, ``nan`` or ``inf``.
+
+    A decimal number too large for a float (``1e400``) is refused rather than read as infinity.
+    """
+    if kind is int:
+        if not _INTEGER.fullmatch(token):
+            raise MissionFormatError(f"{source}:{lineno}: {name}: expected an integer, got {quote_value(token)}")
+        return int(token)
+    if not _NUMBER.fullmatch(token):
+        raise MissionFormatError(f"{source}:{lineno}: {name}: expected a number, got {quote_value(token)}")
+    value = float(token)
+    if math.isinf(value) and "n" not in token.lower():
+        raise MissionFormatError(f"{source}:{lineno}: {name}: {quote_value(token)} is out of the range of a float (it would read as infinity)")
+    return value
+
+
+def _lines(text: str) -> list[str]:
+    """The lines of ``text`` split at ``\\n``, ``\\r\\n`` or ``\\r`` only, so that line numbers are an editor's."""
+    lines = re.split(r"\r\n|\r|\n", text)
+    if lines and lines[-1] == "":
+        lines.pop()
+    return lines
 
 
 def _looks_like_home(item: MissionItem) -> bool:
     return item.seq == 0 and item.command == MavCmd.NAV_WAYPOINT and canonical_frame(item.frame) == MavFrame.GLOBAL
 
 
-def loads(text: str, source: str = "mission.waypoints", *, autopilot: Autopilot | str | None = None) -> Mission:
+def loads(text: str, source: str = "mission.waypoints", *, autopilot: Autopilot | str | None = None,
+          writable: bool = False) -> Mission:
     """Read a ``.waypoints`` text; ``source`` names it in errors.
 
     ``autopilot`` is the flavour the file was written for; None infers it (ArduPilot if the
     first item is a seq-0 NAV_WAYPOINT in frame 0, else PX4).  For ArduPilot the home
     position is item 0's (its altitude only if item 0 is in frame 0); a PX4 file has none
-    (NaN).  Blank lines are skipped.  Raises MissionFormatError ``FILE:LINE: FIELD: reason``
-    for a wrong header, a line without exactly 12 fields or a field that is not a number.
+    (NaN).  Blank lines are skipped; a leading byte-order mark and CRLF line ends are read.
+    Raises MissionFormatError ``FILE:LINE: FIELD: reason`` for a wrong header, a line without
+    exactly 12 fields, a field that is not a number (integers in ASCII digits, at most 20 of them;
+    ``nan`` and ``inf`` are numbers) or a number too large for a float.  With ``writable``, an
+    item no writer could write (see :func:`~gcsplan.mission.formats.check_writable`: seq out
+    of order, a position out of range, an infinite value...) is refused too, naming its line;
+    without it such values are kept for :mod:`~gcsplan.mission.validate` to report.
     """
-    lines = text.splitlines()
+    lines = _lines(text[1:] if text.startswith("\ufeff") else text)
     if not lines:
         raise MissionFormatError(f"{source}:1: header: expected {HEADER!r}, got an empty file")
     header = lines[0].strip()
     if header != HEADER:
-        shown = header if len(header) <= 40 else header[:37] + "..."
-        raise MissionFormatError(f"{source}:1: header: expected {HEADER!r}, got {shown!r}")
+        raise MissionFormatError(f"{source}:1: header: expected {HEADER!r}, got {quote_value(header)}")
     items: list[MissionItem] = []
+    line_of: list[int] = []
     for lineno, raw in enumerate(lines[1:], start=2):
         if not raw.strip():
             continue
         tokens = raw.split()
         if len(tokens) != len(_COLUMNS):
             raise MissionFormatError(f"{source}:{lineno}: fields: expected {len(_COLUMNS)} tab-separated fields, got {len(tokens)}")
-        values = {name: _parse(source, lineno, name, kind, token) for (name, kind), token in zip(_COLUMNS, tokens)}
+        values: dict[str, Any] = {name: _parse(source, lineno, name, kind, token) for (name, kind), token in zip(_COLUMNS, tokens, strict=True)}
         values["frame"] = canonical_frame(values["frame"])
         items.append(MissionItem(**values))
+        line_of.append(lineno)
+    if writable:
+        for index, (item, lineno) in enumerate(zip(items, line_of, strict=True)):
+            problem = item_problem(index, item)
+            if problem is not None:
+                raise MissionFormatError(f"{source}:{lineno}: {problem[0]}: {problem[1]}")
 
     if autopilot is None:
         flavour = Autopilot.ARDUPILOT if items and _looks_like_home(items[0]) else Autopilot.PX4
@@ -128,7 +163,7 @@ def loads(text: str, source: str = "mission.waypoints", *, autopilot: Autopilot 
         try:
             flavour = Autopilot(autopilot)
         except ValueError:
-            raise ValueError(f"autopilot: expected 'ardupilot' or 'px4', got {autopilot!r}") from None
+            raise ValueError(f"autopilot: expected 'ardupilot' or 'px4', got {quote_value(autopilot)}") from None
 
     home_lat = home_lon = home_amsl = math.nan
     if flavour is Autopilot.ARDUPILOT and items:
@@ -136,4 +171,7 @@ def loads(text: str, source: str = "mission.waypoints", *, autopilot: Autopilot 
         home_lat, home_lon = home.lat_deg, home.lon_deg
         if canonical_frame(home.frame) == MavFrame.GLOBAL:
             home_amsl = home.z_m
-    return Mission(items=tuple(items), autopilot=flavour, home_lat_deg=home_lat, home_lon_deg=home_lon, home_amsl_m=home_amsl)
+    mission = Mission(items=tuple(items), autopilot=flavour, home_lat_deg=home_lat, home_lon_deg=home_lon, home_amsl_m=home_amsl)
+    if writable:
+        check_writable(mission, source)
+    return mission

@@ -1,0 +1,206 @@
+"""Bad input to the file readers: one line naming the input file and the line or key, never a traceback.
+
+Mission files (``.waypoints``, ``.plan``) and terrain files (CSV points, ESRI ASCII grids,
+GDAL rasters): numbers that overflow to infinity, non-JSON constants, text with a byte-order
+mark and CRLF line ends, binary garbage, over-long values echoed into a message (cut by
+:func:`gcsplan.inputfiles.quote_value`), directories and devices given as files, a file
+larger than any real one, an all-void DEM.  Every message is asserted whole.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from gcsplan.errors import MissionFormatError
+from gcsplan.mission.formats import qgc_plan, read_mission, waypoints, write_mission
+from tests.mission_samples import small_mission
+
+GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+WAYPOINTS = waypoints.dumps(small_mission())
+PLAN = (GOLDEN_DIR / "small.plan").read_text()
+
+
+def one_line(exc: BaseException) -> str:
+    text = str(exc)
+    assert "\n" not in text and "\r" not in text
+    return text
+
+
+# --------------------------------------------------------------------------- .waypoints
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("36.6000000000", "1e400", "m.waypoints:5: lat_deg: '1e400' is out of the range of a float (it would read as infinity)"),
+        ("\t75.125\t", "\t-1E+999\t", "m.waypoints:5: z_m: '-1E+999' is out of the range of a float (it would read as infinity)"),
+        ("3\t0\t10\t16", "\u0663\t0\t10\t16", "m.waypoints:5: seq: expected an integer, got '\u0663'"),
+        ("3\t0\t10\t16", "3\t0\t1_0\t16", "m.waypoints:5: frame: expected an integer, got '1_0'"),
+        ("3\t0\t10\t16", "3\t0\t10\t" + "9" * 21, "m.waypoints:5: command: expected an integer, got '999999999999999999999'"),
+        ("\t75.125\t", "\t" + "7" * 100 + "x\t",
+         f"m.waypoints:5: z_m: expected a number, got '{'7' * 56}... (101 characters)"),
+    ],
+    ids=["lat-overflow", "alt-overflow", "arabic-digit", "underscore", "21-digits", "long-token"],
+)
+def test_waypoints_numbers_are_ascii_and_finite_unless_written_nan_or_inf(old, new, message):
+    assert old in WAYPOINTS
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads(WAYPOINTS.replace(old, new, 1), "m.waypoints")
+    assert one_line(info.value) == message
+
+
+def test_waypoints_long_header_is_cut():
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads("QGC " + "W" * 10_000 + "\n", "m.waypoints")
+    assert one_line(info.value) == f"m.waypoints:1: header: expected 'QGC WPL 110', got 'QGC {'W' * 52}... (10004 characters)"
+
+
+def test_waypoints_bom_and_crlf_read_the_same_mission():
+    for text in ("\ufeff" + WAYPOINTS, WAYPOINTS.replace("\n", "\r\n"), "\ufeff" + WAYPOINTS.replace("\n", "\r")):
+        assert waypoints.dumps(waypoints.loads(text)) == WAYPOINTS
+
+
+def test_waypoints_line_numbers_count_only_real_line_breaks():
+    # U+2028 and a form feed are line breaks to str.splitlines, not to an editor
+    text = WAYPOINTS.replace("\t412.25\t1\n", "\t412.25\t1\u2028\n").replace("36.6000000000", "36,6")
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads(text, "m.waypoints")
+    assert one_line(info.value) == "m.waypoints:5: lat_deg: expected a number, got '36,6'"
+
+
+def test_waypoints_inf_and_nan_are_kept_for_validation_but_refused_when_writing_is_asked():
+    text = WAYPOINTS.replace("\t75.125\t", "\tinf\t").replace("36.6000000000", "nan")
+    mission = waypoints.loads(text, "m.waypoints")
+    assert math.isinf(mission.items[3].z_m) and math.isnan(mission.items[3].lat_deg)
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads(text, "m.waypoints", writable=True)
+    assert one_line(info.value) == "m.waypoints:5: z_m: must be finite or NaN, got inf"
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("36.6000000000", "91.5", "m.waypoints:5: lat_deg: must be within [-90, 90] degrees, got 91.5"),
+        ("3\t0\t10\t16", "4\t0\t10\t16", "m.waypoints:5: seq: expected 3 (items must be in seq order), got 4"),
+        ("3\t0\t10\t16", "3\t0\t1\t16", "m.waypoints:5: frame: a position command needs MAV_FRAME 0, 3 or 10 (or 5, 6, 11), got 1"),
+        ("\t-84.2400001000\t75.125\t1", "\t-84.2400001000\t75.125\t7", "m.waypoints:5: autocontinue: must be 0 or 1, got 7"),
+    ],
+    ids=["lat", "seq", "frame", "autocontinue"],
+)
+def test_waypoints_read_for_writing_names_the_input_line(old, new, message):
+    text = WAYPOINTS.replace(old, new, 1)
+    waypoints.loads(text, "m.waypoints")  # kept for validation
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads(text, "m.waypoints", writable=True)
+    assert one_line(info.value) == message
+
+
+def test_blank_lines_do_not_shift_the_line_named():
+    text = WAYPOINTS.replace("\n3\t", "\n\n\n3\t").replace("36.6000000000", "91.5")
+    with pytest.raises(MissionFormatError) as info:
+        waypoints.loads(text, "m.waypoints", writable=True)
+    assert one_line(info.value) == "m.waypoints:7: lat_deg: must be within [-90, 90] degrees, got 91.5"
+
+
+# --------------------------------------------------------------------------- .plan
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("36.6,", "1e400,", "m.plan: mission.items[2].params[4]: 1e400 is out of the range of a float"),
+        ("36.6,", "NaN,", "m.plan: json: NaN is not a JSON number (a .plan writes an unknown number as null)"),
+        ("36.6,", "-Infinity,", "m.plan: json: -Infinity is not a JSON number (a .plan writes an unknown number as null)"),
+        ("36.6,", "1" + "0" * 400 + ",",
+         f"m.plan: mission.items[2].params[4]: 1{'0' * 56}... (401 characters) is out of the range of a float"),
+        ("36.6,", "1" + "0" * 5000 + ",", "m.plan: json: an integer of more than 4300 digits"),
+        ('"command": 22,', '"command": 1e30,', "m.plan: mission.items[0].command: expected an integer of at most 20 digits, got 1e+30"),
+        ('"groundStation": "gcsplan"', '"groundStation": ' + '["' + "x" * 200 + '"]',
+         f'm.plan: groundStation: expected a string, got ["{"x" * 55}... (204 characters)'),
+        ('"circles": [],', '"circles": [], "' + "k" * 300 + '": 1,',
+         f'm.plan: geoFence["{"k" * 56}... (302 characters)]: unknown key; expected only version, polygons, circles,'
+         " breachReturn (gcsplan would not carry it)"),
+    ],
+    ids=["overflow", "nan", "infinity", "long-int", "too-many-digits", "int-command", "long-value", "long-key"],
+)
+def test_plan_numbers_are_finite_json_and_values_are_cut(old, new, message):
+    assert old in PLAN
+    with pytest.raises(MissionFormatError) as info:
+        qgc_plan.loads(PLAN.replace(old, new, 1), "m.plan")
+    assert one_line(info.value) == message
+
+
+def test_plan_nested_too_deeply_is_one_line():
+    with pytest.raises(MissionFormatError) as info:
+        qgc_plan.loads("[" * 200_000 + "]" * 200_000, "m.plan")
+    assert one_line(info.value) == "m.plan: json: nested too deeply to be a .plan"
+
+
+def test_plan_bom_and_crlf_read_the_same_mission():
+    assert qgc_plan.dumps(qgc_plan.loads("\ufeff" + PLAN.replace("\n", "\r\n"))) == PLAN
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("36.6,", "91.0,", "m.plan: mission.items[2].params[4]: must be within [-90, 90] degrees, got 91.0"),
+        ("-84.2400001,", "-181.0,", "m.plan: mission.items[2].params[5]: must be within [-180, 180] degrees, got -181.0"),
+    ],
+    ids=["lat", "lon"],
+)
+def test_plan_read_for_writing_names_the_json_path(old, new, message):
+    assert old in PLAN
+    text = PLAN.replace(old, new, 1)
+    qgc_plan.loads(text, "m.plan")  # kept for validation
+    with pytest.raises(MissionFormatError) as info:
+        qgc_plan.loads(text, "m.plan", writable=True)
+    assert one_line(info.value) == message
+
+
+def test_plan_home_read_for_writing_names_planned_home_position():
+    text = PLAN.replace('"plannedHomePosition": [\n            36.5912345,', '"plannedHomePosition": [\n            95.0,')
+    assert text != PLAN
+    with pytest.raises(MissionFormatError) as info:
+        qgc_plan.loads(text, "m.plan", writable=True)
+    assert one_line(info.value) == "m.plan: mission.plannedHomePosition[0]: must be within [-90, 90] degrees, got 95.0"
+
+
+# --------------------------------------------------------------------------- mission files on disk
+
+
+def test_a_directory_a_device_and_an_endless_file_are_one_line(tmp_path):
+    (tmp_path / "d.plan").mkdir()
+    with pytest.raises(MissionFormatError) as info:
+        read_mission(tmp_path / "d.plan")
+    assert one_line(info.value) == f"{tmp_path / 'd.plan'}: is a directory, not a mission file"
+    os.symlink("/dev/zero", tmp_path / "zero.waypoints")
+    with pytest.raises(MissionFormatError) as info:
+        read_mission(tmp_path / "zero.waypoints")
+    assert one_line(info.value) == f"{tmp_path / 'zero.waypoints'}: larger than 64 MiB; not a mission file gcsplan reads"
+
+
+def test_binary_garbage_that_is_utf8_is_a_header_or_json_error(tmp_path):
+    garbage = bytes(range(1, 128)).decode("ascii") * 3 + "\u00e9\u4e2d\U0001f600"
+    for name, start in (("g.waypoints", f"{tmp_path / 'g.waypoints'}:1: header: expected 'QGC WPL 110', got "),
+                        ("g.plan", f"{tmp_path / 'g.plan'}:1: json: Expecting value (column 1)")):
+        (tmp_path / name).write_text(garbage, encoding="utf-8")
+        with pytest.raises(MissionFormatError) as info:
+            read_mission(tmp_path / name)
+        assert one_line(info.value).startswith(start)
+
+
+def test_read_mission_for_writing_names_the_input_file_not_the_output(tmp_path):
+    src = tmp_path / "in.waypoints"
+    src.write_text(WAYPOINTS.replace("36.6000000000", "91.5"))
+    read_mission(src)  # kept for validation
+    with pytest.raises(MissionFormatError) as info:
+        read_mission(src, writable=True)
+    assert one_line(info.value) == f"{src}:5: lat_deg: must be within [-90, 90] degrees, got 91.5"
+    # every mission read for writing can be written to every format
+    good = read_mission(write_mission(small_mission(), tmp_path / "ok.plan"), writable=True)
+    for name in ("back.waypoints", "back.plan", "back.geojson"):
+        write_mission(good, tmp_path / name)
