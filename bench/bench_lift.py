@@ -57,7 +57,7 @@ def winding_path(rng: np.random.Generator, half_width_m: float, n: int) -> NDArr
     xy = np.empty((2, n))
     for k in range(2):
         s = np.zeros(n)
-        for f, p, a in zip(rng.integers(1, 5, size=4), rng.uniform(0, 2 * np.pi, size=4), rng.uniform(0.3, 1.0, size=4)):
+        for f, p, a in zip(rng.integers(1, 5, size=4), rng.uniform(0, 2 * np.pi, size=4), rng.uniform(0.3, 1.0, size=4), strict=True):
             s += a * np.sin(2.0 * np.pi * f * t + p)
         xy[k] = 0.9 * half_width_m * s / np.abs(s).max()
     return xy

@@ -44,14 +44,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # for sitl_fixtures
 
-import gcsplan  # noqa: E402
-from gcsplan import LinkOptions  # noqa: E402
-from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink, UdpVehicle  # noqa: E402
-from sitl_fixtures.mavsdk_peer import MavsdkMissionServer, mavsdk_unavailable_reason  # noqa: E402
-from sitl_fixtures.missions import sample_mission  # noqa: E402
-from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary  # noqa: E402
-from sitl_fixtures.links import free_udp_port  # noqa: E402
-from sitl_fixtures.proxy import LossyUdpProxy  # noqa: E402
+import gcsplan
+from gcsplan import LinkOptions
+from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink, UdpVehicle
+from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
+from sitl_fixtures.links import free_udp_port
+from sitl_fixtures.mavsdk_peer import MavsdkMissionServer, mavsdk_unavailable_reason
+from sitl_fixtures.missions import sample_mission
+from sitl_fixtures.proxy import LossyUdpProxy
 
 UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
 
@@ -220,9 +220,9 @@ def bench_lossy_mavsdk(n: int, runs: int, loss: float) -> None:
             server.wait_for_mission(len(server.incoming), timeout_s=1.0)
             if not server.incoming:
                 return False
-            result, items = server.incoming[-1]
+            _result, items = server.incoming[-1]
             return [(it[0], it[9], it[10]) for it in items] == [
-                (it.seq, int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7))) for it in mission.items]
+                (it.seq, round(it.lat_deg * 1e7), round(it.lon_deg * 1e7)) for it in mission.items]
 
         _lossy_runs("lossy-mavsdk", link, holds, n, runs, loss)
 

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -46,19 +45,17 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from fmm_baseline import fmm_bounded, fmm_solve, random_threat_field, seed_field  # noqa: E402
-from reference_optimum import reference_optimum  # noqa: E402
-
 from gcsplan import load_scenario, plan_mission  # noqa: E402
 from gcsplan.planner import PlannerOptions, PlanningProblem, plan_path  # noqa: E402
 from gcsplan.threats import GaussianThreat, RationalSmoothThreat  # noqa: E402
+
+from fmm_baseline import fmm_bounded, fmm_solve, random_threat_field  # noqa: E402
+from reference_optimum import reference_optimum  # noqa: E402
 
 RTOLS = (1e-3, 1e-4, 1e-5)
 SIDE_M = 20_000.0
@@ -233,8 +230,8 @@ def main() -> None:
     rows: list = []
     case("seed example (examples/seed-example.toml: 4 threats, length <= 14.561)", ROOT / "examples" / "seed-example.toml",
          "seed", (-10.0, 10.0, -10.0, 10.0), 1600, {}, rows)
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
         square = (0.0, SIDE_M, 0.0, SIDE_M)
         for seed in (1, 7):
             path = field_scenario(tmp / f"ten-{seed}.toml", f"ten-{seed}", random_threat_field(10, SIDE_M, seed), 30e3)

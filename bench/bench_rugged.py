@@ -20,12 +20,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from rugged_terrain import scenario_text, write_dem  # noqa: E402
+from gcsplan.errors import GcsplanError
+from gcsplan.pipeline import plan_mission
+from gcsplan.planner import PlannerOptions
+from gcsplan.scenario import parse_scenario
 
-from gcsplan.errors import GcsplanError  # noqa: E402
-from gcsplan.pipeline import plan_mission  # noqa: E402
-from gcsplan.planner import PlannerOptions  # noqa: E402
-from gcsplan.scenario import parse_scenario  # noqa: E402
+from rugged_terrain import scenario_text, write_dem
 
 
 def main() -> None:

@@ -77,7 +77,7 @@ def smooth_path(rng: np.random.Generator, extent: tuple[float, float, float, flo
         phase = rng.uniform(0.0, 2.0 * np.pi, size=6)
         amp = rng.uniform(0.2, 1.0, size=6)
         s = np.zeros(n)
-        for f, p, a in zip(freq, phase, amp):
+        for f, p, a in zip(freq, phase, amp, strict=True):
             s += a * np.sin(2.0 * np.pi * f * t + p)
         s *= 0.95 / np.abs(s).max()
         xy[k] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * s

@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 import skfmm
@@ -154,7 +153,7 @@ def _trace(grad_t: NDArray, box: Box, hx: float, hy: float, a: NDArray, b: NDArr
 
 def fmm_solve(
     field: ThreatField, start_m: ArrayLike, goal_m: ArrayLike, box_m: Box, cells: int, multiplier: float = 0.0, *,
-    order: int = 2, grid_cache: Optional[dict] = None,
+    order: int = 2, grid_cache: dict | None = None,
 ) -> FmmResult:
     """The fast-marching optimum of ``∫ (f + multiplier) dl`` from ``start_m`` to ``goal_m`` (``(2,)``) in ``box_m``.
 
@@ -177,8 +176,8 @@ def fmm_solve(
     if multiplier < 0.0:
         raise ValueError(f"multiplier: must be >= 0, got {multiplier!r}")
     cell = max(x1 - x0, y1 - y0) / cells
-    nx = max(8, int(round((x1 - x0) / cell)))
-    ny = max(8, int(round((y1 - y0) / cell)))
+    nx = max(8, round((x1 - x0) / cell))
+    ny = max(8, round((y1 - y0) / cell))
     hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
     gx, gy = np.meshgrid(np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1), indexing="ij")
     key = (id(field), (x0, x1, y0, y1), nx, ny)
@@ -254,7 +253,7 @@ class FmmBounded:
     far or inf)``.
     """
 
-    result: Optional[FmmResult]
+    result: FmmResult | None
     solves: int
     seconds: float
     met: bool
@@ -263,7 +262,7 @@ class FmmBounded:
 
 def fmm_bounded(
     field: ThreatField, start_m: ArrayLike, goal_m: ArrayLike, box_m: Box, cells: int, max_length_m: float, *,
-    target: Optional[float] = None, rtol: float = 1e-3, first_multiplier: Optional[float] = None,
+    target: float | None = None, rtol: float = 1e-3, first_multiplier: float | None = None,
     max_solves: int = 30,
 ) -> FmmBounded:
     """The length-bounded problem by fast marching alone: search ``λ`` until the traced path is short enough.

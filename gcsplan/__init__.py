@@ -32,7 +32,9 @@ from .errors import (
 )
 
 if TYPE_CHECKING:  # what the lazy names below are, for type checkers
+    from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
     from .geo import LocalFrame, geodesic_distance_m
+    from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
     from .link import (
         ClearResult,
         Connection,
@@ -50,8 +52,8 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         upload_mission,
         verify_mission,
     )
+    from .mission.takeoff import TakeoffCheck, check_takeoff
     from .pipeline import MissionPlan, SpeedChoice, plan_mission
-    from .rehearsal import ClearanceMinimum, FlownTrack, RehearsalResult, rehearse_mission
     from .planner import (
         ActiveBound,
         Candidate,
@@ -63,6 +65,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         plan_path,
         problem_from_scenario,
     )
+    from .rehearsal import ClearanceMinimum, FlownTrack, RehearsalResult, rehearse_mission
     from .scenario import (
         AltitudeFrame,
         AltitudePolicy,
@@ -95,9 +98,6 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         ThreatField,
         ThreatModel,
     )
-    from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
-    from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
-    from .mission.takeoff import TakeoffCheck, check_takeoff
     from .trajectory import (
         AltitudeShortfall,
         PathStations,

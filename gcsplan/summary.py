@@ -80,7 +80,7 @@ def sweep_table(plan: PathPlan) -> str:
     return "\n".join(rows)
 
 
-def mission_summary(result: "MissionPlan", *, version: str = "") -> dict[str, Any]:
+def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]:
     """The ``summary.json`` mapping of a whole pipeline run (fields documented in the README).
 
     The 2D figures of :func:`plan_summary`, with ``flight_time_s`` now the flown (3D)
@@ -134,19 +134,19 @@ def _merge(timings: tuple[tuple[str, float], ...]) -> list[tuple[str, float]]:
     return list(total.items())
 
 
-def mission_human_summary(result: "MissionPlan") -> str:
+def mission_human_summary(result: MissionPlan) -> str:
     """A few lines for the terminal about a whole pipeline run."""
     plan, traj, built = result.plan, result.trajectory, result.built
     return "\n".join((
-        f"path               {traj.length_3d_m / 1000.0:.3f} km flown ({plan.path_length_m / 1000.0:.3f} km in plan,"
-        f" bound: {result.active_bound})",
+        (f"path               {traj.length_3d_m / 1000.0:.3f} km flown ({plan.path_length_m / 1000.0:.3f} km in plan,"
+         f" bound: {result.active_bound})"),
         f"flight             {traj.flight_time_s:.1f} s at {plan.speed_m_s:.4g} m/s",
-        f"speed              flyable {result.speed.feasible_range_m_s[0]:.4g} .. {result.speed.feasible_range_m_s[1]:.4g}"
-        f" m/s, limited by {result.speed.description}",
-        f"risk               {traj.risk_3d:.4g} (2D plan {plan.risk:.4g}), success probability"
-        f" {math.exp(-traj.risk_3d):.3f}",
-        f"clearance          {traj.min_clearance_m:.1f} .. {traj.max_clearance_m:.1f} m above terrain;"
-        f" along legs >= {built.simplification.min_leg_clearance_m:.1f} m",
-        f"mission            {len(built.mission)} items ({built.mission.autopilot}, {built.altitude_frame} altitudes),"
-        f" within {built.max_deviation_m:.2f} m of the trajectory",
+        (f"speed              flyable {result.speed.feasible_range_m_s[0]:.4g} .. {result.speed.feasible_range_m_s[1]:.4g}"
+         f" m/s, limited by {result.speed.description}"),
+        (f"risk               {traj.risk_3d:.4g} (2D plan {plan.risk:.4g}), success probability"
+         f" {math.exp(-traj.risk_3d):.3f}"),
+        (f"clearance          {traj.min_clearance_m:.1f} .. {traj.max_clearance_m:.1f} m above terrain;"
+         f" along legs >= {built.simplification.min_leg_clearance_m:.1f} m"),
+        (f"mission            {len(built.mission)} items ({built.mission.autopilot}, {built.altitude_frame} altitudes),"
+         f" within {built.max_deviation_m:.2f} m of the trajectory"),
     ))

@@ -15,7 +15,6 @@ import os
 import random
 import subprocess
 from pathlib import Path
-from typing import Optional
 
 from .links import free_udp_port
 
@@ -24,7 +23,7 @@ __all__ = ["ArduPilotSitl", "sitl_binary"]
 HOME = "-35.363261,149.165230,584,353"  # ArduPilot's usual SITL home (lat, lon, alt AMSL, heading)
 
 
-def sitl_binary() -> Optional[str]:
+def sitl_binary() -> str | None:
     """The binary named by ``GCSPLAN_SITL_BINARY``, or None."""
     return os.environ.get("GCSPLAN_SITL_BINARY") or None
 
@@ -32,12 +31,12 @@ def sitl_binary() -> Optional[str]:
 class ArduPilotSitl:
     """ArduPilot SITL as a context manager; ``.url`` is gcsplan's connection string."""
 
-    def __init__(self, binary: str, workdir: Path, port: Optional[int] = None):
+    def __init__(self, binary: str, workdir: Path, port: int | None = None):
         self.binary = binary
         self.workdir = Path(workdir)
         self.port = port or free_udp_port()
         self.instance = random.Random(self.port).randrange(20, 90)  # its TCP ports 5760+10*I stay out of the way
-        self.process: Optional[subprocess.Popen] = None
+        self.process: subprocess.Popen | None = None
 
     @property
     def url(self) -> str:
@@ -55,7 +54,7 @@ class ArduPilotSitl:
             cmd += ["--defaults", defaults]
         return cmd
 
-    def start(self) -> "ArduPilotSitl":
+    def start(self) -> ArduPilotSitl:
         """Start the process (its output goes to ``sitl.log`` in the work directory)."""
         self.workdir.mkdir(parents=True, exist_ok=True)
         with open(self.workdir / "sitl.log", "wb") as log:
@@ -80,7 +79,7 @@ class ArduPilotSitl:
                 self.process.kill()
                 self.process.wait(timeout=10)
 
-    def __enter__(self) -> "ArduPilotSitl":
+    def __enter__(self) -> ArduPilotSitl:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

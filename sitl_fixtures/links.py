@@ -19,6 +19,7 @@ against it.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import os
 import random
@@ -27,7 +28,6 @@ import socket
 import threading
 import time
 from collections import Counter, deque
-from typing import Optional
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -76,8 +76,8 @@ class SimulatedLink:
     latency; ``seed``: the faults' seed.
     """
 
-    def __init__(self, vehicle: FakeVehicle, *, loss: float = 0.0, loss_up: Optional[float] = None,
-                 loss_down: Optional[float] = None, duplicate: float = 0.0, delay: float = 0.0,
+    def __init__(self, vehicle: FakeVehicle, *, loss: float = 0.0, loss_up: float | None = None,
+                 loss_down: float | None = None, duplicate: float = 0.0, delay: float = 0.0,
                  delay_s: tuple[float, float] = (0.05, 0.5), latency_s: float = 0.002, seed: int = 0,
                  source_system: int = 255, source_component: int = 190):
         self.vehicle = vehicle
@@ -162,7 +162,7 @@ class UdpVehicle:
     """
 
     def __init__(self, vehicle: FakeVehicle, *, host: str = "127.0.0.1", port: int = 0,
-                 peer: Optional[tuple[str, int]] = None, loss: float = 0.0, seed: int = 0):
+                 peer: tuple[str, int] | None = None, loss: float = 0.0, seed: int = 0):
         self.vehicle = vehicle
         self.lock = threading.Lock()
         self.peer = peer
@@ -176,19 +176,19 @@ class UdpVehicle:
         self._thread = threading.Thread(target=self._run, name=f"fake-vehicle-{self.port}", daemon=True)
         self.datagrams_in = self.datagrams_out = 0
         self.first_bytes: Counter = Counter()  # 0xFD MAVLink 2, 0xFE MAVLink 1
-        self.error: Optional[BaseException] = None
+        self.error: BaseException | None = None
 
     @property
     def url(self) -> str:
         """The connection string gcsplan uses to reach this vehicle."""
         return f"udpout:{self.host}:{self.port}"
 
-    def start(self) -> "UdpVehicle":
+    def start(self) -> UdpVehicle:
         """Start serving."""
         self._thread.start()
         return self
 
-    def __enter__(self) -> "UdpVehicle":
+    def __enter__(self) -> UdpVehicle:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -268,9 +268,9 @@ class PtyVehicle:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-vehicle-pty", daemon=True)
         self.bytes_in = 0
-        self.error: Optional[BaseException] = None
+        self.error: BaseException | None = None
 
-    def __enter__(self) -> "PtyVehicle":
+    def __enter__(self) -> PtyVehicle:
         self._thread.start()
         return self
 
@@ -283,10 +283,8 @@ class PtyVehicle:
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         for fd in (self._master, self._slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
 
     def holds(self, mission_type: int = 0) -> tuple:
         """What the vehicle stores for ``mission_type``."""

@@ -12,14 +12,13 @@ threads.  It sends heartbeats (MAV_TYPE_GENERIC, MAV_AUTOPILOT_GENERIC, system 1
 from __future__ import annotations
 
 import threading
-from typing import Optional
 
 from .links import free_udp_port
 
 __all__ = ["MavsdkMissionServer", "mavsdk_unavailable_reason"]
 
 
-def mavsdk_unavailable_reason() -> Optional[str]:
+def mavsdk_unavailable_reason() -> str | None:
     """None if MAVSDK's native library loads and has MissionRawServer, else why not."""
     try:
         import mavsdk  # noqa: F401
@@ -39,7 +38,7 @@ class MavsdkMissionServer:
     MAVSDK's log lines (not printed).
     """
 
-    def __init__(self, port: Optional[int] = None):
+    def __init__(self, port: int | None = None):
         self.port = port or free_udp_port()
         self.incoming: list = []
         self.clears = 0
@@ -53,7 +52,7 @@ class MavsdkMissionServer:
         """The connection string gcsplan uses to reach this server."""
         return f"udpout:127.0.0.1:{self.port}"
 
-    def start(self) -> "MavsdkMissionServer":
+    def start(self) -> MavsdkMissionServer:
         """Create the MAVSDK instance, its connection and the mission server plugin."""
         from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk, log_subscribe
         from mavsdk.plugins.mission_raw_server import MissionRawServer
@@ -97,7 +96,7 @@ class MavsdkMissionServer:
             self._server = None
         log_unsubscribe()
 
-    def __enter__(self) -> "MavsdkMissionServer":
+    def __enter__(self) -> MavsdkMissionServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

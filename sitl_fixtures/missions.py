@@ -31,7 +31,7 @@ def expected_wire(mission) -> tuple:
         frame = _SYNONYMS.get(it.frame, it.frame)
         scale = 1e7 if frame in _GLOBAL else 1.0
         out.append(WireItem(it.seq, frame, it.command, it.current, it.autocontinue, f32(it.param1), f32(it.param2),
-                            f32(it.param3), f32(it.param4), int(round(it.lat_deg * scale)), int(round(it.lon_deg * scale)),
+                            f32(it.param3), f32(it.param4), round(it.lat_deg * scale), round(it.lon_deg * scale),
                             f32(it.z_m), it.mission_type))
     return tuple(out)
 

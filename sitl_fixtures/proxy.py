@@ -16,11 +16,11 @@ One thread serves both sockets; ``close()`` stops it within a bounded wait.
 
 from __future__ import annotations
 
+import contextlib
 import random
 import select
 import socket
 import threading
-from typing import Optional
 
 __all__ = ["LossyUdpProxy"]
 
@@ -34,8 +34,8 @@ class LossyUdpProxy:
     ``.passed``/``.dropped``: datagrams per direction, keys ``"to back"``/``"to front"``.
     """
 
-    def __init__(self, back: tuple[str, int], *, loss: float = 0.0, loss_to_back: Optional[float] = None,
-                 loss_to_front: Optional[float] = None, seed: int = 0, front_port: int = 0):
+    def __init__(self, back: tuple[str, int], *, loss: float = 0.0, loss_to_back: float | None = None,
+                 loss_to_front: float | None = None, seed: int = 0, front_port: int = 0):
         self.back = back
         self.loss = {"to back": loss if loss_to_back is None else loss_to_back,
                      "to front": loss if loss_to_front is None else loss_to_front}
@@ -47,12 +47,12 @@ class LossyUdpProxy:
         self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._back.bind(("127.0.0.1", 0))
         self.front_port = self._front.getsockname()[1]
-        self._front_peer: Optional[tuple[str, int]] = None
+        self._front_peer: tuple[str, int] | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"lossy-proxy-{self.front_port}", daemon=True)
-        self.error: Optional[BaseException] = None
+        self.error: BaseException | None = None
 
-    def __enter__(self) -> "LossyUdpProxy":
+    def __enter__(self) -> LossyUdpProxy:
         self._thread.start()
         return self
 
@@ -94,7 +94,5 @@ class LossyUdpProxy:
 
     @staticmethod
     def _send(sock: socket.socket, data: bytes, to: tuple[str, int]) -> None:
-        try:
+        with contextlib.suppress(OSError):  # nobody listening there (yet): UDP drops it
             sock.sendto(data, to)
-        except OSError:
-            pass  # nobody listening there (yet): UDP drops it

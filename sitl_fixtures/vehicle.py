@@ -35,9 +35,9 @@ import struct
 import time
 import zlib
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from enum import Enum
-from typing import Iterable, Optional
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -96,11 +96,11 @@ class WireItem:
     mission_type: int
 
     @classmethod
-    def from_message(cls, msg) -> "WireItem":
+    def from_message(cls, msg) -> WireItem:
         """From a decoded ``MISSION_ITEM_INT`` (or ``MISSION_ITEM``: x/y degrees, scaled by 1e7)."""
         x, y = msg.x, msg.y
         if msg.get_type() == "MISSION_ITEM" and msg.frame in _GLOBAL:
-            x, y = int(round(x * 1e7)), int(round(y * 1e7))
+            x, y = round(x * 1e7), round(y * 1e7)
         return cls(int(msg.seq), int(msg.frame), int(msg.command), int(msg.current), int(msg.autocontinue),
                    float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
                    int(x), int(y), float(msg.z), int(getattr(msg, "mission_type", 0)))
@@ -203,7 +203,7 @@ class _Upload:
     count: int
     partner: tuple
     expected: int = 0                   # next seq (sequential) or index into order
-    order: Optional[list] = None        # shuffled request order
+    order: list | None = None        # shuffled request order
     received: dict = field(default_factory=dict)
     last_item_at: float = 0.0
     last_request_at: float = 0.0
@@ -231,8 +231,8 @@ class FakeVehicle:
     """
 
     def __init__(self, profile: Profile = ARDUPILOT, *, faults: Iterable[Fault] = (), system_id: int = 1,
-                 component_id: int = 1, reboot_after_item: Optional[int] = None, reboot_s: float = 2.0,
-                 error_result: int = ERROR, preload: Optional[dict] = None, signing_key: Optional[bytes] = None,
+                 component_id: int = 1, reboot_after_item: int | None = None, reboot_s: float = 2.0,
+                 error_result: int = ERROR, preload: dict | None = None, signing_key: bytes | None = None,
                  seed: int = 0, start_s: float = 0.0, uptime_s: float = 0.0):
         self.profile = profile
         self.faults = frozenset(faults)
@@ -257,8 +257,8 @@ class FakeVehicle:
             self._store[mission_type] = {it.seq: it for it in items}
             self._count[mission_type] = len(items)
             self._opaque[mission_type] = self._crc(mission_type)
-        self._upload: Optional[_Upload] = None
-        self._last_completed: Optional[tuple] = None
+        self._upload: _Upload | None = None
+        self._last_completed: tuple | None = None
         self._used: set = set()
         self._next_heartbeat = start_s
         self.booted_at = start_s - uptime_s
@@ -366,7 +366,7 @@ class FakeVehicle:
         return out
 
     # -- frames -----------------------------------------------------------------------
-    def _frame(self, msg, opaque_id: Optional[int] = None, mav=None) -> bytes:
+    def _frame(self, msg, opaque_id: int | None = None, mav=None) -> bytes:
         mav = mav or self.mav
         if opaque_id is None:
             buf = msg.pack(mav)
@@ -376,7 +376,7 @@ class FakeVehicle:
         mav.seq = (mav.seq + 1) % 256
         return buf
 
-    def _ack(self, partner, result: int, mission_type: int, opaque_id: Optional[int] = None, mav=None) -> bytes:
+    def _ack(self, partner, result: int, mission_type: int, opaque_id: int | None = None, mav=None) -> bytes:
         self.acks_sent.append(result)
         self.stats["acks"] += 1
         msg = self.mav.mission_ack_encode(partner[0], partner[1], result, mission_type)
@@ -485,7 +485,7 @@ class FakeVehicle:
         if result == 0 and self.home_is_set(now):
             lat, lon, alt_m = self.profile.home
             self.stats["home sent"] += 1
-            out.append(self._frame(self.mav.home_position_encode(lat, lon, int(round(alt_m * 1000)), 0, 0, 0,
+            out.append(self._frame(self.mav.home_position_encode(lat, lon, round(alt_m * 1000), 0, 0, 0,
                                                                  [1, 0, 0, 0], 0, 0, 0)))
         return out
 

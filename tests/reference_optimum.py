@@ -192,8 +192,8 @@ class _Grid:
 def _build_grid(field: ThreatField, a: NDArray, b: NDArray, box: Box, cells: int, max_length: float | None) -> _Grid:
     x0, x1, y0, y1 = box
     cell = max(x1 - x0, y1 - y0) / cells
-    nx = max(2, int(math.ceil((x1 - x0) / cell - 1e-9)))
-    ny = max(2, int(math.ceil((y1 - y0) / cell - 1e-9)))
+    nx = max(2, math.ceil((x1 - x0) / cell - 1e-9))
+    ny = max(2, math.ceil((y1 - y0) / cell - 1e-9))
     # Field values on the half-step grid: nodes at even indices, edge midpoints at the others.
     hx = np.linspace(x0, x1, 2 * nx + 1)
     hy = np.linspace(y0, y1, 2 * ny + 1)
@@ -222,7 +222,7 @@ def _build_grid(field: ThreatField, a: NDArray, b: NDArray, box: Box, cells: int
     nodes = np.stack([gx.ravel(), gy.ravel()])
 
     def nearest(p):
-        return int(index[int(round((p[0] - x0) / (hx[2] - hx[0]))), int(round((p[1] - y0) / (hy[2] - hy[0])))])
+        return int(index[round((p[0] - x0) / (hx[2] - hx[0])), round((p[1] - y0) / (hy[2] - hy[0]))])
 
     return _Grid(
         nodes=nodes,
@@ -301,7 +301,7 @@ def _lagrangian_search(dual: _Dual, max_length, bound: float, f_scale: float) ->
         limit = np.inf
         if max_length is not None and np.isfinite(bound):
             limit = _PRUNE_FACTOR * bound + (lam + dual.floor) * max_length
-        path, value = dual.solve(lam, limit * (1.0 + 1e-9) + 1e-300)
+        path, _value = dual.solve(lam, limit * (1.0 + 1e-9) + 1e-300)
         if path is None:
             return None
         length = polyline_length(path)
@@ -500,7 +500,7 @@ def _winding_number(path: NDArray, centre: NDArray) -> int:
     """Winding number about ``centre`` ``(2,)`` of ``path`` ``(2, n)`` closed by the segment back to its start."""
     z = (path[0] - centre[0]) + 1j * (path[1] - centre[1])
     z = np.concatenate([z, z[:1]])
-    return int(round(float(np.angle(z[1:] / z[:-1]).sum()) / (2.0 * math.pi)))
+    return round(float(np.angle(z[1:] / z[:-1]).sum()) / (2.0 * math.pi))
 
 
 def _levels(segments: int) -> list[int]:
@@ -645,7 +645,7 @@ def _global_stage(field, a, b, max_length, grid_box, grid_cells, homotopy_threat
     cuts = {(i, side): _ray_cut(grid, field.centres_m[:, i], -side * normal, reach) for i in sources for side in (1, -1)}
     for sides in itertools.product((1, -1), repeat=len(sources)):
         keep = everything.copy()
-        for key in zip(sources, sides):
+        for key in zip(sources, sides, strict=True):
             keep &= ~cuts[key]
         add(_lagrangian_search(_Dual(field, grid, keep, a, b, floor), max_length, bound, f_scale))
     segment = np.stack([a, b], axis=1)

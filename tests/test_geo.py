@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from pyproj import Geod
@@ -63,9 +65,8 @@ def test_geodesic_distance_matches_pyproj():
     ],
 )
 def test_invalid_origin_is_refused(lat, lon, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         LocalFrame(origin_lat_deg=lat, origin_lon_deg=lon)
-    assert str(info.value) == message
 
 
 def test_shape_mismatch_is_refused():

@@ -26,7 +26,7 @@ def _upload(vehicle: FakeVehicle, mission, options: LinkOptions = LinkOptions(),
 def test_upload_straight_after_boot_waits_for_the_mission_store():
     vehicle = FakeVehicle(ARDUPILOT)  # just booted
     mission = sample_mission(20)
-    result, link = _upload(vehicle, mission)
+    result, _link = _upload(vehicle, mission)
     assert wire_keys(vehicle.holds(0)) == wire_keys(expected_wire(mission))
     assert any(line.endswith("mission store not ready") for line in vehicle.log)
     assert vehicle.texts_sent.count("Only 0 items are supported") >= 1

@@ -59,7 +59,7 @@ def test_mavsdk_behind_the_proxy():
             check = gcsplan.verify_mission(link, mission)
             assert check.ok, check.message
             assert server.wait_for_mission(seed + 1, timeout_s=5.0)
-            result, items = server.incoming[-1]
+            _result, items = server.incoming[-1]
             assert [it[:13] for it in items] == [tuple(w.key()) for w in expected_wire(mission)]
         assert proxy.dropped["to back"] > 0 and proxy.dropped["to front"] > 0
 
@@ -71,10 +71,12 @@ def lossy_sitl(tmp_path_factory) -> Iterator[tuple]:
         pytest.skip("GCSPLAN_SITL_BINARY is not set (path of an ArduPilot SITL binary; .ci/run sets it "
                     "when ../shared/sitl/arduplane exists)")
     gcs_port = free_udp_port()
-    with LossyUdpProxy(("127.0.0.1", gcs_port), loss=0.0, seed=5) as proxy, \
-            ArduPilotSitl(binary, tmp_path_factory.mktemp("lossy-sitl"), port=proxy.front_port):
-        with gcsplan.open_connection(f"udpin:127.0.0.1:{gcs_port}", LinkOptions(heartbeat_timeout_s=60.0)) as link:
-            yield proxy, link
+    with (
+        LossyUdpProxy(("127.0.0.1", gcs_port), loss=0.0, seed=5) as proxy,
+        ArduPilotSitl(binary, tmp_path_factory.mktemp("lossy-sitl"), port=proxy.front_port),
+        gcsplan.open_connection(f"udpin:127.0.0.1:{gcs_port}", LinkOptions(heartbeat_timeout_s=60.0)) as link,
+    ):
+        yield proxy, link
 
 
 def test_arduplane_behind_the_proxy(lossy_sitl):

@@ -56,7 +56,7 @@ def test_upload_to_mavsdk_download_back_and_compare(server):
         check = gcsplan.verify_mission(link, mission, OPTIONS, opaque_id=result.opaque_id)
         assert check.ok, check.message
         assert check.on_board_count == 25 and check.download.requests == 25
-        for sent, got in zip(mission.items, back.items):
+        for sent, got in zip(mission.items, back.items, strict=True):
             assert (got.seq, got.frame, got.command, got.autocontinue) == (sent.seq, sent.frame, sent.command, sent.autocontinue)
             assert round(got.lat_deg * 1e7) == round(sent.lat_deg * 1e7)
             assert round(got.lon_deg * 1e7) == round(sent.lon_deg * 1e7)

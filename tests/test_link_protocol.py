@@ -197,13 +197,17 @@ def test_fence_and_rally_round_trip_independently_of_the_mission(name, mission_t
 
 UPLOAD_FAILURES = {
     Fault.NO_RESPONSE_TO_COUNT: (LinkTimeoutError, "upload: vehicle did not request items 0..9: no reply to MISSION_COUNT after 6 tries (9.0 s)"),
-    Fault.NO_REQUEST_AFTER_ITEM_0: (LinkTimeoutError, "upload: vehicle did not request items 1..9 (no request for 9.0 s after item 0) (attempt 3 of 3)"),
-    Fault.FIRST_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 0: the mission on board is incomplete"),
-    Fault.SECOND_REQUEST_WRONG_SEQ: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 1: the mission on board is incomplete"),
+    Fault.NO_REQUEST_AFTER_ITEM_0: (LinkTimeoutError,
+                                    "upload: vehicle did not request items 1..9 (no request for 9.0 s after item 0) (attempt 3 of 3)"),
+    Fault.FIRST_REQUEST_WRONG_SEQ: (LinkError,
+                                    "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 0: the mission on board is incomplete"),
+    Fault.SECOND_REQUEST_WRONG_SEQ: (LinkError,
+                                     "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 1: the mission on board is incomplete"),
     Fault.ERROR_ACK_INSTEAD_OF_REQUEST_0: (LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1)"),
     Fault.ERROR_ACK_INSTEAD_OF_REQUEST_1: (LinkError, "upload: vehicle refused item 0 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
     Fault.FINAL_ACK_ERROR: (LinkError, "upload: vehicle refused item 9 of 10: MAV_MISSION_ERROR (1) (attempt 3 of 3)"),
-    Fault.EARLY_ACCEPT_AFTER_ITEM_3: (LinkError, "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 4..9: the mission on board is incomplete"),
+    Fault.EARLY_ACCEPT_AFTER_ITEM_3: (LinkError,
+                                      "upload: vehicle sent MAV_MISSION_ACCEPTED before requesting items 4..9: the mission on board is incomplete"),
 }
 
 
@@ -381,7 +385,7 @@ def test_download_returns_what_the_vehicle_holds(name, fault):
     back = gcsplan.download_mission(SimulatedLink(vehicle), progress=lambda d, t: calls.append((d, t)))
     assert back.autopilot == _flavour(profile) and back.mission_type == 0
     assert len(back.items) == 10 and calls[-1] == (10, 10)
-    for seq, (got, sent) in enumerate(zip(back.items, mission.items)):
+    for seq, (got, sent) in enumerate(zip(back.items, mission.items, strict=True)):
         assert got.seq == seq and got.command == sent.command
         if profile.home_item and seq == 0:
             assert (got.lat_deg, got.lon_deg, got.z_m) == (-35.3632621, 149.1652374, 584.0)

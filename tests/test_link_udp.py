@@ -125,19 +125,20 @@ def test_signed_link_to_a_vehicle_that_requires_signing(tmp_path, raw):
 def test_unsigned_gcs_is_ignored_by_a_vehicle_that_requires_signing():
     fake = FakeVehicle(ARDUPILOT, signing_key=hashlib.sha256(b"k").digest())
     options = LinkOptions(heartbeat_timeout_s=2.0, timeout_s=0.2, retries=1)
-    with UdpVehicle(fake) as vehicle:
-        with gcsplan.open_connection(vehicle.url, options) as link:  # its signed heartbeats are readable
-            with pytest.raises(LinkTimeoutError, match="no reply to MISSION_COUNT after 2 tries"):
-                gcsplan.upload_mission(link, sample_mission(5), options)
+    with (
+        UdpVehicle(fake) as vehicle,
+        gcsplan.open_connection(vehicle.url, options) as link,  # its signed heartbeats are readable
+        pytest.raises(LinkTimeoutError, match="no reply to MISSION_COUNT after 2 tries"),
+    ):
+        gcsplan.upload_mission(link, sample_mission(5), options)
     assert fake.stats["bad frames"] > 0 and fake.stats["uploads accepted"] == 0
 
 
 def test_wrong_key_drops_the_vehicles_messages_and_says_so():
     fake = FakeVehicle(ARDUPILOT, signing_key=hashlib.sha256(b"right").digest())
     options = LinkOptions(heartbeat_timeout_s=1.5, signing_key=hashlib.sha256(b"wrong").digest())
-    with UdpVehicle(fake) as vehicle:
-        with pytest.raises(LinkTimeoutError) as err:
-            gcsplan.open_connection(vehicle.url, options)
+    with UdpVehicle(fake) as vehicle, pytest.raises(LinkTimeoutError) as err:
+        gcsplan.open_connection(vehicle.url, options)
     assert re.search(r"no heartbeat from a vehicle within 1\.5 s; dropped \d+ messages with a missing or wrong signature$",
                      str(err.value))
 

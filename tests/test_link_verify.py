@@ -142,7 +142,7 @@ def test_arduplane_packs_waypoint_takeoff_and_loiter_params():
     # What ArduPlane SITL returned for these params (items 1, 3, 4 measured as such).
     stored = {1: (0.0, 2.0, 255.0, 0.0), 2: (0.0, 255.0, 2.0, 0.0), 3: (12.0, 0.0, 0.0, 0.0), 4: (0.0, 0.0, -75.0, 0.0)}
     back = dataclasses.replace(up, items=tuple(
-        dataclasses.replace(it, **dict(zip(("param1", "param2", "param3", "param4"), stored[it.seq]))) if it.seq in stored else it
+        dataclasses.replace(it, **dict(zip(("param1", "param2", "param3", "param4"), stored[it.seq], strict=True))) if it.seq in stored else it
         for it in up.items))
     assert compare_missions(up, back, vehicle_type=1)[0] == ()
     copter = compare_missions(up, back, vehicle_type=2)[0]  # no such packing known for other vehicles

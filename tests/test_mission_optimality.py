@@ -8,6 +8,7 @@ over all pairs finds exactly.  gcsplan's greedy farthest reach must come within 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -53,5 +54,5 @@ def test_greedy_is_within_a_few_percent_of_the_exact_optimum(seed, tol):
     optimum = fewest_legs(xyz, tol)
     assert optimum <= legs <= math.ceil(1.05 * optimum)
     # Every chosen leg is admissible by the independent test.
-    for i, j in zip(simp.indices[:-1], simp.indices[1:]):
+    for i, j in itertools.pairwise(simp.indices):
         assert feasible(xyz, int(i), int(j), tol + 1e-6)

@@ -20,9 +20,8 @@ def test_inside_the_scope_every_bundled_openblas_runs_one_thread_and_the_count_c
 
 def test_the_count_comes_back_when_the_body_raises():
     before = counts()
-    with pytest.raises(RuntimeError):
-        with single_blas_thread():
-            raise RuntimeError("planner failed")
+    with pytest.raises(RuntimeError), single_blas_thread():
+        raise RuntimeError("planner failed")
     assert counts() == before
 
 

@@ -54,7 +54,7 @@ def check_same_optimum(first, fraction):
 def test_seed_example_warm_replan_equals_the_full_replan(fraction):
     first = plan_path(seed_problem(), OPTS)
     assert first.active_bound == ActiveBound.MAX_LENGTH
-    warm, full = check_same_optimum(first, fraction)
+    warm, _full = check_same_optimum(first, fraction)
     assert warm.active_bound == ActiveBound.MAX_LENGTH
     # Tighter bound, higher cost: the multiplier H of (19) is the slope.
     assert warm.line_integral > first.line_integral
@@ -62,7 +62,7 @@ def test_seed_example_warm_replan_equals_the_full_replan(fraction):
 
 def test_hundred_threats_with_a_length_bound_warm_replan_equals_the_full_replan():
     first = plan_path(hundred_problem(max_length_m=30e3), OPTS)
-    warm, full = check_same_optimum(first, 0.998)
+    warm, _full = check_same_optimum(first, 0.998)
     assert warm.active_bound == ActiveBound.MAX_LENGTH
     # Candidates short enough for the new bound are kept as they were (still their classes' best);
     # those at the old bound are continued to the new one, so every candidate is admissible.

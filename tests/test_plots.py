@@ -42,7 +42,7 @@ def _line(fig, gid):
 
 
 def test_write_plots_writes_five_valid_pngs(case, tmp_path):
-    name, result = case
+    _name, result = case
     paths = plots.write_plots(result, tmp_path / "out")
     assert [p.name for p in paths] == FILES
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(FILES)  # no temporary files left
@@ -156,7 +156,7 @@ def test_mission_map_labels_every_positioned_item_and_the_speed(case):
 
 def test_importing_plots_selects_no_backend_and_no_pyplot():
     code = "import sys, gcsplan.plots; sys.exit('matplotlib.pyplot' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
 def test_write_bytes_atomic_replaces_whole_files(tmp_path):

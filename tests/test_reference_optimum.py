@@ -28,6 +28,7 @@ the exact minima.  The minimum over lengths ``<= 14.561``, 5.698, lies below the
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -274,9 +275,9 @@ def test_seed_table():
         rows.append((max_length, ref.extrapolated_line_integral, ref.line_integral, ref.length_m, ref.multiplier))
     print("\nseed example, A = (-3, -4), B = (3, 3)\n  L        J (Richardson)  J (polyline)  length     λ")
     for row in rows:
-        print("  %-8g %.7f       %.7f     %.6f  %.5f" % row)
+        print("  {:<8g} {:.7f}       {:.7f}     {:.6f}  {:.5f}".format(*row))
     values = [r[1] for r in rows]
-    assert all(later < earlier for earlier, later in zip(values, values[1:]))
+    assert all(later < earlier for earlier, later in itertools.pairwise(values))
     expected = (10.972664, 7.057251, 6.202681, 5.873688, 5.698045, 4.777909)
     np.testing.assert_allclose(values, expected, rtol=2e-7)
     # The seed's best Ṽ J^aux over Ṽ <= 14.561 is 5.865 (Fig. 2, Ṽ = 14.052).

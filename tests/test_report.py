@@ -14,11 +14,11 @@ import pytest
 
 import gcsplan
 from gcsplan import plots
-from gcsplan.mission.validate import Violation, validate_mission
 from gcsplan.mission.items import MavCmd
+from gcsplan.mission.validate import Violation, validate_mission
 from gcsplan.pipeline import plan_mission
-from gcsplan.summary import mission_summary
 from gcsplan.report import report_html, write_report
+from gcsplan.summary import mission_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 NASTY = 'seed <script>alert("x")</script> & co'
@@ -112,7 +112,7 @@ def test_summary_agrees_with_summary_json(seed, page):
 def test_one_inlined_png_per_plot(page, images):
     srcs = _parse(page).images
     assert len(srcs) == len(plots.PLOT_FILES) == 5
-    for src, (name, _) in zip(srcs, plots.PLOT_FILES):
+    for src, (name, _) in zip(srcs, plots.PLOT_FILES, strict=True):
         prefix = "data:image/png;base64,"
         assert src.startswith(prefix)
         data = base64.b64decode(src[len(prefix):], validate=True)
@@ -130,7 +130,7 @@ def test_mission_table_has_one_row_per_item(seed, page):
     mission = seed.built.mission
     assert rows[0] == ["seq", "command", "frame", "lat (deg)", "lon (deg)", "alt (m, in frame)", "planned time (s)"]
     assert len(rows) - 1 == len(mission)
-    for row, item in zip(rows[1:], mission.items):
+    for row, item in zip(rows[1:], mission.items, strict=True):
         assert row[0] == str(item.seq)
         assert row[1] == MavCmd(item.command).name
         assert row[2].split()[0] == str(item.frame)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -68,5 +70,5 @@ def test_a_vertical_takeoff_judges_the_home_only():
 
 
 def test_misuse_is_refused():
-    with pytest.raises(ValueError, match="takeoff: takeoff_alt_m: must be > 0, got 0.0"):
+    with pytest.raises(ValueError, match=re.escape("takeoff: takeoff_alt_m: must be > 0, got 0.0")):
         check_takeoff(_slope(0.0), (0.0, 0.0), home_amsl_m=500.0, takeoff_alt_m=0.0, climb_gradient=0.1)

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Callable, Iterator, Optional, Union
+from typing import Union
 
 from ..errors import InputError, LinkError
 from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, is_position_command
@@ -22,8 +23,16 @@ from ..scenario import Autopilot
 from .codec import GLOBAL_FRAMES
 from .connection import Connection
 from .options import LinkOptions
-from .protocol import (ClearResult, UploadMachine, UploadResult, autopilot_of, drive, mission_type_name, run_clear,
-                       run_download)
+from .protocol import (
+    ClearResult,
+    UploadMachine,
+    UploadResult,
+    autopilot_of,
+    drive,
+    mission_type_name,
+    run_clear,
+    run_download,
+)
 from .pymavlink_transport import open_connection
 from .verify import VerifyResult, compare_missions
 
@@ -56,7 +65,7 @@ _INT32 = (-(2**31), 2**31 - 1)
 _UINT_FIELDS = (("frame", 255), ("command", 65535), ("current", 255), ("autocontinue", 255))
 
 
-def _wire_problem(item: MissionItem) -> Optional[tuple[str, str]]:
+def _wire_problem(item: MissionItem) -> tuple[str, str] | None:
     """``(field, reason)`` if ``item`` cannot travel as a ``MISSION_ITEM_INT`` an autopilot would take, else None."""
     for name, high in _UINT_FIELDS:
         value = getattr(item, name)
@@ -111,7 +120,7 @@ def check_mission(mission: object, where: str = "upload") -> Mission:
 
 
 def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
-                   progress: Optional[Progress] = None) -> UploadResult:
+                   progress: Progress | None = None) -> UploadResult:
     """Upload ``mission`` (of its ``mission_type``) and return once the vehicle ACCEPTED it.
 
     ``progress(done, total)`` is called as items are requested.  Raises :class:`InputError`,
@@ -125,7 +134,7 @@ def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
         return _upload_settled(link, mission, options, progress)
 
 
-def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tuple[Optional[int], str]:
+def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tuple[int | None, str]:
     """``(opaque_id, "")`` if the vehicle holds ``mission`` as it stores it, else ``(None, why not)``."""
     try:
         download = run_download(link, mission.mission_type, options, None, mission.autopilot)
@@ -139,7 +148,7 @@ def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tupl
 
 
 def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
-                    progress: Optional[Progress]) -> UploadResult:
+                    progress: Progress | None) -> UploadResult:
     """Upload; when the end is ambiguous (no final ACK), read the mission back before uploading again.
 
     A lost final ACK costs a read-back instead of a whole second upload (MAVSDK ignores a
@@ -167,8 +176,8 @@ def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
 
 
 def download_mission(connection_or_url: ConnectionOrUrl, mission_type: int = MissionType.MISSION,
-                     options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None, *,
-                     autopilot: Optional[Autopilot] = None) -> Mission:
+                     options: LinkOptions = LinkOptions(), progress: Progress | None = None, *,
+                     autopilot: Autopilot | None = None) -> Mission:
     """The vehicle's items of ``mission_type`` (0 mission, 1 fence, 2 rally) as a :class:`Mission`.
 
     ``autopilot`` (default: from the vehicle's heartbeat, ArduPilot for MAV_AUTOPILOT 3 and
@@ -189,7 +198,7 @@ def clear_mission(connection_or_url: ConnectionOrUrl, mission_type: int = Missio
 
 
 def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
-                   progress: Optional[Progress] = None, *, opaque_id: int = 0) -> VerifyResult:
+                   progress: Progress | None = None, *, opaque_id: int = 0) -> VerifyResult:
     """Download the vehicle's items of ``mission.mission_type`` and compare them with ``mission``.
 
     Differences are returned as data (``VerifyResult.ok``, ``.mismatches``); tolerances are

@@ -79,7 +79,7 @@ def float32(value: float) -> float:
 def _xy_to_int(value: float, frame: int) -> int:
     if frame in GLOBAL_FRAMES:
         return degrees_to_int(value)
-    return int(round(value))
+    return round(value)
 
 
 def item_to_message(mav: Any, item: MissionItem, target_system: int, target_component: int) -> Any:

@@ -8,7 +8,7 @@ connection's own ``mav`` encoder so that they carry its system and component ids
 
 from __future__ import annotations
 
-from typing import Any, Optional, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 __all__ = ["Connection"]
 
@@ -36,7 +36,7 @@ class Connection(Protocol):
 
     def send(self, msg: Any) -> None: ...
 
-    def receive(self, timeout_s: float) -> Optional[Any]: ...
+    def receive(self, timeout_s: float) -> Any | None: ...
 
     def clock(self) -> float: ...
 

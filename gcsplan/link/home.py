@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
 from ..mission.items import Mission, canonical_frame
 from .connection import Connection
@@ -62,7 +62,7 @@ def _from_target(msg: Any, connection: Connection) -> bool:
     return msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == connection.target_system
 
 
-def read_home(connection: Connection, options: LinkOptions = LinkOptions()) -> Optional[VehicleHome]:
+def read_home(connection: Connection, options: LinkOptions = LinkOptions()) -> VehicleHome | None:
     """The vehicle's home, its GPS position if no home is set, or None if it gives neither.
 
     Waits at most ``2 * options.timeout_s`` seconds (the request is repeated once after
@@ -74,7 +74,7 @@ def read_home(connection: Connection, options: LinkOptions = LinkOptions()) -> O
     _request(connection, _MAV_CMD_REQUEST_MESSAGE, _MSG_ID_HOME_POSITION)
     repeat_at = start + options.timeout_s
     refused: set[int] = set()
-    gps: Optional[VehicleHome] = None
+    gps: VehicleHome | None = None
     while True:
         now = connection.clock()
         if now >= deadline or (len(refused) == 2 and gps is not None):
@@ -100,7 +100,7 @@ def read_home(connection: Connection, options: LinkOptions = LinkOptions()) -> O
                     _request(connection, _MAV_CMD_GET_HOME_POSITION, 0)
 
 
-def home_mismatch(mission: Mission, home: VehicleHome, tolerance_m: float) -> Optional[str]:
+def home_mismatch(mission: Mission, home: VehicleHome, tolerance_m: float) -> str | None:
     """Why ``mission``'s relative altitudes would be flown off by more than ``tolerance_m`` metres, or None.
 
     Compares the vehicle's home altitude with the mission's planned ``home_amsl_m`` (None

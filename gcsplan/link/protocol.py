@@ -49,8 +49,9 @@ from __future__ import annotations
 import enum
 import re
 from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Optional, Sequence
+from typing import Any
 
 from ..errors import LinkError, LinkTimeoutError
 from ..mission.items import Mission, MissionItem, MissionType
@@ -206,7 +207,7 @@ class _Machine:
     """What the three machines share: the deadline, the outcome and the counters."""
 
     def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
-                 options: LinkOptions, progress: Optional[Progress]):
+                 options: LinkOptions, progress: Progress | None):
         self.mav = mav
         self.target_system = int(target_system)
         self.target_component = int(target_component)
@@ -222,10 +223,10 @@ class _Machine:
         self.ignored = 0
         self.started_at = 0.0
         self.finished_at = 0.0
-        self.statustext: Optional[str] = None
-        self.vehicle_uptime_s: Optional[float] = None
-        self._closing: Optional[tuple[str, bool]] = None
-        self._error: Optional[LinkError] = None
+        self.statustext: str | None = None
+        self.vehicle_uptime_s: float | None = None
+        self._closing: tuple[str, bool] | None = None
+        self._error: LinkError | None = None
         self._result: Any = None
 
     @property
@@ -245,7 +246,7 @@ class _Machine:
     def _what(self) -> str:
         raise NotImplementedError
 
-    def _fail(self, now: float, message: str, *, timeout: bool = False, says: Optional[str] = None) -> list:
+    def _fail(self, now: float, message: str, *, timeout: bool = False, says: str | None = None) -> list:
         """Finish with an error; ``says`` is the vehicle's STATUSTEXT that explains it, if one does."""
         cls = LinkTimeoutError if timeout else LinkError
         explained = f" (vehicle says: {says!r})" if says else ""
@@ -335,7 +336,7 @@ class UploadMachine(_Machine):
     """Upload ``items`` (one mission type, ``seq`` equal to the index) to the target."""
 
     def __init__(self, items: Sequence[MissionItem], *, mav: Any, target_system: int, target_component: int,
-                 mission_type: int, options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None,
+                 mission_type: int, options: LinkOptions = LinkOptions(), progress: Progress | None = None,
                  first_attempt: int = 1, nudge: bool = False):
         super().__init__(mav=mav, target_system=target_system, target_component=target_component,
                          mission_type=mission_type, options=options, progress=progress)
@@ -348,24 +349,24 @@ class UploadMachine(_Machine):
         self.unsettled = False
         self.nudge = nudge  # push items unasked after a few silent round trips (sequence-checking vehicles only)
         self.pushes = 0
-        self._nudge_at: Optional[float] = None
+        self._nudge_at: float | None = None
         self._nudged: Counter[int] = Counter()
         self._pushed: set[int] = set()
-        self._sent_at: Optional[float] = None
+        self._sent_at: float | None = None
         self._round_trips: list[float] = []
         self.requests = 0
         self.ignored_acks = 0
         self.notes: list[str] = []
         self._requested: set[int] = set()
         self._repeats: Counter[int] = Counter()
-        self._last_sent: Optional[int] = None
+        self._last_sent: int | None = None
         self._solicited = True
-        self._pending: Optional[str] = None
-        self._refusal: Optional[str] = None
+        self._pending: str | None = None
+        self._refusal: str | None = None
         self._silent_since = 0.0
-        self._no_space_at: Optional[float] = None
-        self._not_ready_since: Optional[float] = None
-        self._capacity: Optional[tuple[int, str, float]] = None  # (items, text, when) from "Only N items ..."
+        self._no_space_at: float | None = None
+        self._not_ready_since: float | None = None
+        self._capacity: tuple[int, str, float] | None = None  # (items, text, when) from "Only N items ..."
         self._paused = False
 
     def _forget_pending(self) -> None:
@@ -408,7 +409,7 @@ class UploadMachine(_Machine):
     def _missing(self) -> set[int]:
         return set(range(self.count)) - self._requested
 
-    def _restart(self, now: float, why: str) -> Optional[list]:
+    def _restart(self, now: float, why: str) -> list | None:
         if self.attempt > self.options.restarts:
             return None
         self.notes.append(f"attempt {self.attempt}: {why}; uploading again")
@@ -579,8 +580,8 @@ class UploadMachine(_Machine):
         when the mission is too big.  A NO_SPACE without such a text counts as "not ready"
         only from a vehicle that reports less than :data:`_BOOTING_UPTIME_S` of uptime.
         """
-        capacity: Optional[int] = None
-        says: Optional[str] = None
+        capacity: int | None = None
+        says: str | None = None
         refused_at = self._no_space_at if self._no_space_at is not None else now
         if self._capacity is not None and self._capacity[2] >= refused_at - _EXPLAIN_S:
             capacity, says = self._capacity[0], self._capacity[1]
@@ -674,7 +675,7 @@ class DownloadMachine(_Machine):
     """Download the target's items of ``mission_type``, one request at a time."""
 
     def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
-                 options: LinkOptions = LinkOptions(), progress: Optional[Progress] = None,
+                 options: LinkOptions = LinkOptions(), progress: Progress | None = None,
                  autopilot: Autopilot = Autopilot.PX4):
         super().__init__(mav=mav, target_system=target_system, target_component=target_component,
                          mission_type=mission_type, options=options, progress=progress)
@@ -683,11 +684,11 @@ class DownloadMachine(_Machine):
         self.opaque_id = 0
         self.requests = 0
         self.items: list[MissionItem] = []
-        self._wrong: Optional[int] = None
+        self._wrong: int | None = None
         self._asked_at = 0.0           # when the current item was first requested
         self._round_trips: list[float] = []
         self.resumes = 0
-        self._stale_error: Optional[str] = None
+        self._stale_error: str | None = None
         self._asked_seq = -1
         self._asks = 0
 
@@ -899,7 +900,7 @@ def drive(connection: Connection, machine: _Machine) -> Any:
 
 
 def run_upload(connection: Connection, mission: Mission, options: LinkOptions = LinkOptions(),
-               progress: Optional[Progress] = None) -> UploadResult:
+               progress: Progress | None = None) -> UploadResult:
     """Upload ``mission`` (already checked) over an open connection."""
     machine = UploadMachine(mission.items, mav=connection.mav, target_system=connection.target_system,
                             target_component=connection.target_component, mission_type=mission.mission_type,
@@ -913,7 +914,7 @@ def autopilot_of(connection: Connection) -> Autopilot:
 
 
 def run_download(connection: Connection, mission_type: int = MissionType.MISSION, options: LinkOptions = LinkOptions(),
-                 progress: Optional[Progress] = None, autopilot: Optional[Autopilot] = None) -> DownloadResult:
+                 progress: Progress | None = None, autopilot: Autopilot | None = None) -> DownloadResult:
     """Download the items of ``mission_type`` over an open connection."""
     machine = DownloadMachine(mav=connection.mav, target_system=connection.target_system,
                               target_component=connection.target_component, mission_type=mission_type,

@@ -19,10 +19,11 @@ here and nowhere else.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import socket
 import time
-from typing import Any, Optional
+from typing import Any
 
 from ..errors import InputError, LinkError, LinkTimeoutError
 from .options import LinkOptions
@@ -147,7 +148,7 @@ class PymavlinkConnection:
         self._beat()
         self._write(msg)
 
-    def receive(self, timeout_s: float) -> Optional[Any]:
+    def receive(self, timeout_s: float) -> Any | None:
         """The next valid message, or None after ``timeout_s`` seconds."""
         deadline = time.monotonic() + max(0.0, float(timeout_s))
         while True:
@@ -179,12 +180,10 @@ class PymavlinkConnection:
         if self._closed:
             return
         self._closed = True
-        try:
+        with contextlib.suppress(OSError):
             self._conn.close()
-        except OSError:
-            pass
 
-    def __enter__(self) -> "PymavlinkConnection":
+    def __enter__(self) -> PymavlinkConnection:
         return self
 
     def __exit__(self, *exc: object) -> None:

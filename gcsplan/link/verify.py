@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, is_position_command
 from ..scenario import Autopilot
@@ -42,7 +41,7 @@ _POSITIONED_EXTRA = frozenset({195, 5000, 5001, 5002, 5003, 5004, 5100})
 class ItemMismatch:
     """One difference: item ``seq`` (None for the item count or the plan id), ``field``, the two values."""
 
-    seq: Optional[int]
+    seq: int | None
     field: str
     uploaded: object
     on_board: object
@@ -106,9 +105,9 @@ def ardupilot_stored_cm(z_m: float) -> frozenset[int]:
     return frozenset({math.trunc(float32(z * 100.0)), math.trunc(z * 100.0)})
 
 
-def _on_board_cm(z_m: float) -> Optional[int]:
+def _on_board_cm(z_m: float) -> int | None:
     z = float32(z_m)
-    return int(round(z * 100.0)) if math.isfinite(z) else None
+    return round(z * 100.0) if math.isfinite(z) else None
 
 
 def _byte(value: float) -> float:
@@ -134,7 +133,7 @@ ARDUPLANE_PARAMS = {
 
 
 def _xy(value: float, frame: int) -> int:
-    return int(round(value * 1e7)) if frame in GLOBAL_FRAMES else int(round(value))
+    return round(value * 1e7) if frame in GLOBAL_FRAMES else round(value)
 
 
 def compare_items(uploaded: MissionItem, on_board: MissionItem, *, autopilot: Autopilot = Autopilot.PX4,
@@ -180,7 +179,7 @@ def compare_items(uploaded: MissionItem, on_board: MissionItem, *, autopilot: Au
     return out
 
 
-def compare_missions(uploaded: Mission, on_board: Mission, *, autopilot: Optional[Autopilot] = None,
+def compare_missions(uploaded: Mission, on_board: Mission, *, autopilot: Autopilot | None = None,
                      vehicle_type: int = 0, opaque_id: int = 0,
                      on_board_opaque_id: int = 0) -> tuple[tuple[ItemMismatch, ...], tuple[str, ...]]:
     """``(mismatches, not_compared)`` between ``uploaded`` and ``on_board``.
@@ -197,7 +196,7 @@ def compare_missions(uploaded: Mission, on_board: Mission, *, autopilot: Optiona
     if len(uploaded.items) != len(on_board.items):
         mismatches.append(ItemMismatch(seq=None, field="item count", uploaded=len(uploaded.items), on_board=len(on_board.items)))
     home_item = ardupilot and uploaded.mission_type == MissionType.MISSION
-    for a, b in zip(uploaded.items, on_board.items):
+    for a, b in zip(uploaded.items, on_board.items, strict=False):  # a count mismatch is reported above
         if home_item and a.seq == 0:
             skipped.append("item 0: the home position, which ArduPilot replaces")
             continue

@@ -12,7 +12,7 @@ rally points that go with it: a ``.plan`` file holds all three.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
 from ..geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
@@ -129,7 +129,7 @@ def is_position_command(command: int) -> bool:
 
 def degrees_to_int(deg: float) -> int:
     """Degrees as MISSION_ITEM_INT's int32 ``x``/``y``: ``round(deg * 1e7)``."""
-    return int(round(deg * 1e7))
+    return round(deg * 1e7)
 
 
 def int_to_degrees(value: int) -> float:

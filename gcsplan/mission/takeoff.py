@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -74,8 +73,8 @@ class TakeoffCheck:
     worst_terrain_m: float
     worst_cone_m: float
     climb_ok: bool
-    max_takeoff_alt_m: Optional[float]
-    min_climb_gradient: Optional[float]
+    max_takeoff_alt_m: float | None
+    min_climb_gradient: float | None
     sampled: int
 
     @property
@@ -113,11 +112,11 @@ class TakeoffCheck:
 
 def _rings(home: NDArray, radius_m: float) -> tuple[NDArray, NDArray]:
     """Points ``(2, k)`` on rings around ``home`` (2,) out to ``radius_m``, and their distances (k,)."""
-    count = max(1, int(math.ceil(radius_m / _RING_STEP_M)))
+    count = max(1, math.ceil(radius_m / _RING_STEP_M))
     radii = np.linspace(0.0, radius_m, count + 1)[1:]
     xs, ds = [], []
     for r in radii:
-        n = max(8, int(math.ceil(2.0 * math.pi * r / _RING_STEP_M)))
+        n = max(8, math.ceil(2.0 * math.pi * r / _RING_STEP_M))
         th = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
         xs.append(np.vstack((home[0] + r * np.cos(th), home[1] + r * np.sin(th))))
         ds.append(np.full(n, r))
@@ -130,7 +129,7 @@ def _cone_m(distance_m: NDArray, home_amsl_m: float, gradient: float, takeoff_al
 
 def check_takeoff(
     terrain: Terrain, home_xy_m: ArrayLike, *, home_amsl_m: float, takeoff_alt_m: float,
-    climb_gradient: Optional[float],
+    climb_gradient: float | None,
 ) -> TakeoffCheck:
     """Judge the home and the takeoff climb-out (module docstring) over ``terrain``.
 
@@ -174,8 +173,8 @@ def check_takeoff(
     short = h - cone
     k = int(np.argmax(short))
     climb_ok = home_ok and bool(short[k] <= 0.0)
-    best: Optional[float] = float(takeoff_alt_m) if climb_ok else None
-    steepest: Optional[float] = g if climb_ok else None
+    best: float | None = float(takeoff_alt_m) if climb_ok else None
+    steepest: float | None = g if climb_ok else None
     if not climb_ok and home_ok:
         best = _highest_safe_takeoff(h, dist, home_amsl_m, g, takeoff_alt_m)
         # Judged again on its own climb-out's samples, lowered until it holds there too.
@@ -202,7 +201,7 @@ def _climb_clear(terrain: Terrain, home: NDArray, home_amsl_m: float, g: float, 
 
 
 def _highest_safe_takeoff(h: NDArray, dist: NDArray, home_amsl_m: float, g: float,
-                          takeoff_alt_m: float) -> Optional[float]:
+                          takeoff_alt_m: float) -> float | None:
     """The highest takeoff altitude below ``takeoff_alt_m`` (whole decimetres, >= 1 m) whose climb-out
     is safe over the samples ``h`` at ``dist`` (each (k,)), or None."""
     for t in np.arange(math.floor(takeoff_alt_m * 10.0) / 10.0, 0.95, -0.1):

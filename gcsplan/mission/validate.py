@@ -38,9 +38,10 @@ ground speed) before it, else the mission's cruise speed, else the vehicle's V2.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 import numpy as np
 
@@ -533,7 +534,7 @@ def _check_leg(a: _Point, b: _Point, scenario: Scenario, step_m: float, speed_m_
     leg = f"leg from item {a.index} to item {b.index}"
     dx, dy = b.xy[0] - a.xy[0], b.xy[1] - a.xy[1]
     length = math.hypot(dx, dy)
-    n = max(2, int(math.ceil(length / step_m)) + 1)
+    n = max(2, math.ceil(length / step_m) + 1)
     s = np.linspace(0.0, 1.0, n)
     pts = np.vstack([a.xy[0] + s * dx, a.xy[1] + s * dy])
     inside = terrain.contains(pts)
@@ -648,10 +649,11 @@ def _check_takeoff(mission: Mission, scenario: Scenario) -> list[Violation]:
 def _check_terrain(mission: Mission, scenario: Scenario, step_m: float) -> list[Violation]:
     points, out = _locate(mission, scenario)
     out.extend(_check_takeoff(mission, scenario))
-    fallback = mission.cruise_speed_m_s if math.isfinite(mission.cruise_speed_m_s) and mission.cruise_speed_m_s > 0 else scenario.vehicle.speed_max_m_s
+    cruise_m_s = mission.cruise_speed_m_s
+    fallback = cruise_m_s if math.isfinite(cruise_m_s) and cruise_m_s > 0 else scenario.vehicle.speed_max_m_s
     speeds = _speeds_before(mission, fallback)
     on_leg: set[int] = set()
-    for a, b in zip(points, points[1:]):
+    for a, b in itertools.pairwise(points):
         if not _interrupted(mission, a.index, b.index):
             out.extend(_check_leg(a, b, scenario, step_m, speeds[b.index]))
             on_leg.update((a.index, b.index))
