@@ -71,7 +71,7 @@ def float32(value: float) -> float:
     if math.isnan(value):
         return math.nan
     try:
-        return _FLOAT32.unpack(_FLOAT32.pack(value))[0]
+        return float(_FLOAT32.unpack(_FLOAT32.pack(value))[0])
     except OverflowError:
         return math.copysign(math.inf, value)
 
@@ -149,8 +149,10 @@ def opaque_id_of(msg: Any) -> int:
     if value is not None:
         return int(value)
     offset = _OPAQUE_OFFSET.get(msg.get_type())
-    buf = msg.get_msgbuf() if offset is not None else None
+    if offset is None:
+        return 0
+    buf = msg.get_msgbuf()
     if not buf or buf[0] != 0xFD:  # MAVLink 1 has no extensions
         return 0
     payload = bytes(buf[10 : 10 + buf[1]]).ljust(offset + 4, b"\x00")
-    return struct.unpack_from("<I", payload, offset)[0]
+    return int(struct.unpack_from("<I", payload, offset)[0])

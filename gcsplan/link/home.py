@@ -59,7 +59,7 @@ def _request(connection: Connection, command: int, param1: float) -> None:
 
 
 def _from_target(msg: Any, connection: Connection) -> bool:
-    return msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == connection.target_system
+    return bool(msg.get_type() != "BAD_DATA" and msg.get_srcSystem() == connection.target_system)
 
 
 def read_home(connection: Connection, options: LinkOptions = LinkOptions()) -> VehicleHome | None:

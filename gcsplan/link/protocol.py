@@ -47,11 +47,12 @@ Downloads wait for each item as long as the measured round trip suggests (not a 
 from __future__ import annotations
 
 import enum
+import math
 import re
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from ..errors import LinkError, LinkTimeoutError
 from ..mission.items import Mission, MissionItem, MissionType
@@ -203,8 +204,11 @@ class _Phase(enum.Enum):
     FAILED = "failed"
 
 
-class _Machine:
-    """What the three machines share: the deadline, the outcome and the counters."""
+_R = TypeVar("_R", UploadResult, DownloadResult, ClearResult)
+
+
+class _Machine(Generic[_R]):
+    """What the three machines share: the deadline, the outcome (an ``_R``) and the counters."""
 
     def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
                  options: LinkOptions, progress: Progress | None):
@@ -227,26 +231,28 @@ class _Machine:
         self.vehicle_uptime_s: float | None = None
         self._closing: tuple[str, bool] | None = None
         self._error: LinkError | None = None
-        self._result: Any = None
+        self._result: _R | None = None
 
     @property
     def finished(self) -> bool:
         """True once the transfer succeeded or failed."""
         return self.phase in (_Phase.DONE, _Phase.FAILED)
 
-    def result(self) -> Any:
+    def result(self) -> _R:
         """The result of a finished transfer; raises its :class:`LinkError` if it failed."""
         if self._error is not None:
             raise self._error
         if self.phase is not _Phase.DONE:
             raise LinkError(f"{self._what}: transfer not finished ({self.phase.value})")
+        if self._result is None:
+            raise LinkError(f"{self._what}: transfer not started")
         return self._result
 
     @property
     def _what(self) -> str:
         raise NotImplementedError
 
-    def _fail(self, now: float, message: str, *, timeout: bool = False, says: str | None = None) -> list:
+    def _fail(self, now: float, message: str, *, timeout: bool = False, says: str | None = None) -> list[Any]:
         """Finish with an error; ``says`` is the vehicle's STATUSTEXT that explains it, if one does."""
         cls = LinkTimeoutError if timeout else LinkError
         explained = f" (vehicle says: {says!r})" if says else ""
@@ -257,7 +263,7 @@ class _Machine:
         self._closing = None
         return []
 
-    def _refuse(self, now: float, message: str, *, timeout: bool = False) -> list:
+    def _refuse(self, now: float, message: str, *, timeout: bool = False) -> list[Any]:
         """Fail after an error ACK, once the vehicle had :data:`_EXPLAIN_S` to explain it by STATUSTEXT.
 
         Only a text that arrives in that window with severity WARNING or worse is attached: texts
@@ -267,7 +273,7 @@ class _Machine:
         self.deadline = now + _EXPLAIN_S
         return []
 
-    def _on_text(self, msg: Any, now: float) -> list:
+    def _on_text(self, msg: Any, now: float) -> list[Any]:
         text = str(msg.text).strip("\x00").strip()
         if not text:
             return []
@@ -278,13 +284,13 @@ class _Machine:
             return self._fail(now, message, timeout=timeout, says=text)
         return self._on_vehicle_text(text, severity, now)
 
-    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list:
+    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list[Any]:
         return []
 
     def _wait(self, now: float, seconds: float) -> None:
         self.deadline = now + seconds
 
-    def _sent(self, msgs: list) -> list:
+    def _sent(self, msgs: list[Any]) -> list[Any]:
         self.messages_sent += len(msgs)
         return msgs
 
@@ -295,7 +301,7 @@ class _Machine:
             return True
         return int(mission_type) == self.mission_type or self.mission_type == MissionType.ALL
 
-    def on_message(self, msg: Any, now: float) -> list:
+    def on_message(self, msg: Any, now: float) -> list[Any]:
         """Feed one message from the vehicle; returns the messages to send."""
         if self.finished:
             return []
@@ -315,7 +321,7 @@ class _Machine:
         self.messages_received += 1
         return self._sent(self._on_mission_message(kind, msg, now))
 
-    def on_timeout(self, now: float) -> list:
+    def on_timeout(self, now: float) -> list[Any]:
         """The deadline passed without the awaited message; returns the messages to send."""
         if self.finished:
             return []
@@ -325,14 +331,18 @@ class _Machine:
         self.tries += 1
         return self._sent(self._on_timeout(now))
 
-    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
+        """Begin the transfer at ``now`` (s, the connection's clock); returns the messages to send."""
         raise NotImplementedError
 
-    def _on_timeout(self, now: float) -> list:
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list[Any]:
+        raise NotImplementedError
+
+    def _on_timeout(self, now: float) -> list[Any]:
         raise NotImplementedError
 
 
-class UploadMachine(_Machine):
+class UploadMachine(_Machine[UploadResult]):
     """Upload ``items`` (one mission type, ``seq`` equal to the index) to the target."""
 
     def __init__(self, items: Sequence[MissionItem], *, mav: Any, target_system: int, target_component: int,
@@ -379,12 +389,12 @@ class UploadMachine(_Machine):
     def _what(self) -> str:
         return "upload" if self.mission_type == MissionType.MISSION else f"upload {mission_type_name(self.mission_type)}"
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         """Begin the upload: send ``MISSION_COUNT``."""
         self.started_at = now
         return self._sent(self._begin(now))
 
-    def _begin(self, now: float) -> list:
+    def _begin(self, now: float) -> list[Any]:
         self.attempt += 1
         self.phase = _Phase.COUNT_SENT
         self.tries = 0
@@ -409,14 +419,14 @@ class UploadMachine(_Machine):
     def _missing(self) -> set[int]:
         return set(range(self.count)) - self._requested
 
-    def _restart(self, now: float, why: str) -> list | None:
+    def _restart(self, now: float, why: str) -> list[Any] | None:
         if self.attempt > self.options.restarts:
             return None
         self.notes.append(f"attempt {self.attempt}: {why}; uploading again")
         self.resends += 1
         return self._begin(now)
 
-    def _succeed(self, now: float, opaque_id: int) -> list:
+    def _succeed(self, now: float, opaque_id: int) -> list[Any]:
         self.phase = _Phase.DONE
         self.finished_at = now
         self.deadline = float("inf")
@@ -433,14 +443,14 @@ class UploadMachine(_Machine):
         )
         return []
 
-    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list[Any]:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             return self._on_request(int(msg.seq), now)
         if kind == "MISSION_ACK":
             return self._on_ack(int(msg.type), msg, now)
         return []
 
-    def _on_request(self, seq: int, now: float) -> list:
+    def _on_request(self, seq: int, now: float) -> list[Any]:
         if seq >= self.count:
             self.notes.append(f"ignored a request for item {seq} of a {self.count}-item mission")
             return []
@@ -479,7 +489,7 @@ class UploadMachine(_Machine):
         slowest = max(self._round_trips[-_ROUND_TRIP_WINDOW:])
         return min(self.options.timeout_s / 2, max(_MIN_NUDGE_S, 4.0 * slowest))
 
-    def _push(self, now: float) -> list:
+    def _push(self, now: float) -> list[Any]:
         """No request came within a few round trips after item k: send k again and k + 1 unasked.
 
         Only for vehicles that check the sequence (ArduPilot): if item k was lost it takes k
@@ -503,7 +513,7 @@ class UploadMachine(_Machine):
             self.deadline = min(self.deadline, self._nudge_at)
         return [self._item_msgs[k], self._item_msgs[k + 1]]
 
-    def _on_ack(self, result: int, msg: Any, now: float) -> list:
+    def _on_ack(self, result: int, msg: Any, now: float) -> list[Any]:
         if self.count == 0 and self.phase is _Phase.COUNT_SENT:
             if result == MissionResult.ACCEPTED:
                 return self._succeed(now, opaque_id_of(msg))
@@ -557,13 +567,13 @@ class UploadMachine(_Machine):
             return []
         return self._refuse(now, message + self._attempts())
 
-    def _on_no_space(self, now: float) -> list:
+    def _on_no_space(self, now: float) -> list[Any]:
         """NO_SPACE in reply to MISSION_COUNT: wait briefly for the vehicle to say why (see :meth:`_judge_no_space`)."""
         self._no_space_at = now
         self._wait(now, _EXPLAIN_S)
         return []
 
-    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list:
+    def _on_vehicle_text(self, text: str, severity: int, now: float) -> list[Any]:
         match = _CAPACITY_TEXT.search(text)
         if match is None or self.phase is not _Phase.COUNT_SENT:
             return []
@@ -572,7 +582,7 @@ class UploadMachine(_Machine):
             return self._judge_no_space(now)
         return []
 
-    def _judge_no_space(self, now: float) -> list:
+    def _judge_no_space(self, now: float) -> list[Any]:
         """Not ready or full: retry a vehicle whose mission store is not ready, fail at once over capacity.
 
         ArduPilot answers ``MISSION_COUNT`` with NO_SPACE and "Only 0 items are supported"
@@ -606,7 +616,7 @@ class UploadMachine(_Machine):
         self._wait(now, _NOT_READY_RETRY_S)
         return []
 
-    def _on_timeout(self, now: float) -> list:
+    def _on_timeout(self, now: float) -> list[Any]:
         if self._nudge_at is not None and now >= self._nudge_at and self.phase is _Phase.ITEMS:
             return self._push(now)
         self._nudge_at = None
@@ -655,7 +665,7 @@ class UploadMachine(_Machine):
         self._wait(now, max(self.options.timeout_s, _MIN_ITEM_RESEND_S))
         return [self._item_msgs[self._last_sent]] if self._last_sent is not None else []
 
-    def _unsettle(self, now: float, message: str) -> list:
+    def _unsettle(self, now: float, message: str) -> list[Any]:
         """End an upload whose outcome only a read-back can settle (see :attr:`unsettled`)."""
         self.unsettled = True
         return self._fail(now, message + self._attempts(), timeout=True)
@@ -668,10 +678,10 @@ class UploadMachine(_Machine):
         self._error = None
         self.notes.append(note)
         self._succeed(now, opaque_id)
-        return self._result
+        return self.result()
 
 
-class DownloadMachine(_Machine):
+class DownloadMachine(_Machine[DownloadResult]):
     """Download the target's items of ``mission_type``, one request at a time."""
 
     def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
@@ -717,7 +727,7 @@ class DownloadMachine(_Machine):
         self._asked_seq = seq
         return self.mav.mission_request_int_encode(self.target_system, self.target_component, seq, self.mission_type)
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         """Begin the download: send ``MISSION_REQUEST_LIST``."""
         self.started_at = now
         self.phase = _Phase.LIST_SENT
@@ -725,15 +735,16 @@ class DownloadMachine(_Machine):
         self._wait(now, self.options.timeout_s)
         return self._sent([self._request_list()])
 
-    def _finish(self, now: float) -> list:
+    def _finish(self, now: float) -> list[Any]:
         self.phase = _Phase.DONE
         self.finished_at = now
         self.deadline = float("inf")
         items = tuple(self.items)
-        home = {}
+        home_lat_deg = home_lon_deg = home_amsl_m = math.nan  # no home item: the Mission's "unknown"
         if self.autopilot is Autopilot.ARDUPILOT and self.mission_type == MissionType.MISSION and items and items[0].frame == 0:
-            home = {"home_lat_deg": items[0].lat_deg, "home_lon_deg": items[0].lon_deg, "home_amsl_m": items[0].z_m}
-        mission = Mission(items=items, autopilot=self.autopilot, mission_type=self.mission_type, **home)
+            home_lat_deg, home_lon_deg, home_amsl_m = items[0].lat_deg, items[0].lon_deg, items[0].z_m
+        mission = Mission(items=items, autopilot=self.autopilot, mission_type=self.mission_type,
+                          home_lat_deg=home_lat_deg, home_lon_deg=home_lon_deg, home_amsl_m=home_amsl_m)
         self._result = DownloadResult(
             mission=mission, opaque_id=self.opaque_id, target_system=self.target_system,
             target_component=self.target_component, elapsed_s=now - self.started_at, requests=self.requests,
@@ -741,7 +752,7 @@ class DownloadMachine(_Machine):
         )
         return [self.mav.mission_ack_encode(self.target_system, self.target_component, MissionResult.ACCEPTED, self.mission_type)]
 
-    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list[Any]:
         if kind == "MISSION_COUNT":
             if self.phase is not _Phase.LIST_SENT:
                 return []  # a duplicate, answering a repeated MISSION_REQUEST_LIST
@@ -795,7 +806,7 @@ class DownloadMachine(_Machine):
             return self._refuse(now, message)
         return []
 
-    def _on_timeout(self, now: float) -> list:
+    def _on_timeout(self, now: float) -> list[Any]:
         retries = self.options.retries
         if self.tries > retries and self._stale_error is not None:
             return self._fail(now, self._stale_error)
@@ -823,7 +834,7 @@ class DownloadMachine(_Machine):
         return [self._request(seq)]
 
 
-class ClearMachine(_Machine):
+class ClearMachine(_Machine[ClearResult]):
     """Clear the target's items of ``mission_type`` (255: every type) with ``MISSION_CLEAR_ALL``."""
 
     @property
@@ -833,7 +844,7 @@ class ClearMachine(_Machine):
     def _clear(self) -> Any:
         return self.mav.mission_clear_all_encode(self.target_system, self.target_component, self.mission_type)
 
-    def start(self, now: float) -> list:
+    def start(self, now: float) -> list[Any]:
         """Send ``MISSION_CLEAR_ALL``."""
         self.started_at = now
         self.phase = _Phase.CLEAR_SENT
@@ -841,7 +852,7 @@ class ClearMachine(_Machine):
         self._wait(now, self.options.timeout_s)
         return self._sent([self._clear()])
 
-    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list:
+    def _on_mission_message(self, kind: str, msg: Any, now: float) -> list[Any]:
         if kind != "MISSION_ACK":
             return []
         result = int(msg.type)
@@ -857,7 +868,7 @@ class ClearMachine(_Machine):
             return []  # left over from an upload
         return self._refuse(now, f"vehicle refused MISSION_CLEAR_ALL: {result_name(result)}")
 
-    def _on_timeout(self, now: float) -> list:
+    def _on_timeout(self, now: float) -> list[Any]:
         if self.tries > self.options.retries:
             return self._fail(now, f"no MISSION_ACK in reply to MISSION_CLEAR_ALL after {self.options.retries + 1} tries "
                                    f"({now - self.started_at:.1f} s)", timeout=True)
@@ -876,7 +887,7 @@ def _for_us(msg: Any, target_system: int, own_system: int, own_component: int) -
     return tc is None or int(tc) in (0, own_component)
 
 
-def drive(connection: Connection, machine: _Machine) -> Any:
+def drive(connection: Connection, machine: _Machine[_R]) -> _R:
     """Run ``machine`` over ``connection`` until it finishes; its result, or its :class:`LinkError`.
 
     Only messages from ``connection.target_system`` addressed to gcsplan (``target_system``

@@ -44,6 +44,8 @@ HOME_TOLERANCE_M = 0.5
 # Spacing (m) of the terrain samples on the rings around home, along and across them.
 _RING_STEP_M = 15.0
 
+_Floats = NDArray[np.float64]  # the shape is in each docstring
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class TakeoffCheck:
@@ -110,7 +112,7 @@ class TakeoffCheck:
         return self.worst_cone_m - self.worst_terrain_m
 
 
-def _rings(home: NDArray, radius_m: float) -> tuple[NDArray, NDArray]:
+def _rings(home: _Floats, radius_m: float) -> tuple[_Floats, _Floats]:
     """Points ``(2, k)`` on rings around ``home`` (2,) out to ``radius_m``, and their distances (k,)."""
     count = max(1, math.ceil(radius_m / _RING_STEP_M))
     radii = np.linspace(0.0, radius_m, count + 1)[1:]
@@ -123,7 +125,7 @@ def _rings(home: NDArray, radius_m: float) -> tuple[NDArray, NDArray]:
     return np.hstack(xs), np.concatenate(ds)
 
 
-def _cone_m(distance_m: NDArray, home_amsl_m: float, gradient: float, takeoff_alt_m: float) -> NDArray:
+def _cone_m(distance_m: _Floats, home_amsl_m: float, gradient: float, takeoff_alt_m: float) -> _Floats:
     return home_amsl_m + np.minimum(gradient * distance_m, takeoff_alt_m)
 
 
@@ -192,7 +194,7 @@ def check_takeoff(
     )
 
 
-def _climb_clear(terrain: Terrain, home: NDArray, home_amsl_m: float, g: float, takeoff_alt_m: float) -> bool:
+def _climb_clear(terrain: Terrain, home: _Floats, home_amsl_m: float, g: float, takeoff_alt_m: float) -> bool:
     """True when the climb-out cone to ``takeoff_alt_m`` clears the terrain at its own samples."""
     pts, dist = _rings(home, takeoff_alt_m / g)
     inside = np.asarray(terrain.contains(pts), dtype=bool)
@@ -200,7 +202,7 @@ def _climb_clear(terrain: Terrain, home: NDArray, home_amsl_m: float, g: float, 
     return bool((h <= _cone_m(dist[inside], home_amsl_m, g, takeoff_alt_m)).all())
 
 
-def _highest_safe_takeoff(h: NDArray, dist: NDArray, home_amsl_m: float, g: float,
+def _highest_safe_takeoff(h: _Floats, dist: _Floats, home_amsl_m: float, g: float,
                           takeoff_alt_m: float) -> float | None:
     """The highest takeoff altitude below ``takeoff_alt_m`` (whole decimetres, >= 1 m) whose climb-out
     is safe over the samples ``h`` at ``dist`` (each (k,)), or None."""

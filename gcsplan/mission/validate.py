@@ -626,7 +626,8 @@ def _check_takeoff(mission: Mission, scenario: Scenario) -> list[Violation]:
     if takeoff is not None and math.isfinite(items[takeoff].z_m):
         frame = canonical_frame(items[takeoff].frame)
         z = items[takeoff].z_m
-        alt = {MavFrame.GLOBAL: z - home_amsl, MavFrame.GLOBAL_TERRAIN_ALT: ground + z - home_amsl}.get(frame, z)
+        above_home: dict[int, float] = {MavFrame.GLOBAL: z - home_amsl, MavFrame.GLOBAL_TERRAIN_ALT: ground + z - home_amsl}
+        alt = above_home.get(frame, z)
     speed = scenario.vehicle.speed_min_m_s
     gradient = scenario.vehicle.max_climb_m_s / speed
     plane = scenario.vehicle.kind.takes_off_like_a_plane  # a multirotor climbs vertically
