@@ -19,21 +19,39 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
+from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gcsplan.errors import TerrainDataError
+from gcsplan.inputfiles import MAX_INPUT_BYTES, quote_value, read_input_bytes
 
 __all__ = [
+    "MAX_ASC_BYTES",
+    "MAX_CSV_BYTES",
     "HeightsKind",
     "ScatteredHeights",
     "check_ascii_grid",
     "parse_height_csv",
     "read_height_csv",
+    "read_text",
+    "split_lines",
 ]
+
+
+class _CsvReader(Protocol):
+    """What :func:`csv.reader` returns: rows and the number of the last line read."""
+
+    line_num: int
+
+    def __iter__(self) -> Iterator[list[str]]: ...
+
+    def __next__(self) -> list[str]: ...
 
 
 def _frozen(a: ArrayLike, ndim: int, where: str, name: str) -> NDArray[np.float64]:
@@ -82,20 +100,46 @@ class ScatteredHeights:
             object.__setattr__(self, name, value)
 
 
-def _read_bytes(path: str | os.PathLike[str]) -> bytes:
-    try:
-        with open(path, "rb") as f:
-            return f.read()
-    except OSError as e:
-        raise TerrainDataError(f"{os.fspath(path)}: file: cannot read: {e.strerror or e}") from None
+#: Largest CSV of scattered heights read, bytes (64 MiB: about two million points, more than a
+#: Delaunay terrain is worth building).
+MAX_CSV_BYTES = MAX_INPUT_BYTES
+#: Largest ESRI ASCII grid checked, bytes (1 GiB: a 10 000 x 10 000 grid of 9-character values).
+MAX_ASC_BYTES = 1024 * 1024 * 1024
+
+# A number as the formats are written: ASCII decimal, optional exponent.  Python's float() also
+# takes "1_000", "nan", "infinity" and non-ASCII digits; GDAL's C parser reads "1_0" as 1.
+_NUMBER_TEXT = r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_NUMBER = re.compile(_NUMBER_TEXT)
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+_NUMBER_ROW = re.compile(rf"[ \t]*{_NUMBER_TEXT}(?:[ \t]+{_NUMBER_TEXT})*[ \t]*")
 
 
-def _read_text(path: str | os.PathLike[str]) -> str:
-    data = _read_bytes(path)
+def read_text(path: str | os.PathLike[str], *, what: str = "terrain file", max_bytes: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of the terrain file ``path`` (a byte-order mark dropped), at most ``max_bytes`` bytes.
+
+    Raises TerrainDataError with one line naming the file for a missing file, a directory, a
+    device or file larger than ``max_bytes``, an unreadable file and text that is not UTF-8.
+    """
+    data = read_input_bytes(path, what=what, max_bytes=max_bytes, error=TerrainDataError)
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise TerrainDataError(f"{os.fspath(path)}: file: not UTF-8 text (byte {e.start})") from None
+
+
+def split_lines(text: str) -> list[str]:
+    """The lines of ``text`` split at ``\\n``, ``\\r\\n`` and ``\\r`` only (line numbers as an editor counts them)."""
+    lines = re.split(r"\r\n|\r|\n", text)
+    if lines and lines[-1] == "":
+        lines.pop()
+    return lines
+
+
+def _number(token: str) -> float | None:
+    """The value of an ASCII decimal ``token`` (``nan``, ``inf`` and ``1_0`` are not numbers here), or None."""
+    if not _NUMBER.fullmatch(token):
+        return None
+    return float(token)
 
 
 # --------------------------------------------------------------------------- ESRI ASCII grid check
@@ -104,11 +148,12 @@ _ASC_KEYS = ("ncols", "nrows", "xllcorner", "xllcenter", "yllcorner", "yllcenter
 
 
 def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
+    return _NUMBER.fullmatch(token) is not None
+
+
+def _shown_key(token: str) -> str:
+    """A header key as given, or quoted and cut if it is long or not printable."""
+    return token if len(token) <= 40 and token.isprintable() else quote_value(token)
 
 
 def check_ascii_grid(text: str, name: str) -> None:
@@ -126,7 +171,10 @@ def check_ascii_grid(text: str, name: str) -> None:
     naming the line, e.g. ``dem.asc:7: row 2: expected 40 values, got 39``
     (rows counted from 1 in file order).
     """
-    lines = text.splitlines()
+    if text.startswith("\ufeff"):
+        raise TerrainDataError(f"{name}:1: header: starts with a UTF-8 byte-order mark, which GDAL does not recognise;"
+                               " save the file without it")
+    lines = split_lines(text)
     header: dict[str, tuple[float, int]] = {}
     first_data = len(lines)
     for lineno, line in enumerate(lines, start=1):
@@ -137,18 +185,20 @@ def check_ascii_grid(text: str, name: str) -> None:
             first_data = lineno - 1
             break
         key = tokens[0].lower()
+        shown = _shown_key(tokens[0])
         if key not in _ASC_KEYS:
-            raise TerrainDataError(f"{name}:{lineno}: {tokens[0]}: unknown header key")
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: unknown header key")
         if key in header:
-            raise TerrainDataError(f"{name}:{lineno}: {tokens[0]}: duplicate header key (line {header[key][1]})")
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: duplicate header key (line {header[key][1]})")
         if len(tokens) != 2:
-            raise TerrainDataError(f"{name}:{lineno}: {tokens[0]}: expected one value, got {len(tokens) - 1}")
-        try:
-            value = float(tokens[1])
-        except ValueError:
-            raise TerrainDataError(f"{name}:{lineno}: {tokens[0]}: not a number: {tokens[1]!r}") from None
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: expected one value, got {len(tokens) - 1}")
+        if _NON_FINITE.fullmatch(tokens[1]):
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: must be finite, got {quote_value(tokens[1])}")
+        value = _number(tokens[1])
+        if value is None:
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: not a number: {quote_value(tokens[1])}")
         if not math.isfinite(value):
-            raise TerrainDataError(f"{name}:{lineno}: {tokens[0]}: must be finite, got {tokens[1]!r}")
+            raise TerrainDataError(f"{name}:{lineno}: {shown}: out of the range of a float, got {quote_value(tokens[1])}")
         header[key] = (value, lineno)
     for a, b in (("xllcorner", "xllcenter"), ("yllcorner", "yllcenter")):
         if a in header and b in header:
@@ -179,25 +229,32 @@ def check_ascii_grid(text: str, name: str) -> None:
         raise TerrainDataError(f"{name}:{ln}: cellsize: must be > 0, got {cellsize!r}")
     row = 0
     for lineno in range(first_data + 1, len(lines) + 1):
-        tokens = lines[lineno - 1].split()
+        line = lines[lineno - 1]
+        tokens = line.split()
         if not tokens:
             continue
         if row == nrows:
             raise TerrainDataError(f"{name}:{lineno}: rows: expected {nrows} rows, got more")
         if len(tokens) != ncols:
             raise TerrainDataError(f"{name}:{lineno}: row {row + 1}: expected {ncols} values, got {len(tokens)}")
-        try:
-            values = np.array(tokens, dtype=float)
-        except ValueError:
-            col = next(c for c, token in enumerate(tokens, start=1) if not _is_number(token))
+        if not _NUMBER_ROW.fullmatch(line):
+            col = next((c for c, token in enumerate(tokens, start=1) if not _is_number(token)), None)
+            if col is None:  # numbers apart from a separator other than spaces and tabs
+                raise TerrainDataError(f"{name}:{lineno}: row {row + 1}: values must be separated by spaces or tabs")
+            if _NON_FINITE.fullmatch(tokens[col - 1]):
+                # Only NODATA_value marks a void: a literal nan or inf is an error.
+                raise TerrainDataError(f"{name}:{lineno}: row {row + 1}, column {col}: must be finite,"
+                                       f" got {float(tokens[col - 1])!r}")
             raise TerrainDataError(
-                f"{name}:{lineno}: row {row + 1}, column {col}: not a number: {tokens[col - 1]!r}"
-            ) from None
+                f"{name}:{lineno}: row {row + 1}, column {col}: not a number: {quote_value(tokens[col - 1])}"
+            )
+        values = np.array(tokens, dtype=float)
         bad = ~np.isfinite(values)
         if bad.any():
-            # Only NODATA_value marks a void: a literal nan or inf is an error.
+            # a decimal too large for a float (1e400): GDAL would read infinity
             col = int(np.flatnonzero(bad)[0])
-            raise TerrainDataError(f"{name}:{lineno}: row {row + 1}, column {col + 1}: must be finite, got {float(values[col])!r}")
+            raise TerrainDataError(f"{name}:{lineno}: row {row + 1}, column {col + 1}: out of the range of a float,"
+                                   f" got {quote_value(tokens[col])}")
         row += 1
     if row < nrows:
         raise TerrainDataError(f"{name}:{len(lines)}: rows: expected {nrows} rows, got {row}")
@@ -218,7 +275,14 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
     twice.  Returns :class:`ScatteredHeights` (``a``, ``b`` = x, y or lat, lon).
     Raises TerrainDataError naming the line, e.g. ``file.csv:12: h: not a number: 'abc'``.
     """
-    rows = csv.reader(text.lstrip("\ufeff").splitlines())
+    rows = csv.reader(split_lines(text.lstrip("\ufeff")))
+    try:
+        return _parse_rows(rows, name)
+    except csv.Error as exc:  # a field longer than the csv module's limit (128 kB), a NUL
+        raise TerrainDataError(f"{name}:{rows.line_num}: row: {exc}") from None
+
+
+def _parse_rows(rows: _CsvReader, name: str) -> ScatteredHeights:
     header: list[str] | None = None
     for header_row in rows:
         if any(cell.strip() for cell in header_row):
@@ -230,7 +294,7 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
     kind = _CSV_COLUMNS.get(frozenset(header)) if len(header) == 3 else None
     if kind is None:
         raise TerrainDataError(
-            f"{name}:{header_line}: header: expected columns x,y,h or lat,lon,h, got {','.join(header)!r}"
+            f"{name}:{header_line}: header: expected columns x,y,h or lat,lon,h, got {quote_value(','.join(header))}"
         )
     first, second = ("x", "y") if kind is HeightsKind.XY else ("lat", "lon")
     order = [header.index(c) for c in (first, second, "h")]
@@ -246,12 +310,13 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
         parsed = []
         for col in order:
             cell = row[col].strip()
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TerrainDataError(f"{name}:{lineno}: {header[col]}: not a number: {cell!r}") from None
+            if _NON_FINITE.fullmatch(cell):
+                raise TerrainDataError(f"{name}:{lineno}: {header[col]}: must be finite, got {quote_value(cell)}")
+            v = _number(cell)
+            if v is None:
+                raise TerrainDataError(f"{name}:{lineno}: {header[col]}: not a number: {quote_value(cell)}")
             if not math.isfinite(v):
-                raise TerrainDataError(f"{name}:{lineno}: {header[col]}: must be finite, got {cell!r}")
+                raise TerrainDataError(f"{name}:{lineno}: {header[col]}: out of the range of a float, got {quote_value(cell)}")
             parsed.append(v)
         if kind is HeightsKind.LATLON:
             if not -90.0 <= parsed[0] <= 90.0:
@@ -273,7 +338,8 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
         raise TerrainDataError(
             f"{name}:{line_of[i]}: {first},{second}: duplicate of the point on line {line_of[int(first_idx[inverse[i]])]}"
         )
-    centred = pts - pts.mean(axis=1, keepdims=True)
+    scaled = pts / np.max(np.abs(pts))  # not 0: the points are distinct; no overflow near 1e308
+    centred = scaled - scaled.mean(axis=1, keepdims=True)
     sv = np.linalg.svd(centred, compute_uv=False)
     if sv[1] <= 1e-12 * sv[0]:
         raise TerrainDataError(f"{name}: points: all {n} points are collinear")
@@ -282,4 +348,4 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
 
 def read_height_csv(path: str | os.PathLike[str]) -> ScatteredHeights:
     """Read scattered heights from a CSV file at ``path`` (UTF-8; see :func:`parse_height_csv`)."""
-    return parse_height_csv(_read_text(path), os.fspath(path))
+    return parse_height_csv(read_text(path, what="CSV file", max_bytes=MAX_CSV_BYTES), os.fspath(path))

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,9 +55,10 @@ from numpy.typing import NDArray
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError, ProjError
 
-from .demfiles import check_ascii_grid
+from .demfiles import MAX_ASC_BYTES, check_ascii_grid
 from .errors import TerrainDataError
 from .geo import LocalFrame
+from .inputfiles import read_input_bytes
 from .terrain import (
     GeographicGridTerrain,
     GridTerrain,
@@ -107,9 +109,28 @@ def _error(name: str, field: str, reason: str) -> TerrainDataError:
 
 
 def _gdal_reason(exc: Exception) -> str:
-    """GDAL's message on one line, without the file name GDAL repeats."""
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
+    """GDAL's message on one line, cut to 200 characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _check_file(path: Path) -> None:
+    """Refuse, before GDAL sees it, a path that is not a regular file: missing, a directory, a device or pipe.
+
+    GDAL would open a directory as a tile set of some drivers, and block on a pipe or read a
+    device without end.
+    """
+    name = str(path)
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise _error(name, "file", "no such file") from None
+    except OSError as exc:
+        raise _error(name, "file", f"cannot read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(mode):
+        raise _error(name, "file", "is a directory, not a DEM file")
+    if not stat.S_ISREG(mode):
+        raise _error(name, "file", "not a regular file (a device, pipe or socket); give a DEM file")
 
 
 # --------------------------------------------------------------------------- the files
@@ -208,12 +229,11 @@ def _hgt_precheck(path: Path) -> None:
 
 def _asc_precheck(path: Path) -> None:
     """An ESRI ASCII grid held to its format before GDAL reads it (see :func:`gcsplan.demfiles.check_ascii_grid`)."""
+    data = read_input_bytes(path, what="ESRI ASCII grid", max_bytes=MAX_ASC_BYTES, error=TerrainDataError)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise _error(str(path), "file", f"not UTF-8 text (byte {e.start})") from None
-    except OSError as e:
-        raise _error(str(path), "file", f"cannot read: {e.strerror or e}") from None
     check_ascii_grid(text, str(path))
 
 
@@ -257,8 +277,7 @@ def open_dem(paths: tuple[Path, ...], *, crs: CRS | None = None) -> DemSource:
     tiles = []
     for path in paths:
         name = str(path)
-        if not path.is_file():
-            raise _error(name, "file", "no such file")
+        _check_file(path)
         suffix = path.suffix.lower()
         if suffix == ".hgt":
             _hgt_precheck(path)
@@ -477,15 +496,46 @@ def _missing_tile_name(lat: float, lon: float) -> str:
     return f"{'N' if la >= 0 else 'S'}{abs(la):02d}{'E' if lo >= 0 else 'W'}{abs(lo):03d}.hgt"
 
 
+def _covers_the_file(grid: SourceGrid) -> bool:
+    """True when ``grid`` holds every cell of its DEM (no planning window cut it)."""
+    (c_lo, c_hi), (r_lo, r_hi) = grid.dem.columns, grid.dem.rows
+    return (grid.col0, grid.row0, grid.x.size, grid.y.size) == (c_lo, r_lo, c_hi - c_lo, r_hi - r_lo)
+
+
+def _window_label(grid: SourceGrid, frame: LocalFrame | None, unit_m: float) -> str:
+    """The rectangle of ``grid``'s cell centres: latitudes and longitudes (degrees), or file units without a CRS and frame."""
+    corners = [(float(u), float(v)) for u in (grid.x[0], grid.x[-1]) for v in (grid.y[0], grid.y[-1])]
+    if grid.dem.crs is None and frame is None:
+        return f"x {grid.x[0]:.6f}..{grid.x[-1]:.6f}, y {grid.y[0]:.6f}..{grid.y[-1]:.6f} in the file's units"
+    if frame is None:
+        frame = LocalFrame(origin_lat_deg=0.0, origin_lon_deg=0.0)  # used only without a CRS
+    lat, lon = zip(*(_geodetic_of(grid, frame, unit_m, u, v) for u, v in corners), strict=True)
+    return f"lat {min(lat):.6f}..{max(lat):.6f}, lon {min(lon):.6f}..{max(lon):.6f}"
+
+
+def _all_void(grid: SourceGrid, frame: LocalFrame | None, unit_m: float) -> TerrainDataError:
+    """The error for a grid without one valid height, naming the file and, if one cut it, the planning window."""
+    n = grid.heights_m.size
+    name = str(grid.dem.tiles[0].path) if len(grid.dem.tiles) == 1 else grid.dem.name
+    if _covers_the_file(grid):
+        return _error(name, "band 1", f"no valid heights: all {n} cells are void (no-data)")
+    return _error(name, "band 1", f"no valid heights in the planning window ({_window_label(grid, frame, unit_m)}):"
+                                  f" all {n} cells read there are void (no-data)")
+
+
 def check_voids(grid: SourceGrid, frame: LocalFrame, unit_m: float = 1.0) -> None:
     """Refuse a grid with a void (NaN) cell, naming the first one's latitude, longitude and file.
 
     A cell no tile holds is reported as missing data (naming the SRTM tile that
-    would hold it, for ``.hgt`` sets); a no-data cell of a tile as a void.
+    would hold it, for ``.hgt`` sets); a no-data cell of a tile as a void; a grid with
+    no valid height at all as that, naming the file and the planning window.
     """
     void = np.isnan(grid.heights_m)
     if not void.any():
         return
+    if void.all() and all(grid.dem.tile_at(grid.row0 + j, grid.col0 + i) is not None
+                          for j in (0, grid.y.size - 1) for i in (0, grid.x.size - 1)):
+        raise _all_void(grid, frame, unit_m)
     n = int(np.count_nonzero(void))
     j, i = (int(k) for k in np.argwhere(void)[0])
     lat, lon = _geodetic_of(grid, frame, unit_m, float(grid.x[i]), float(grid.y[j]))
@@ -513,6 +563,8 @@ def fill_voids(grid: SourceGrid) -> SourceGrid:
     void = np.isnan(grid.heights_m)
     if not void.any():
         return grid
+    if void.all():
+        raise _all_void(grid, None, 1.0)
     out = fillnodata(grid.heights_m.astype(np.float64), mask=(~void).astype(np.uint8),
                      max_search_distance=FILL_DISTANCE_CELLS, smoothing_iterations=0)
     filled = np.asarray(out, dtype=np.float64)
@@ -579,6 +631,8 @@ def grid_terrain(grid: SourceGrid, frame: LocalFrame, *, unit_m: float = 1.0,
     dem = grid.dem
     if dem.ellipsoidal:
         raise _error(dem.name, "crs", f"heights are {dem.vertical_reference}: convert them to mean sea level first")
+    if np.isnan(grid.heights_m).all():
+        raise _all_void(grid, frame, unit_m)
     name = Path(dem.tiles[0].path).name if len(dem.tiles) == 1 else f"{Path(dem.tiles[0].path).name} +{len(dem.tiles) - 1} tiles"
     kw = {"heights_m": grid.heights_m, "method": method, "name": name,
           "vertical_reference": dem.vertical_reference, "cells_read": grid.cells_read}
@@ -589,5 +643,6 @@ def grid_terrain(grid: SourceGrid, frame: LocalFrame, *, unit_m: float = 1.0,
             return GeographicGridTerrain(lat_deg=grid.y, lon_deg=grid.x, frame=frame, **kw)
         return ProjectedGridTerrain(x_src=grid.x, y_src=grid.y, crs=dem.crs, frame=frame, **kw)
     except ValueError as exc:
-        raise _error(dem.name, "grid", str(exc)) from None
+        # the terrain class's name ("GridTerrain: ") means nothing to the user
+        raise _error(dem.name, "grid", re.sub(r"^[A-Za-z]+Terrain: ", "", str(exc))) from None
 

@@ -199,7 +199,7 @@ def test_missing_file_is_reported(tmp_path):
     assert str(info.value) == f"{path}: file: no such file"
     with pytest.raises(TerrainDataError) as info:
         read_height_csv(path)
-    assert str(info.value) == f"{path}: file: cannot read: No such file or directory"
+    assert str(info.value) == f"{path}: no such CSV file"
 
 
 # --------------------------------------------------------------------------- ESRI ASCII grid
@@ -318,11 +318,11 @@ def test_asc_geographic_out_of_range_is_refused(tmp_path):
     path = write_asc(tmp_path, asc_text("ncols 2\nnrows 2\nxllcorner 0\nyllcorner 89\ncellsize 1\n", rows), "g.asc")
     with pytest.raises(TerrainDataError) as info:
         grid_terrain(read_grid(path), frame)
-    assert str(info.value) == f"{path}: grid: GeographicGridTerrain: lat_deg: must be within [-90, 90], got [89.5, 90.5]"
+    assert str(info.value) == f"{path}: grid: lat_deg: must be within [-90, 90], got [89.5, 90.5]"
     path = write_asc(tmp_path, asc_text("ncols 2\nnrows 2\nxllcenter -181\nyllcenter 0\ncellsize 1\n", rows), "h.asc")
     with pytest.raises(TerrainDataError) as info:
         grid_terrain(read_grid(path), frame)
-    assert str(info.value) == f"{path}: grid: GeographicGridTerrain: lon_deg: must be within [-180, 180], got [-181.0, -180.0]"
+    assert str(info.value) == f"{path}: grid: lon_deg: must be within [-180, 180], got [-181.0, -180.0]"
     # the same numbers are fine as local metres
     g = read_grid(path, local=True)
     np.testing.assert_array_equal(g.x, [-181.0, -180.0])

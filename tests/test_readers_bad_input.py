@@ -122,8 +122,8 @@ def test_blank_lines_do_not_shift_the_line_named():
         ('"groundStation": "gcsplan"', '"groundStation": ' + '["' + "x" * 200 + '"]',
          f'm.plan: groundStation: expected a string, got ["{"x" * 55}... (204 characters)'),
         ('"circles": [],', '"circles": [], "' + "k" * 300 + '": 1,',
-         f'm.plan: geoFence["{"k" * 56}... (302 characters)]: unknown key; expected only version, polygons, circles,'
-         " breachReturn (gcsplan would not carry it)"),
+         (f'm.plan: geoFence["{"k" * 56}... (302 characters)]: unknown key; expected only version, polygons, circles,'
+          " breachReturn (gcsplan would not carry it)")),
     ],
     ids=["overflow", "nan", "infinity", "long-int", "too-many-digits", "int-command", "long-value", "long-key"],
 )
@@ -204,3 +204,167 @@ def test_read_mission_for_writing_names_the_input_file_not_the_output(tmp_path):
     good = read_mission(write_mission(small_mission(), tmp_path / "ok.plan"), writable=True)
     for name in ("back.waypoints", "back.plan", "back.geojson"):
         write_mission(good, tmp_path / name)
+
+
+# --------------------------------------------------------------------------- terrain files
+
+ASC = "ncols 3\nnrows 2\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n4 5 6\n"
+CSV = "x,y,h\n0,0,1\n1,0,2\n0,1,3\n"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (ASC.replace("4 5 6", "4 1_0 6"), "dem.asc:7: row 2, column 2: not a number: '1_0'"),
+        (ASC.replace("4 5 6", "4 \u0665 6"), "dem.asc:7: row 2, column 2: not a number: '\u0665'"),
+        (ASC.replace("4 5 6", "4 1e400 6"), "dem.asc:7: row 2, column 2: out of the range of a float, got '1e400'"),
+        (ASC.replace("4 5 6", "4\u00a05 6"), "dem.asc:7: row 2: values must be separated by spaces or tabs"),
+        (ASC.replace("cellsize 1", "cellsize 1e999"), "dem.asc:5: cellsize: out of the range of a float, got '1e999'"),
+        (ASC.replace("cellsize 1", "k" * 100 + " 1"), f"dem.asc:5: '{'k' * 56}... (100 characters): unknown header key"),
+        (ASC.replace("cellsize 1", "cellsize " + "9" * 100 + "x"), f"dem.asc:5: cellsize: not a number: '{'9' * 56}... (101 characters)"),
+        ("\ufeff" + ASC, "dem.asc:1: header: starts with a UTF-8 byte-order mark, which GDAL does not recognise; save the file without it"),
+        (ASC.replace("nrows 2\n", "nrows 2\u2028\n").replace("4 5 6", "4 x 6"), "dem.asc:7: row 2, column 2: not a number: 'x'"),
+        (ASC.replace("1 2 3\n", "1 2 3\u2028\n"), "dem.asc:6: row 1: values must be separated by spaces or tabs"),
+    ],
+    ids=["underscore", "arabic-digit", "overflow", "nbsp", "header-overflow", "long-key", "long-value", "bom", "u2028",
+         "u2028-in-row"],
+)
+def test_ascii_grid_numbers_are_what_gdal_reads(text, message):
+    from gcsplan.demfiles import check_ascii_grid
+    from gcsplan.errors import TerrainDataError
+
+    with pytest.raises(TerrainDataError) as info:
+        check_ascii_grid(text, "dem.asc")
+    assert one_line(info.value) == message
+
+
+def test_ascii_grid_with_crlf_passes_the_check_and_gdal_reads_it(tmp_path):
+    from gcsplan.demfiles import check_ascii_grid
+    from gcsplan.rasters import open_dem, read_window
+
+    check_ascii_grid(ASC.replace("\n", "\r\n"), "dem.asc")
+    path = tmp_path / "dem.asc"
+    path.write_bytes(ASC.replace("\n", "\r\n").encode())
+    grid = read_window(open_dem((path,)))
+    assert grid.heights_m.tolist() == [[4.0, 5.0, 6.0], [1.0, 2.0, 3.0]]  # row 0 the southernmost
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (CSV.replace("1,0,2", "1_0,0,2"), "pts.csv:3: x: not a number: '1_0'"),
+        (CSV.replace("1,0,2", "1,0,1e400"), "pts.csv:3: h: out of the range of a float, got '1e400'"),
+        (CSV.replace("1,0,2", "1,0," + "8" * 80 + "z"), f"pts.csv:3: h: not a number: '{'8' * 56}... (81 characters)"),
+        (CSV.replace("x,y,h", "x,y," + "h" * 100),
+         f"pts.csv:1: header: expected columns x,y,h or lat,lon,h, got 'x,y,{'h' * 52}... (104 characters)"),
+        (CSV.replace("1,0,2", '1,0,"' + "2" * 200_000 + '"'), "pts.csv:3: row: field larger than field limit (131072)"),
+        (CSV.replace("0,0,1\n", "0,0,1\u2028\n").replace("1,0,2", "1,0,abc"), "pts.csv:3: h: not a number: 'abc'"),
+    ],
+    ids=["underscore", "overflow", "long-value", "long-header", "field-limit", "u2028"],
+)
+def test_height_csv_numbers_and_messages(text, message):
+    from gcsplan.demfiles import parse_height_csv
+    from gcsplan.errors import TerrainDataError
+
+    with pytest.raises(TerrainDataError) as info:
+        parse_height_csv(text, "pts.csv")
+    assert one_line(info.value) == message
+
+
+def test_height_csv_with_bom_and_crlf_reads_the_same_points():
+    from gcsplan.demfiles import parse_height_csv
+
+    plain = parse_height_csv(CSV, "pts.csv")
+    for text in ("\ufeff" + CSV, CSV.replace("\n", "\r\n"), "\ufeff" + CSV.replace("\n", "\r")):
+        got = parse_height_csv(text, "pts.csv")
+        assert (got.a.tolist(), got.b.tolist(), got.heights_m.tolist()) == (plain.a.tolist(), plain.b.tolist(), plain.heights_m.tolist())
+
+
+def test_height_csv_near_the_float_limit_is_not_called_collinear():
+    from gcsplan.demfiles import parse_height_csv
+
+    pts = parse_height_csv("x,y,h\n1e308,0,1\n-1e308,0,2\n0,1e308,3\n", "pts.csv")
+    assert pts.a.tolist() == [1e308, -1e308, 0.0]
+
+
+def test_terrain_files_that_are_directories_devices_or_endless(tmp_path):
+    from gcsplan.demfiles import read_height_csv
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.rasters import open_dem
+
+    (tmp_path / "d.csv").mkdir()
+    (tmp_path / "d.tif").mkdir()
+    os.symlink("/dev/zero", tmp_path / "zero.csv")
+    os.symlink("/dev/zero", tmp_path / "zero.asc")
+    os.symlink("/dev/zero", tmp_path / "zero.tif")
+    cases = [
+        (lambda: read_height_csv(tmp_path / "d.csv"), f"{tmp_path / 'd.csv'}: is a directory, not a CSV file"),
+        (lambda: read_height_csv(tmp_path / "zero.csv"), f"{tmp_path / 'zero.csv'}: larger than 64 MiB; not a CSV file gcsplan reads"),
+        (lambda: open_dem((tmp_path / "d.tif",)), f"{tmp_path / 'd.tif'}: file: is a directory, not a DEM file"),
+        (lambda: open_dem((tmp_path / "zero.asc",)),
+         f"{tmp_path / 'zero.asc'}: file: not a regular file (a device, pipe or socket); give a DEM file"),
+        (lambda: open_dem((tmp_path / "zero.tif",)),
+         f"{tmp_path / 'zero.tif'}: file: not a regular file (a device, pipe or socket); give a DEM file"),
+        (lambda: open_dem((tmp_path / "none.tif",)), f"{tmp_path / 'none.tif'}: file: no such file"),
+    ]
+    for call, message in cases:
+        with pytest.raises(TerrainDataError) as info:
+            call()
+        assert one_line(info.value) == message
+
+
+def _all_void_tif(path: Path, n: int = 601) -> Path:
+    import numpy as np
+    import rasterio
+    from pyproj import CRS
+    from rasterio.transform import from_origin
+
+    step = 1 / 1200
+    profile = {"driver": "GTiff", "width": n, "height": n, "count": 1, "dtype": "float32", "nodata": -9999.0,
+               "crs": CRS.from_epsg(4326).to_wkt(), "transform": from_origin(-84.75 - step / 2, 36.75 + step / 2, step, step)}
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(np.full((n, n), -9999.0, dtype="float32"), 1)
+    return path
+
+
+SCENARIO = """name = "dem"
+[frame]
+origin = { lat = 36.5, lon = -84.5 }
+units = "km"
+[route]
+start = { x = -3.0, y = -2.0 }
+goal = { x = 4.0, y = 3.0 }
+max_length = 12.0
+[vehicle]
+speed_m_s = [20.0, 30.0]
+flight_time_s = [0.0, 3600.0]
+[terrain]
+source = "void.tif"
+"""
+
+
+@pytest.mark.parametrize("fill", ["false", "true"])
+def test_an_all_void_dem_names_the_file_and_the_planning_window(tmp_path, fill):
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.scenario import parse_scenario
+
+    path = _all_void_tif(tmp_path / "void.tif")
+    with pytest.raises(TerrainDataError) as info:
+        parse_scenario(SCENARIO + f"fill_voids = {fill}\n", source="s.toml", base_dir=tmp_path)
+    assert one_line(info.value) == (
+        f"{path}: band 1: no valid heights in the planning window (lat 36.440833..36.568333, lon -84.580000..-84.409167):"
+        " all 31724 cells read there are void (no-data)")
+
+
+def test_an_all_void_dem_read_whole_says_the_file_has_no_valid_heights(tmp_path):
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.geo import LocalFrame
+    from gcsplan.rasters import check_voids, fill_voids, grid_terrain, open_dem, read_window
+
+    path = _all_void_tif(tmp_path / "void.tif", n=5)
+    grid = read_window(open_dem((path,)))
+    frame = LocalFrame(origin_lat_deg=36.75, origin_lon_deg=-84.75)
+    for call in (lambda: check_voids(grid, frame), lambda: fill_voids(grid), lambda: grid_terrain(grid, frame)):
+        with pytest.raises(TerrainDataError) as info:
+            call()
+        assert one_line(info.value) == f"{path}: band 1: no valid heights: all 25 cells are void (no-data)"
