@@ -11,7 +11,9 @@ keys included, so that typos are caught.
 
 from __future__ import annotations
 
+import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from enum import StrEnum
@@ -26,6 +28,7 @@ from . import demfiles, rasters
 from .errors import GcsplanError, ScenarioError
 from .geo import LocalFrame
 from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
+from .inputfiles import quote_value, read_input_bytes
 from .terrain import (
     DelaunayTerrain,
     FlatTerrain,
@@ -41,6 +44,10 @@ from .threats import (
     Threat,
     ThreatField,
     ThreatModel,
+    coefficient_overflow,
+    max_field_rate_per_s,
+    peak_parameter,
+    peak_rate_per_s,
 )
 
 __all__ = [
@@ -220,22 +227,92 @@ class Scenario:
 
 
 def _fmt(value: Any) -> str:
-    return repr(value) if isinstance(value, str) else str(value)
+    """A value for an error line: numbers as they print, strings, arrays and tables quoted and cut."""
+    if isinstance(value, (bool, int, float)):
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        return text if len(text) <= 60 else quote_value(value)
+    return quote_value(value)
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]{1,60}")
+
+
+def _key_name(name: str) -> str:
+    """A key as it appears in an error line: bare keys as written, others quoted and cut (one line)."""
+    return name if _BARE_KEY.fullmatch(name) else quote_value(name)
+
+
+_POINT_KEYS = ("x", "y", "lat", "lon")
+_ALL_THREAT_PARAMS = ("alpha", "beta", "gamma", "v", "m", "n", "a", "b", "c", "d")
+
+#: The keys each table may hold, by its path with array indices dropped (``threats[]``).  A key
+#: outside these is reported before anything else of the table (a typo would otherwise surface
+#: as the correct key "missing").  The README documents every key.
+_KNOWN_KEYS: dict[str, tuple[str, ...]] = {
+    "": ("name", "frame", "route", "threats", "vehicle", "terrain", "altitude", "mission", "geofence",
+         "rally_points"),
+    "frame": ("origin", "units"),
+    "frame.origin": ("lat", "lon"),
+    "route": ("start", "goal", "max_length", "area"),
+    "route.start": _POINT_KEYS,
+    "route.goal": _POINT_KEYS,
+    "route.area": ("x_min", "x_max", "y_min", "y_max"),
+    "threats[]": ("model", "at", "min_distance", *_ALL_THREAT_PARAMS),
+    "threats[].at": _POINT_KEYS,
+    "vehicle": ("speed_m_s", "flight_time_s", "max_climb_m_s", "max_descent_m_s", "max_bank_deg", "type"),
+    "terrain": ("source", "method", "elevation_m", "crs", "fill_voids", "window_margin_m"),
+    "altitude": ("clearance_m", "ceiling_m", "frame", "home_amsl_m"),
+    "mission": ("autopilot", "tolerance_m", "max_items", "takeoff_alt_m", "end", "takeoff_pitch_deg"),
+    "geofence": ("polygons", "circles", "return_point"),
+    "geofence.polygons[]": ("points", "inclusion"),
+    "geofence.polygons[].points[]": _POINT_KEYS,
+    "geofence.circles[]": ("center", "radius", "inclusion"),
+    "geofence.circles[].center": _POINT_KEYS,
+    "geofence.return_point": ("at", "alt_m"),
+    "geofence.return_point.at": _POINT_KEYS,
+    "rally_points[]": ("at", "alt_m"),
+    "rally_points[].at": _POINT_KEYS,
+}
 
 
 class _Table:
-    """One TOML table being read: tracks its key path and which keys were used."""
+    """One TOML table being read: tracks its key path and which keys were used.
+
+    Keys the table may not hold (:data:`_KNOWN_KEYS`) are refused as soon as it is opened,
+    with the closest known key as a suggestion.
+    """
 
     def __init__(self, source: str, path: str, data: Any):
         self.source = source
         self.path = path
         if not isinstance(data, dict):
-            raise self.error_at(path, f"must be a table, got {type(data).__name__}")
+            raise self.error_at(path, f"must be a table, got {_type_name(data)}")
         self.data = data
         self.used: set[str] = set()
+        self.known = _KNOWN_KEYS.get(re.sub(r"\[\d+\]", "[]", path))
+        if self.known is not None:
+            for k in data:
+                if k not in self.known:
+                    raise self.unknown(k, self.known)
 
     def key(self, name: str) -> str:
+        name = _key_name(name)
         return f"{self.path}.{name}" if self.path else name
+
+    def unknown(self, name: str, known: tuple[str, ...]) -> ScenarioError:
+        """The error for the unknown key ``name``, naming the closest of ``known`` if one is close."""
+        close: list[str] = []
+        if 0 < len(name) <= 100:
+            # A key cut short (alt for alt_m, max_climb for max_climb_m_s) before difflib's nearest.
+            close = [k for k in known if k.startswith(name) and len(name) >= 2]
+            close = close or difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        if close:
+            hint = f"; did you mean {self.key(close[0])}?"
+        elif known is _POINT_KEYS:
+            hint = "; a point is { x = ..., y = ... } or { lat = ..., lon = ... }"
+        else:
+            hint = ""
+        return self.error(name, f"unknown key{hint}")
 
     def error_at(self, key: str, reason: str) -> ScenarioError:
         return ScenarioError(f"{self.source}: {key}: {reason}")
@@ -268,7 +345,10 @@ class _Table:
     def _number(self, key: str, value: Any, check: Callable[[float], str | None] | None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error_at(key, f"must be a number, got {_fmt(value)}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond a double
+            raise self.error_at(key, f"must be a finite number, got {_fmt(value)}") from None
         if math.isnan(value):
             raise self.error_at(key, "must be a number, got nan")
         if check is not None:
@@ -290,7 +370,7 @@ class _Table:
         if not isinstance(value, str):
             raise self.error(name, f"must be a string, got {_fmt(value)}")
         if choices is not None and value not in choices:
-            raise self.error(name, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+            raise self.error(name, f"must be one of {', '.join(repr(c) for c in choices)}, got {_fmt(value)}")
         return value
 
     def pair(self, name: str, default: Any = ..., *, check: Callable[[float], str | None] | None = None) -> tuple[float, float]:
@@ -306,7 +386,20 @@ class _Table:
     def finish(self) -> None:
         unknown = [k for k in self.data if k not in self.used]
         if unknown:
-            raise self.error(unknown[0], "unknown key")
+            raise self.unknown(unknown[0], tuple(sorted(self.used)))
+
+
+def _type_name(value: Any) -> str:
+    """The TOML name of a value's type, for "must be a table, got ..." lines."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {_fmt(value)}"
+    if isinstance(value, str):
+        return f"the string {_fmt(value)}"
+    if isinstance(value, list):
+        return "an array"
+    return type(value).__name__
 
 
 def _positive(v: float) -> str | None:
@@ -331,6 +424,15 @@ def _non_negative_or_inf(v: float) -> str | None:
 
 _UNITS = {"m": 1.0, "km": 1000.0}
 
+#: The range of ``frame.units`` (metres per unit): threat widths are given per unit squared, so
+#: the unit's square must be a normal double, sqrt(2.2e-308) .. sqrt(1.8e308) m.
+_UNIT_RANGE_M = (math.sqrt(float(np.finfo(float).tiny)), math.sqrt(float(np.finfo(float).max)))
+
+
+def _unit_length(v: float) -> str | None:
+    lo, hi = _UNIT_RANGE_M
+    return None if lo <= v <= hi else f"must be within [{lo:.3g}, {hi:.3g}] metres per unit (its square must be a double)"
+
 
 def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float, required: bool = True) -> tuple[float, float] | None:
     """A point ``{x, y}`` in frame units or ``{lat, lon}`` in degrees, returned in metres."""
@@ -345,10 +447,20 @@ def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float, required
         return float(x), float(y)
     if not (t.has("x") or t.has("y")):
         raise parent.error(name, "must be { x = ..., y = ... } or { lat = ..., lon = ... }")
-    x = t.number("x", check=_finite)
-    y = t.number("y", check=_finite)
+    x = _length_m(t, "x", unit_m, _finite)
+    y = _length_m(t, "y", unit_m, _finite)
     t.finish()
-    return x * unit_m, y * unit_m
+    return x, y
+
+
+def _length_m(t: _Table, name: str, unit_m: float, check: Callable[[float], str | None],
+              default: Any = ...) -> float:
+    """The length ``name`` of ``t`` in frame units, converted to metres and checked finite there."""
+    value = t.number(name, default, check=check)
+    metres = value * unit_m
+    if not math.isfinite(metres):
+        raise t.error(name, f"{_fmt(value)} frame units ({_fmt(unit_m)} m each) is beyond the range of a double in metres")
+    return metres
 
 
 _THREAT_PARAMS = {
@@ -364,18 +476,34 @@ def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: f
     model = ThreatModel(model_name)
     x_m, y_m = _point(t, "at", frame, unit_m)
     # Parameters are in frame units: build the source in units, then scale it to metres.
-    p = {name: t.number(name, check=_positive) for name in _THREAT_PARAMS[model]}
-    x_u, y_u = x_m / unit_m, y_m / unit_m
-    if model is ThreatModel.GAUSSIAN:
-        threat: Threat = GaussianThreat(x_m=x_u, y_m=y_u, **p)
-    elif model is ThreatModel.RATIONAL_SMOOTH:
-        threat = RationalSmoothThreat(x_m=x_u, y_m=y_u, **p)
-    else:
-        rho0 = t.number("min_distance", default_min_distance, check=_positive)
-        cls = RationalThreat if model is ThreatModel.RATIONAL else ModifiedRationalThreat
-        threat = cls(x_m=x_u, y_m=y_u, min_distance_m=rho0, **p)
+    params = _THREAT_PARAMS[model]
+    for k in t.data:
+        if k in _ALL_THREAT_PARAMS and k not in params:
+            raise t.error(k, f"not a parameter of model {model.value!r} (it takes {', '.join(params)})")
+    p = {name: t.number(name, check=_positive) for name in params}
+    rational = model in (ThreatModel.RATIONAL, ThreatModel.MODIFIED_RATIONAL)
+    rho0 = t.number("min_distance", default_min_distance, check=_positive) if rational else default_min_distance
     t.finish()
-    return threat.scaled(unit_m)
+    x_u, y_u = x_m / unit_m, y_m / unit_m
+    try:
+        if model is ThreatModel.GAUSSIAN:
+            threat: Threat = GaussianThreat(x_m=x_u, y_m=y_u, **p)
+        elif model is ThreatModel.RATIONAL_SMOOTH:
+            threat = RationalSmoothThreat(x_m=x_u, y_m=y_u, **p)
+        else:
+            cls = RationalThreat if model is ThreatModel.RATIONAL else ModifiedRationalThreat
+            threat = cls(x_m=x_u, y_m=y_u, min_distance_m=rho0, **p)
+        threat = threat.scaled(unit_m)
+        reason = coefficient_overflow(threat)
+    except ValueError as exc:
+        reason = str(exc)
+    if reason is not None:
+        # The threats' messages name their fields ("c: ..."); the file names them as the README does.
+        name, _, why = reason.partition(": ")
+        key = {"x_m": "at", "y_m": "at", "min_distance_m": "min_distance"}.get(name, name)
+        units = "" if unit_m == 1.0 else f" (lengths in metres: frame.units is {_fmt(unit_m)} m)"
+        raise t.error(key, f"{why}{units}")
+    return threat
 
 
 def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float, *, start: tuple[float, float],
@@ -409,16 +537,23 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     keyword = len(sources) == 1 and source == "seed"
     paths = [] if keyword else [Path(s) if Path(s).is_absolute() else base_dir / s for s in sources]
     for s, path in zip(sources, paths):
+        try:
+            path.stat()
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError) as exc:  # a name too long, a NUL byte: no file can have it
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise t.error("source", f"not a usable file name ({reason}): {_fmt(s)}") from None
         if not path.exists() and not path.suffix:
-            raise t.error("source", f"must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got {s!r}")
+            raise t.error("source", f"must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got {_fmt(s)}")
     if t.has("elevation_m"):
-        raise t.error("elevation_m", f"only for source = 'flat', not {source!r}")
+        raise t.error("elevation_m", f"only for source = 'flat', not {_fmt(source)}")
     if keyword:
         t.finish()
         return seed_terrain(unit_m)
     for s, path in zip(sources, paths):
         if not path.exists():
-            raise t.error("source", f"no such file: {s!r}")
+            raise t.error("source", f"no such file: {_fmt(s)}")
     if len(paths) == 1 and paths[0].suffix.lower() == ".csv" and paths[0].is_file():
         t.finish()
         return _terrain_points(t, paths[0], frame, unit_m)
@@ -437,7 +572,7 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
             assumed = CRS.from_epsg(4326) if crs_key == "geographic" else CRS.from_user_input(crs_key)
         except CRSError:
             raise t.error("crs", f"must be 'geographic', 'local' or a CRS pyproj knows (e.g. 'EPSG:32616'),"
-                                 f" got {crs_key!r}") from None
+                                 f" got {_fmt(crs_key)}") from None
     elif crs_key is None:
         assumed = CRS.from_epsg(4326)  # undeclared grids are in degrees, as .asc files were before
     files: list[Path] = []
@@ -447,7 +582,7 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     if crs_key is not None and dem.declared:
         same = dem.crs is not None and assumed is not None and dem.crs.equals(assumed, ignore_axis_order=True)
         if not same:
-            raise t.error("crs", f"{crs_key!r} contradicts the CRS {dem.crs.name if dem.crs else '?'!r} the file declares"
+            raise t.error("crs", f"{_fmt(crs_key)} contradicts the CRS {dem.crs.name if dem.crs else '?'!r} the file declares"
                                  " (terrain.crs is for files that declare none)")
     length = _window_length_m(start, goal, max_length_m, vehicle)
     margin = max(2000.0, 0.1 * length) if margin_given is None else margin_given
@@ -474,6 +609,31 @@ def _window_length_m(start: tuple[float, float], goal: tuple[float, float], max_
     return max(bound, chord)
 
 
+def _check_rates(tables: list[_Table], threats: ThreatField, length_m: float) -> None:
+    """Refuse a field whose peak rate the planner cannot sum without overflow.
+
+    ``tables`` are the ``[[threats]]`` tables of ``threats``' sources; ``length_m`` the longest
+    path the planner considers (metres).  The bound is :func:`~gcsplan.threats.max_field_rate_per_s`;
+    the field never exceeds the sum of its sources' peaks, so that sum is held to it.  The
+    strongest source is named, with the largest value of its rate parameter that fits.
+    """
+    if not threats.sources:
+        return
+    peaks = [peak_rate_per_s(t) for t in threats.sources]
+    total = math.fsum(peaks) if all(math.isfinite(p) for p in peaks) else math.inf
+    bound = max_field_rate_per_s(length_m)
+    if total <= bound:
+        return
+    i = max(range(len(peaks)), key=lambda k: peaks[k])
+    name = peak_parameter(threats.sources[i])
+    value = float(tables[i].data[name])
+    room = bound - (total - peaks[i]) if math.isfinite(total) else 0.0
+    limit = f"must be <= {value * (room / peaks[i]):.3g} for this scenario" if room > 0.0 and math.isfinite(peaks[i]) else "is too large"
+    raise tables[i].error(name, f"{limit}, got {_fmt(value)}: the field's peak rate ({total:.3g} /s) must stay below"
+                                f" {bound:.3g} /s, beyond which the planner's line integrals over paths of up to"
+                                f" {length_m:.6g} m overflow a double")
+
+
 def _terrain_points(t: _Table, path: Path, frame: LocalFrame, unit_m: float) -> Terrain:
     """CSV points ``x,y,h`` or ``lat,lon,h`` as a Delaunay terrain."""
     try:
@@ -498,10 +658,12 @@ def _geo_position(t: _Table, frame: LocalFrame, unit_m: float) -> tuple[float, f
         return lat, lon
     if not (t.has("x") or t.has("y")):
         raise t.error_at(t.path, "must be { x = ..., y = ... } or { lat = ..., lon = ... }")
-    x = t.number("x", check=_finite)
-    y = t.number("y", check=_finite)
+    x = _length_m(t, "x", unit_m, _finite)
+    y = _length_m(t, "y", unit_m, _finite)
     t.finish()
-    lat_a, lon_a = frame.enu_to_geodetic(x * unit_m, y * unit_m)
+    lat_a, lon_a = frame.enu_to_geodetic(x, y)
+    if not (math.isfinite(float(lat_a)) and math.isfinite(float(lon_a))):
+        raise t.error_at(t.path, f"({_fmt(x)}, {_fmt(y)}) m has no latitude and longitude in the local frame")
     return float(lat_a), float(lon_a)
 
 
@@ -544,7 +706,7 @@ def _geofence(t: _Table | None, frame: LocalFrame, unit_m: float) -> GeoFence:
     circles = []
     for ct in _array_of_tables(t, "circles"):
         lat, lon = _geo_position(_required_table(ct, "center"), frame, unit_m)
-        radius_m = ct.number("radius", check=_positive) * unit_m
+        radius_m = _length_m(ct, "radius", unit_m, _positive)
         inclusion = _inclusion(ct)
         ct.finish()
         circles.append(FenceCircle(lat_deg=lat, lon_deg=lon, radius_m=radius_m, inclusion=inclusion))
@@ -585,31 +747,33 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     units = ft.raw("units", "m")
     if isinstance(units, str):
         if units not in _UNITS:
-            raise ft.error("units", f"must be 'm', 'km' or metres per unit as a number, got {units!r}")
+            raise ft.error("units", f"must be 'm', 'km' or metres per unit as a number, got {_fmt(units)}")
         unit_m = _UNITS[units]
     else:
-        unit_m = ft._number(ft.key("units"), units, _positive)
+        unit_m = ft._number(ft.key("units"), units, _unit_length)
     ft.finish()
     frame = LocalFrame(origin_lat_deg=lat0, origin_lon_deg=lon0)
 
     rt = top.table("route", required=True)
     start = _point(rt, "start", frame, unit_m)
     goal = _point(rt, "goal", frame, unit_m)
-    max_length_m = rt.number("max_length", math.inf, check=_positive) * unit_m if rt.has("max_length") else None
+    max_length_m = _length_m(rt, "max_length", unit_m, _positive) if rt.has("max_length") else None
     area = None
     at = rt.table("area")
     if at is not None:
-        x_min, x_max = at.number("x_min", check=_finite), at.number("x_max", check=_finite)
-        y_min, y_max = at.number("y_min", check=_finite), at.number("y_max", check=_finite)
+        x_min, x_max = _length_m(at, "x_min", unit_m, _finite), _length_m(at, "x_max", unit_m, _finite)
+        y_min, y_max = _length_m(at, "y_min", unit_m, _finite), _length_m(at, "y_max", unit_m, _finite)
         at.finish()
         if not (x_min < x_max and y_min < y_max):
             raise rt.error("area", "needs x_min < x_max and y_min < y_max")
-        area = (x_min * unit_m, x_max * unit_m, y_min * unit_m, y_max * unit_m)
+        area = (x_min, x_max, y_min, y_max)
         for label, (px, py) in (("start", start), ("goal", goal)):
             if not (area[0] <= px <= area[1] and area[2] <= py <= area[3]):
                 raise rt.error(label, "lies outside route.area")
     rt.finish()
     distance = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    if not math.isfinite(distance):
+        raise rt.error("goal", "its distance from route.start is beyond the range of a double in metres")
     if distance == 0.0:
         raise rt.error("goal", "coincides with route.start")
     if max_length_m is not None and max_length_m < distance:
@@ -620,9 +784,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     raw_threats = top.raw("threats", [])
     if not isinstance(raw_threats, list):
         raise top.error("threats", "must be an array of tables ([[threats]])")
-    threats = ThreatField(
-        tuple(_threat(_Table(source, f"threats[{i}]", item), frame, unit_m, 0.01 * distance / unit_m) for i, item in enumerate(raw_threats))
-    )
+    threat_tables = [_Table(source, f"threats[{i}]", item) for i, item in enumerate(raw_threats)]
+    threats = ThreatField(tuple(_threat(t, frame, unit_m, 0.01 * distance / unit_m) for t in threat_tables))
 
     vt = top.table("vehicle", required=True)
     v1, v2 = vt.pair("speed_m_s", check=_positive)
@@ -638,6 +801,7 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         kind=VehicleType(vt.string("type", VehicleType.FIXED_WING.value, choices=tuple(k.value for k in VehicleType))),
     )
     vt.finish()
+    _check_rates(threat_tables, threats, _window_length_m(start, goal, max_length_m, vehicle))
 
     base = Path(base_dir)
     terrain = _terrain(top.table("terrain"), base, frame, unit_m, start=start, goal=goal, max_length_m=max_length_m,
@@ -709,13 +873,10 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate the scenario file at ``path`` (terrain paths are relative to it)."""
     p = Path(path)
+    raw = read_input_bytes(p, what="scenario", error=ScenarioError)
     try:
-        with open(p, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
+        # utf-8-sig: a byte-order mark (Windows editors write one) is not a TOML syntax error.
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: encoding: not UTF-8 text (byte {exc.start})") from None
     return parse_scenario(text, source=str(path), base_dir=p.parent)

@@ -274,3 +274,35 @@ def test_hundreds_of_threats():
     assert plan.active_bound == ActiveBound.NONE
     assert abs(plan.multiplier_per_s) * plan.path_length_m < 1e-6 * plan.line_integral
     assert plan.candidates[0].line_integral <= plan.candidates[0].grid_line_integral
+
+
+# --------------------------------------------------------------------------- rates near the range of a double
+
+
+@pytest.mark.parametrize("factor", [1e-300, 1e160, 1e300])
+def test_scaling_every_rate_leaves_the_path_unchanged(seed_plan, factor):
+    """f -> k f scales ∫ f dl and the multiplier by k and keeps the optimum (issue 14: at k = 1e160
+    and above, the λ bisection's sqrt(lo * hi) overflowed and the global stage raised AttributeError)."""
+    seed = problem_from_scenario(load_scenario(EXAMPLES / "seed-example.toml"))
+    scaled = ThreatField(tuple(RationalSmoothThreat(x_m=s.x_m, y_m=s.y_m, a=s.a * factor, b=s.b, c=s.c, d=s.d, n=s.n)
+                               for s in seed.threats.sources))
+    plan = plan_path(PlanningProblem(threats=scaled, start_m=seed.start_m, goal_m=seed.goal_m,
+                                     speed_range_m_s=seed.speed_range_m_s, time_range_s=seed.time_range_s,
+                                     max_length_m=seed.max_length_m))
+    assert plan.path_m.shape == seed_plan.path_m.shape
+    np.testing.assert_allclose(plan.path_m, seed_plan.path_m, rtol=0.0, atol=1e-9)
+    assert plan.line_integral / factor == pytest.approx(seed_plan.line_integral, rel=1e-12)
+    assert plan.multiplier_per_s / factor == pytest.approx(seed_plan.multiplier_per_s, rel=1e-9)
+
+
+def test_grid_costs_that_overflow_raise_planning_error_not_attribute_error():
+    """A bound that needs a multiplier whose edge weights overflow is a PlanningError naming it."""
+    from gcsplan.planner.globalinit import build_grid_graph, length_constrained_grid_path, reachable_box
+
+    field = ThreatField((RationalSmoothThreat(x_m=5.0, y_m=0.0, a=1e307, b=1.0, c=1.0, d=1.0, n=1),))
+    a, b = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    graph = build_grid_graph(field, reachable_box(a, b, 30.0), 40)
+    # Shorter than the straight line: no λ meets it, the bracket grows until the weights overflow.
+    with pytest.raises(PlanningError, match=r"^planner: the grid search's path costs overflow a double at the length"
+                                            r" multiplier .* the threat rates are too large$"):
+        length_constrained_grid_path(graph, a, b, 9.0)

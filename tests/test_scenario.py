@@ -166,16 +166,18 @@ BAD = [
     ('name = "t"', 'name = "t"\ncolour = "red"', "s.toml: colour: unknown key"),
     ("[frame]\norigin = { lat = 36.59, lon = -84.25 }", "[frame]\norigin = { lat = 95.0, lon = -84.25 }",
      "s.toml: frame.origin.lat: must be within [-89, 89] degrees, got 95.0"),
-    ("lon = -84.25 }", "lon = -84.25, alt = 3 }", "s.toml: frame.origin.alt: unknown key"),
+    ("lon = -84.25 }", "lon = -84.25, alt = 3 }", "s.toml: frame.origin.alt: unknown key; did you mean frame.origin.lat?"),
     ('units = "m"', 'units = "ft"', "s.toml: frame.units: must be 'm', 'km' or metres per unit as a number, got 'ft'"),
-    ('units = "m"', "units = -2", "s.toml: frame.units: must be > 0, got -2.0"),
+    ('units = "m"', "units = -2", "s.toml: frame.units: must be within [1.49e-154, 1.34e+154] metres per unit (its square must be a double), got -2.0"),
     ("start = { x = -3.0, y = -4.0 }", "", "s.toml: route.start: missing"),
     ("start = { x = -3.0, y = -4.0 }", "start = { x = -3.0 }", "s.toml: route.start.y: missing"),
-    ("start = { x = -3.0, y = -4.0 }", "start = { x = -3.0, y = -4.0, z = 1.0 }", "s.toml: route.start.z: unknown key"),
+    ("start = { x = -3.0, y = -4.0 }", "start = { x = -3.0, y = -4.0, z = 1.0 }", "s.toml: route.start.z: unknown key; a point is { x = ..., y = ... } or { lat = ..., lon = ... }"),
     ("start = { x = -3.0, y = -4.0 }", 'start = { x = "a", y = -4.0 }', "s.toml: route.start.x: must be a number, got 'a'"),
     ("start = { x = -3.0, y = -4.0 }", "start = { lat = 36.6, lon = 190.0 }",
      "s.toml: route.start.lon: must be within [-180, 180] degrees, got 190.0"),
     ("start = { x = -3.0, y = -4.0 }", "start = { east = 1.0 }",
+     "s.toml: route.start.east: unknown key; a point is { x = ..., y = ... } or { lat = ..., lon = ... }"),
+    ("start = { x = -3.0, y = -4.0 }", "start = {}",
      "s.toml: route.start: must be { x = ..., y = ... } or { lat = ..., lon = ... }"),
     ("goal = { x = 3.0, y = 3.0 }", "goal = { x = -3.0, y = -4.0 }", "s.toml: route.goal: coincides with route.start"),
     ("goal = { x = 3.0, y = 3.0 }", "goal = { x = 3.0, y = 3.0 }\nmax_length = 5.0",
@@ -186,8 +188,8 @@ BAD = [
      "s.toml: threats[0].model: must be one of 'gaussian', 'rational', 'modified_rational', 'rational_smooth', got 'cubic'"),
     ("b = 1.0", "b = -5.0", "s.toml: threats[0].b: must be > 0, got -5.0"),
     ("b = 1.0", "", "s.toml: threats[0].b: missing"),
-    ("b = 1.0", "b = 1.0\nalpha = 3.0", "s.toml: threats[0].alpha: unknown key"),
-    ("n = 1\n", "n = true\n", "s.toml: threats[0].n: must be a number, got True"),
+    ("b = 1.0", "b = 1.0\nalpha = 3.0", "s.toml: threats[0].alpha: not a parameter of model 'rational_smooth' (it takes a, b, c, d, n)"),
+    ("n = 1\n", "n = true\n", "s.toml: threats[0].n: must be a number, got true"),
     ("at = { x = -1.3, y = -1.3 }", "", "s.toml: threats[0].at: missing"),
     ("speed_m_s = [2.0, 4.0]", "speed_m_s = [4.0, 2.0]", "s.toml: vehicle.speed_m_s: first value must not exceed the second, got [4.0, 2.0]"),
     ("speed_m_s = [2.0, 4.0]", "speed_m_s = [0.0, 4.0]", "s.toml: vehicle.speed_m_s[0]: must be > 0, got 0.0"),
@@ -195,7 +197,7 @@ BAD = [
     ("speed_m_s = [2.0, 4.0]", "", "s.toml: vehicle.speed_m_s: missing"),
     ("flight_time_s = [0.0, 1e9]", "flight_time_s = [-1.0, 1e9]", "s.toml: vehicle.flight_time_s[0]: must be >= 0, got -1.0"),
     ("max_climb_m_s = 5.0", "max_climb_m_s = 0", "s.toml: vehicle.max_climb_m_s: must be > 0, got 0.0"),
-    ("max_climb_m_s = 5.0", "max_climb = 5.0", "s.toml: vehicle.max_climb: unknown key"),
+    ("max_climb_m_s = 5.0", "max_climb = 5.0", "s.toml: vehicle.max_climb: unknown key; did you mean vehicle.max_climb_m_s?"),
     ("max_climb_m_s = 5.0", "max_climb_m_s = 5.0\nmax_bank_deg = 90", "s.toml: vehicle.max_bank_deg: must be > 0 and < 90 degrees, got 90.0"),
     ('source = "flat"', 'source = "moon"', "s.toml: terrain.source: must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got 'moon'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "missing.hgt"', "s.toml: terrain.source: no such file: 'missing.hgt'"),
@@ -245,7 +247,7 @@ def test_route_outside_the_terrain_data_is_refused(tmp_path):
 def test_unreadable_files_name_the_file(tmp_path):
     with pytest.raises(ScenarioError) as info:
         load_scenario(tmp_path / "nope.toml")
-    assert str(info.value) == f"{tmp_path / 'nope.toml'}: cannot read: No such file or directory"
+    assert str(info.value) == f"{tmp_path / 'nope.toml'}: no such scenario"
     bad = tmp_path / "latin1.toml"
     bad.write_bytes(b'name = "\xe9"\n')
     with pytest.raises(ScenarioError) as info:
@@ -375,14 +377,14 @@ def test_fence_lengths_are_in_frame_units():
         ("{ x = 0.5, y = -0.5 }]", "]", "s.toml: geofence.polygons[1].points: needs at least 3 vertices, got 2"),
         ("{ x = 0.5, y = -0.5 }", "{ x = 0.5 }", "s.toml: geofence.polygons[1].points[2].y: missing"),
         ("{ x = 0.5, y = -0.5 }", "{ lat = 95.0, lon = 1.0 }", "s.toml: geofence.polygons[1].points[2].lat: must be within [-90, 90] degrees, got 95.0"),
-        ("{ x = 0.5, y = -0.5 }", "{ z = 1.0 }", "s.toml: geofence.polygons[1].points[2]: must be { x = ..., y = ... } or { lat = ..., lon = ... }"),
+        ("{ x = 0.5, y = -0.5 }", "{ z = 1.0 }", "s.toml: geofence.polygons[1].points[2].z: unknown key; a point is { x = ..., y = ... } or { lat = ..., lon = ... }"),
         ("inclusion = false\npoints", 'inclusion = "no"\npoints', "s.toml: geofence.polygons[1].inclusion: must be true (stay inside) or false (stay outside), got 'no'"),
         ("radius = 0.5", "radius = 0.0", "s.toml: geofence.circles[1].radius: must be > 0, got 0.0"),
         ("radius = 8.0\n", "", "s.toml: geofence.circles[0].radius: missing"),
         ("center = { lat = 36.59, lon = -84.25 }\n", "", "s.toml: geofence.circles[0].center: missing"),
-        ("alt_m = 62.5", "alt_m = 62.5\nalt = 1", "s.toml: rally_points[1].alt: unknown key"),
+        ("alt_m = 62.5", "alt_m = 62.5\nalt = 1", "s.toml: rally_points[1].alt: unknown key; did you mean rally_points[1].alt_m?"),
         ("alt_m = 40.0", "alt_m = nan", "s.toml: geofence.return_point.alt_m: must be a number, got nan"),
-        ("[geofence.return_point]", "[geofence.return]", "s.toml: geofence.return: unknown key"),
+        ("[geofence.return_point]", "[geofence.return]", "s.toml: geofence.return: unknown key; did you mean geofence.return_point?"),
     ],
     ids=["two-vertices", "vertex-y", "vertex-lat", "vertex-kind", "inclusion", "radius", "no-radius", "no-center", "rally-key",
          "return-alt", "fence-key"],

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..errors import PlanningError
 from ..threats import ThreatField
 
 __all__ = [
@@ -209,15 +210,26 @@ def _bracketed_grid_paths(
     free = search.path(0.0)
     if free is None or free.length_m <= max_length_m:
         return free, None
+
+    def path(multiplier: float) -> GridPath:
+        # B was reached at λ = 0, so it is reachable at every λ unless a weight overflows.
+        p = search.path(multiplier)
+        if p is None:
+            raise PlanningError(
+                f"planner: the grid search's path costs overflow a double at the length multiplier"
+                f" {multiplier:.3g} /s (peak mean rate {float(np.max(graph.mean_rate)):.3g} /s on the grid):"
+                " the threat rates are too large")
+        return p
+
     over = free
     hinted = multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0
     factor = 2.0 if hinted else 4.0
     lo = 0.0
     hi = float(multiplier_hint) if hinted else 1e-2 * max(float(np.max(graph.mean_rate)), 1e-300)
-    best = search.path(hi)
+    best = path(hi)
     if best.length_m <= max_length_m:
         for _ in range(40):
-            p = search.path(hi / factor)
+            p = path(hi / factor)
             if p.length_m > max_length_m:
                 lo, over = hi / factor, p
                 break
@@ -225,14 +237,15 @@ def _bracketed_grid_paths(
     else:
         for _ in range(40):
             lo, hi, over = hi, hi * factor, best
-            best = search.path(hi)
+            best = path(hi)
             if best.length_m <= max_length_m:
                 break
         else:
             return best, over
     for _ in range(iterations):
-        mid = math.sqrt(lo * hi) if lo > 0.0 else 0.5 * hi
-        p = search.path(mid)
+        # sqrt(lo) sqrt(hi), not sqrt(lo hi): the product overflows for rates above ~1e154 /s.
+        mid = math.sqrt(lo) * math.sqrt(hi) if lo > 0.0 else 0.5 * hi
+        p = path(mid)
         if p.length_m <= max_length_m:
             hi, best = mid, p
         else:

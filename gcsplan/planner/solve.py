@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from scipy.integrate import simpson
 
 from ..errors import PlanningError
+from ..threats import FINEST_SIMPSON_SAMPLES
 from ._blas import single_blas_thread
 from .bvp import BvpSolution, Scaling, initial_state, solve_fixed_length, solve_free_length
 from .globalinit import (
@@ -877,6 +878,9 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
     peak = float(np.max(graph.mean_rate)) if graph.mean_rate.size else 0.0
     if len(problem.threats) == 0 or not peak > 0.0:
         return _straight(problem, options, lo, hi)
+    if not math.isfinite(peak):
+        raise PlanningError(f"planner: the threat field's rate overflows a double on the search grid (peak {peak} /s):"
+                            " the threat rates are too large")
     scaling = Scaling(origin_m=problem.start_m, length_m=problem.chord_m, rate_per_s=peak)
     ctx = _Context(problem=problem, options=options, scaling=scaling, lo=lo, hi=hi)
 
@@ -942,7 +946,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
     if lo <= problem.chord_m * (1.0 + 1e-12):
         seg = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
                          np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
-        straight = (seg, line_integral_of_polyline(problem.threats, seg, samples_per_segment=4096))
+        straight = (seg, line_integral_of_polyline(problem.threats, seg, samples_per_segment=FINEST_SIMPSON_SAMPLES))
     if not optima and straight is None:
         reasons = sorted({t.reason for t in tried if t.reason}) or ["no solve was attempted"]
         raise PlanningError(
@@ -1113,7 +1117,7 @@ def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan
     if lo <= problem.chord_m * (1.0 + 1e-12):
         seg = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
                          np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
-        if line_integral_of_polyline(problem.threats, seg, samples_per_segment=4096) < top:
+        if line_integral_of_polyline(problem.threats, seg, samples_per_segment=FINEST_SIMPSON_SAMPLES) < top:
             return None
     entries: list[tuple[float, int, Optional[_ClassBest], Optional[Candidate]]] = (
         [(o.product, k, o, None) for o, k in optima] + [(c.line_integral, c.index, None, c) for c in kept])
