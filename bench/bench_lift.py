@@ -31,7 +31,15 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from gcsplan import GaussianThreat, GridTerrain, RationalSmoothThreat, ThreatField, TrajectoryOptions, lift_path
+from gcsplan import (
+    GaussianThreat,
+    GridTerrain,
+    ProfileSmoothing,
+    RationalSmoothThreat,
+    ThreatField,
+    TrajectoryOptions,
+    lift_path,
+)
 from gcsplan.trajectory import altitude_profile
 
 N_NODES = 3601
@@ -70,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     t0 = time.perf_counter()
-    axis_m = CELL_M * (np.arange(N_NODES) - (N_NODES - 1) / 2)
+    axis_m = CELL_M * (np.arange(N_NODES, dtype=np.float64) - (N_NODES - 1) / 2)
     heights = synthetic_heights_m(N_NODES)
     heights.flags.writeable = False
     terrain = GridTerrain(x_m=axis_m, y_m=axis_m, heights_m=heights, name="synthetic 30 m")
@@ -86,7 +94,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"path: {args.samples} samples, {length_km:.1f} km (built in {time.perf_counter() - t0:.1f} s)")
     print(f"{'method':<11} {'best s':>8} {'us/sample':>10}  result")
 
-    for method in ("spline", "polynomial", "none"):
+    for method in ProfileSmoothing:
         options = TrajectoryOptions(smoothing=method)
         best = float("inf")
         for _ in range(args.repeats):

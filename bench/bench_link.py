@@ -45,7 +45,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # for sitl_fixtures
 
 import gcsplan
-from gcsplan import LinkOptions
+from gcsplan import Autopilot, LinkOptions
 from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink, UdpVehicle
 from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
 from sitl_fixtures.links import free_udp_port
@@ -153,7 +153,7 @@ def _plane_mission(n: int, seed: int):
     items = [MissionItem(seq=0, frame=0, command=16, lat_deg=lat0, lon_deg=lon0, z_m=584.0)]
     items += [MissionItem(seq=i, frame=3, command=16, lat_deg=lat0 + rng.uniform(-0.01, 0.01),
                           lon_deg=lon0 + rng.uniform(-0.01, 0.01), z_m=round(rng.uniform(20, 300), 3)) for i in range(1, n)]
-    return Mission(items=tuple(items), autopilot="ardupilot")
+    return Mission(items=tuple(items), autopilot=Autopilot.ARDUPILOT)
 
 
 def bench_sitl(sizes, repeats: int) -> None:

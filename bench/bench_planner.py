@@ -130,11 +130,11 @@ def fmm_ladder(problem: PlanningProblem, box, truth: float, lam: float, max_cell
     """``{rtol: (cells, seconds)}`` for every rtol the baseline met on the grids 50, 100, ... ``max_cells``."""
     met: dict[float, tuple[int, float]] = {}
     cells = 50
-    bounded = problem.max_length_m is not None and math.isfinite(problem.max_length_m)
+    max_length_m = problem.max_length_m
     while cells <= max_cells and len(met) < len(RTOLS):
         tightest = min(r for r in RTOLS if r not in met)
-        if bounded:
-            run = fmm_bounded(problem.threats, problem.start_m, problem.goal_m, box, cells, problem.max_length_m,
+        if max_length_m is not None and math.isfinite(max_length_m):
+            run = fmm_bounded(problem.threats, problem.start_m, problem.goal_m, box, cells, max_length_m,
                               target=truth, rtol=tightest, first_multiplier=lam)
             history = run.history
         else:

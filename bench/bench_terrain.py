@@ -35,13 +35,17 @@ import argparse
 import tempfile
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gcsplan.geo import LocalFrame
-from gcsplan.terrain import GeographicGridTerrain, GridTerrain, Interpolation
+from gcsplan.terrain import GeographicGridTerrain, GridTerrain, Interpolation, ProjectedGridTerrain
+
+_T = TypeVar("_T")
 
 N_NODES = 3601
 CELL_M = 30.0
@@ -138,10 +142,12 @@ def write_geotiff(path: Path, heights_north_first: NDArray[np.float64], crs: str
     return path
 
 
-def best_of(repeats: int, func):
-    """``(best seconds, last result)`` of ``repeats`` calls of ``func()``."""
-    best, result = float("inf"), None
-    for _ in range(repeats):
+def best_of(repeats: int, func: Callable[[], _T]) -> tuple[float, _T]:
+    """``(best seconds, last result)`` of ``max(1, repeats)`` calls of ``func()``."""
+    t0 = time.perf_counter()
+    result = func()
+    best = time.perf_counter() - t0
+    for _ in range(repeats - 1):
         t0 = time.perf_counter()
         result = func()
         best = min(best, time.perf_counter() - t0)
@@ -190,6 +196,8 @@ def bench_files(points: int, repeats: int, seed: int) -> None:
 
         print(f"\n{'terrain (windowed file)':<26} {'method':<10} {'points':>9} {'seconds':>8} {'ns/point':>9} {'peak MB':>8}")
         for terrain, label in ((geo, "geographic GeoTIFF"), (proj, "UTM GeoTIFF")):
+            if terrain.extent_m is None or not isinstance(terrain, (GridTerrain, GeographicGridTerrain, ProjectedGridTerrain)):
+                raise RuntimeError(f"{label}: expected a bounded grid terrain, got {terrain.describe()}")
             xy = smooth_path(np.random.default_rng(seed), terrain.extent_m, points)
             seconds, peak_mb, _ = time_heights(terrain, xy, repeats)
             print(f"{label:<26} {terrain.method.value:<10} {points:>9} {seconds:>8.3f}"

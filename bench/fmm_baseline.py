@@ -38,7 +38,7 @@ import numpy as np
 import skfmm
 from numpy.typing import ArrayLike, NDArray
 
-from gcsplan.threats import GaussianThreat, RationalSmoothThreat, ThreatField
+from gcsplan.threats import GaussianThreat, RationalSmoothThreat, Threat, ThreatField
 
 __all__ = [
     "FmmResult",
@@ -341,7 +341,7 @@ def random_threat_field(count: int = 100, side_m: float = 20_000.0, seed: int = 
     ``r`` in [200, 1000] m, so ``f`` falls off like ``1/ρ²`` (a passive sensor).
     """
     rng = np.random.default_rng(seed)
-    threats = []
+    threats: list[Threat] = []
     for i in range(count):
         x, y = rng.uniform(0.0, side_m, 2)
         if i % 2 == 0:

@@ -12,6 +12,7 @@ threads.  It sends heartbeats (MAV_TYPE_GENERIC, MAV_AUTOPILOT_GENERIC, system 1
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 from .links import free_udp_port
 
@@ -44,8 +45,8 @@ class MavsdkMissionServer:
         self.clears = 0
         self.log: list[str] = []
         self._event = threading.Condition()
-        self._mavsdk = None
-        self._server = None
+        self._mavsdk: Any = None  # mavsdk has no type hints
+        self._server: Any = None
 
     @property
     def url(self) -> str:
@@ -57,7 +58,11 @@ class MavsdkMissionServer:
         from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk, log_subscribe
         from mavsdk.plugins.mission_raw_server import MissionRawServer
 
-        log_subscribe(lambda level, message, file, line: self.log.append(f"{level.name}: {message}") or True)
+        def keep(level: Any, message: str, file: str, line: int) -> bool:
+            self.log.append(f"{level.name}: {message}")
+            return True  # handled: MAVSDK prints nothing
+
+        log_subscribe(keep)
         config = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
         self._mavsdk = Mavsdk(config)
         result = self._mavsdk.add_any_connection(f"udpin://127.0.0.1:{self.port}")

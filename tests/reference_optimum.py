@@ -278,7 +278,9 @@ class _Dual:
         """``(path, dual value)`` of the grid shortest path for ``λ``; ``(None, inf)`` if B is beyond ``limit``."""
         w = self.f_cost + (lam + self.floor) * self.length
         graph = csr_matrix((w, (self.src, self.dst)), shape=(self.n, self.n))
-        dist, pred = dijkstra(graph, directed=False, indices=self.grid.i_start, return_predecessors=True, limit=limit)
+        # one source as a sequence (the stubs take no scalar): rows (1, n) of distances and predecessors
+        dists, preds = dijkstra(graph, directed=False, indices=[self.grid.i_start], return_predecessors=True, limit=limit)
+        dist, pred = dists[0], preds[0]
         goal = self.grid.i_goal
         if not np.isfinite(dist[goal]):
             return None, np.inf
@@ -666,7 +668,8 @@ def _local_stage(field, a, b, max_length, box, polish_box, candidates, floor, se
         coarse.append((done.value, done))
     feasible = [item for item in coarse if max_length is None or item[1].length <= max_length * (1.0 + 1e-6)]
     pool = sorted(feasible or coarse, key=lambda item: item[0])
-    finals, seen = [], []
+    finals: list[list[_Polished]] = []
+    seen: list[NDArray[np.float64]] = []  # the paths kept, (2, n) each
     for value, done in pool:
         if value > _KEEP_FACTOR * pool[0][0] + 1e-12 * j_ref:
             break

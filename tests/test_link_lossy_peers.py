@@ -14,7 +14,7 @@ from collections.abc import Iterator
 import pytest
 
 import gcsplan
-from gcsplan import LinkOptions
+from gcsplan import Autopilot, LinkOptions
 from gcsplan.mission.items import Mission, MissionItem
 from sitl_fixtures import ARDUPILOT, FakeVehicle, UdpVehicle
 from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
@@ -32,7 +32,7 @@ def _mission(n: int, seed: int) -> Mission:
     items = [MissionItem(seq=0, frame=0, command=16, lat_deg=lat0, lon_deg=lon0, z_m=584.0)]
     items += [MissionItem(seq=i, frame=3, command=16, lat_deg=lat0 + rng.uniform(-0.01, 0.01),
                           lon_deg=lon0 + rng.uniform(-0.01, 0.01), z_m=round(rng.uniform(20, 300), 3)) for i in range(1, n)]
-    return Mission(items=tuple(items), autopilot="ardupilot")
+    return Mission(items=tuple(items), autopilot=Autopilot.ARDUPILOT)
 
 
 def test_fake_vehicle_behind_the_proxy():
