@@ -88,26 +88,27 @@ def _from_target(conn: Connection, msg: Any) -> bool:
 
 
 def read_parameters(conn: Connection, names: Iterable[str], *, timeout_s: float = 1.0, retries: int = 3,
-                    window: int = 10, encoding: Encoding = "auto") -> dict[str, float]:
+                    window: int = 10, silence_s: float = 3.0, encoding: Encoding = "auto") -> dict[str, float]:
     """The values of the parameters ``names`` on the vehicle of ``conn``, by name (see the module docstring).
 
     ``timeout_s`` (s, > 0): the wait for each request's reply before it is repeated;
     ``retries`` (>= 0): repeats of a request before its name is given up; ``window`` (>= 1):
-    requests outstanding at once; ``encoding``: ``"c_cast"`` (ArduPilot), ``"bytewise"``
+    requests outstanding at once; ``silence_s`` (s, > 0): how long the vehicle may send nothing
+    at all (a live vehicle sends a heartbeat every second) before the read fails; ``encoding``: ``"c_cast"`` (ArduPilot), ``"bytewise"``
     (PX4) or ``"auto"`` (bytewise when the heartbeat said MAV_AUTOPILOT_PX4, else C cast).
 
     Returns ``{name: value}`` in the order of ``names`` (repeats ignored), with the names the
     vehicle answered; a name it does not have, or whose replies were all lost, is absent.  At
     most ``len(names) * (retries + 1)`` requests are sent and the read ends after about
-    ``ceil(len(names) / window) * (retries + 1) * timeout_s`` seconds after it starts.
-    Raises :class:`InputError` for a bad name or option, :class:`LinkTimeoutError` if no
-    message at all came from the vehicle during the read, :class:`~gcsplan.errors.LinkError`
-    from the link.
+    ``ceil(len(names) / window) * (retries + 1) * timeout_s`` seconds after it starts (at
+    least ``silence_s`` when nothing at all was heard from the vehicle by then).  Raises
+    :class:`InputError` for a bad name or option, :class:`LinkTimeoutError` if no message at all
+    came from the vehicle within ``silence_s``, :class:`~gcsplan.errors.LinkError` from the link.
     """
     wanted = list(dict.fromkeys(check_parameter_name(n, "read_parameters: names") for n in names))
-    if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not (
-            math.isfinite(timeout_s) and timeout_s > 0):
-        raise InputError(f"read_parameters: timeout_s: must be a finite number > 0, got {timeout_s!r}")
+    for name, value in (("timeout_s", timeout_s), ("silence_s", silence_s)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise InputError(f"read_parameters: {name}: must be a finite number > 0, got {value!r}")
     for name, value, low in (("retries", retries, 0), ("window", window, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise InputError(f"read_parameters: {name}: must be an integer >= {low}, got {value!r}")
@@ -159,7 +160,12 @@ def read_parameters(conn: Connection, names: Iterable[str], *, timeout_s: float 
         if name in wanted_set and name not in found:
             found[name] = decode_param_value(msg, bytewise=bytewise)
             pending.pop(name, None)
-    if wanted and not heard:
-        raise LinkTimeoutError(f"read_parameters: no message from system {conn.target_system} within "
-                               f"{conn.clock() - start:.1f} s ({sent} PARAM_REQUEST_READ sent for {len(wanted)} names)")
+    while wanted and not heard:  # the read ended quickly (unknown names, short timeouts): is the vehicle there?
+        left = start + silence_s - conn.clock()
+        if left <= 0:
+            raise LinkTimeoutError(f"read_parameters: no message from system {conn.target_system} within "
+                                   f"{conn.clock() - start:.1f} s ({sent} PARAM_REQUEST_READ sent for "
+                                   f"{len(wanted)} names)")
+        msg = conn.receive(left)
+        heard = msg is not None and _from_target(conn, msg)
     return {name: found[name] for name in wanted if name in found}
