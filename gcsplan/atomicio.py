@@ -29,8 +29,8 @@ The remaining window, honestly: the moves into an existing directory are N renam
 atomic step, so a reader *during* the commit (microseconds to milliseconds) can see some new
 files next to old ones, and a SIGKILL or power cut in that window leaves such a mix and the
 staging directory (the old versions of the moved files inside it).  SIGINT and SIGTERM arriving
-during the commit or the clean-up are held until it has finished (when called from the main
-thread), then delivered.  File permissions are what a plain ``open(path, "w")`` gives
+while a temporary file or directory is made, during the commit or during the clean-up are held
+until that step has finished (when called from the main thread), then delivered.  File permissions are what a plain ``open(path, "w")`` gives
 (``0o666`` less the umask), a new directory's ``0o777`` less the umask.
 """
 
@@ -98,22 +98,24 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     removes it too.
     """
     target = Path(path)
+    tmp: str | None = None
+    fd = -1
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    except OSError as exc:
-        raise _naming(exc, target) from None
-    try:
-        try:
-            _write_all(fd, data)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        with _signals_held():  # a signal between making the file and knowing its name would leave it
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        _write_all(fd, data)
+        os.fsync(fd)
+        fd, closing = -1, fd
+        os.close(closing)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException as exc:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        if fd >= 0:
+            os.close(fd)
+        if tmp is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
         if isinstance(exc, OSError):
             raise _naming(exc, target) from None
         raise
@@ -205,13 +207,19 @@ class OutputSet:
                 break
             probe = probe.parent
         try:
-            for parent in reversed(missing):
-                parent.mkdir()
-                self._created.append(parent)
-            self._staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=home))
-        except OSError as exc:
+            with _signals_held():  # a signal between making a directory and recording it would leave it
+                for parent in reversed(missing):
+                    parent.mkdir()
+                    self._created.append(parent)
+                self._staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=home))
+        except BaseException as exc:  # a held signal is delivered after the staging exists
+            if self._staging is not None:
+                shutil.rmtree(self._staging, ignore_errors=True)
+                self._staging = None
             self._remove_created()
-            raise _naming(exc, target) from None
+            if isinstance(exc, OSError):
+                raise _naming(exc, target) from None
+            raise
 
     def _stage(self, name: str) -> Path:
         if self._done:

@@ -1,23 +1,47 @@
 """The ``gcsplan`` command line: a thin shell over the public API.
 
-``main(argv) -> int`` is the whole program.  Every error reaches one funnel
-that prints ``gcsplan: error: <message>`` on stderr and returns 2 for bad input
-(:class:`~gcsplan.errors.InputError`, infeasible limits, bad arguments) or 1 for any other failure
-(planning, link, validation violations).  Set ``GCSPLAN_DEBUG=1`` to get
-the traceback of an unexpected error instead.
+``main(argv) -> int`` is the whole program.  Every error reaches one funnel that prints one
+line, ``gcsplan: error: <file>: <key>: <reason>``, on stderr and returns the exit status by
+one rule:
+
+* **2, bad input**: what the user gave is wrong -- :class:`~gcsplan.errors.InputError` (a
+  scenario, mission, terrain or key file that cannot be read or holds a bad value, a bad
+  option value such as ``--timeout -1``), :class:`~gcsplan.errors.InfeasibleError` (limits in
+  the user's files that no mission can meet), a usage error, an output path that cannot be one
+  (a file where ``--out`` wants a directory).
+* **1, runtime fault**: the environment failed -- an ``OSError`` while writing an output (a
+  full disk, permissions: the message names the output file, whichever it is), the link
+  (:class:`~gcsplan.errors.LinkError`), the planner (:class:`~gcsplan.errors.PlanningError`),
+  SITL (:class:`~gcsplan.errors.RehearsalError`); and a check that found problems (validate's
+  violations, ``upload --verify``'s mismatch, rehearse's missed waypoints).
+* **130 / 143**: interrupted by SIGINT (Ctrl-C) / SIGTERM.  SIGTERM is turned into an exception
+  like Ctrl-C's KeyboardInterrupt, so the same clean-up runs: the link is closed, SITL stopped,
+  staged outputs removed.
+
+Output files are put in place all together or not at all (:class:`gcsplan.atomicio.OutputSet`):
+a failure or a signal leaves the old set of files (or none) and no temporary file.  Set
+``GCSPLAN_DEBUG=1`` to get the traceback of an unexpected error (reported as ``internal
+error``, exit 1) instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import json
 import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Sequence
+from types import FrameType
+from typing import Any, NoReturn
 
 from . import __version__
+from .atomicio import OutputSet
 from .errors import GcsplanError, InfeasibleError, InputError
 
 __all__ = ["main"]
@@ -25,6 +49,24 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a process killed by it
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+_EXIT_STATUS_EPILOG = """\
+exit status:
+  0    success
+  2    bad input: a scenario, mission, terrain or key file that cannot be read or has a bad
+       value, limits in it that no mission can meet, a bad argument or option (a file where
+       --out wants a directory, say)
+  1    a runtime fault: an output file that cannot be written (a full disk, permissions), the
+       link (no vehicle, timeouts, refused transfers), the planner failing to converge, SITL;
+       also a check that finds problems: validate's violations, upload --verify's mismatch,
+       rehearse's missed waypoints
+  130  interrupted (Ctrl-C); 143 terminated (SIGTERM)
+Errors are one line on stderr, "gcsplan: error: <file>: <key>: <reason>".  Files are written
+all together or not at all: an error or a signal leaves the old output files (or none) and no
+temporary file.
+"""
 
 
 class _UsageError(Exception):
@@ -32,7 +74,7 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # noqa: D401 - argparse hook
+    def error(self, message: str) -> NoReturn:  # argparse hook
         raise _UsageError(f"{self.prog}: {message}")
 
 
@@ -70,12 +112,73 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
-    """Every output file of a pipeline run in ``out``; each is written atomically."""
+def _output_dir(text: str, flag: str) -> Path:
+    """The output directory ``text`` of ``flag``, refused before any work when it cannot be one.
+
+    A file where the directory (or one of its parents) should be is bad input (InputError, exit
+    2); a directory the user may not write in is a runtime fault (PermissionError, exit 1).  The
+    directory itself is made only when the outputs are put in place.
+    """
+    path = Path(text)
+    probe = path
+    while not os.path.lexists(probe) and probe.parent != probe:
+        probe = probe.parent
+    if os.path.lexists(probe) and not probe.is_dir():
+        where = "" if probe == path else f" ({probe} is a file)"
+        raise InputError(f"{flag}: {text}: not a directory{where}")
+    if probe.is_dir() and not os.access(probe, os.W_OK | os.X_OK):
+        raise _OutputFault(f"{probe}: cannot write: {os.strerror(errno.EACCES)}")
+    return path
+
+
+def _output_file(text: str, flag: str) -> Path:
+    """The output file ``text`` of ``flag``; refused before any work when it is a directory or its directory cannot be."""
+    path = Path(text)
+    if path.is_dir():
+        raise InputError(f"{flag}: {text}: is a directory, expected a file")
+    _output_dir(str(path.parent), flag)
+    return path
+
+
+class _OutputFault(GcsplanError):
+    """An output file that could not be written (a full disk, permissions): a runtime fault, exit 1."""
+
+
+@contextlib.contextmanager
+def _writing_outputs(directory: Path) -> Iterator[OutputSet]:
+    """An :class:`~gcsplan.atomicio.OutputSet` in ``directory`` whose OSErrors become one-line faults naming the file."""
+    try:
+        with OutputSet(directory) as outputs:
+            yield outputs
+    except OSError as exc:
+        raise _OutputFault(f"{exc.filename or directory}: cannot write: {exc.strerror or exc}") from None
+
+
+def _stage_mission(outputs: OutputSet, name: str, mission, **kwargs) -> Path:
+    """Write ``mission`` as ``name`` of ``outputs`` through :func:`~gcsplan.mission.formats.write_mission`.
+
+    The writer sees the staged path: a refusal it reports (MissionFormatError, bad input) is
+    re-worded to name the final file, and the OSError it wraps in a MissionFormatError (its
+    ``cannot write``) is raised as the OSError it was (a runtime fault), naming the final file.
+    """
+    from .errors import MissionFormatError
+    from .mission.formats import write_mission
+
+    staged, final = outputs.path(name), outputs.final_path(name)
+    try:
+        write_mission(mission, staged, **kwargs)
+    except MissionFormatError as exc:
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, OSError) and cause.errno is not None:
+            raise type(cause)(cause.errno, cause.strerror or os.strerror(cause.errno), str(final)) from None
+        raise type(exc)(str(exc).replace(str(staged), str(final))) from None
+    return final
+
+
+def _write_outputs(result, outputs: OutputSet, plot: bool) -> list[Path]:
+    """Stage every output file of a pipeline run in ``outputs`` and put them in place together; return their paths."""
     import numpy as np
 
-    from .atomicio import write_text_atomic
-    from .mission.formats import write_mission
     from .summary import mission_summary
     from .trajectory import trajectory_csv
 
@@ -88,22 +191,21 @@ def _write_outputs(result, out: Path, plot: bool) -> list[Path]:
     # The scenario's vehicle type, geofence and rally points go where a format holds them; a
     # .waypoints file holds mission items only (the .plan next to it has the rest).
     extra = {"geofence": scenario.geofence, "rally_points": scenario.rally_points}
-    written = [
-        write_mission(mission, out / "mission.waypoints"),
-        write_mission(mission, out / "mission.plan", vehicle_type=scenario.vehicle.kind.mav_type, **extra),
-        write_mission(mission, out / "mission.geojson", path_lat_lon_alt=flown, **extra),
-        write_text_atomic(out / "trajectory.csv", trajectory_csv(traj, scenario.frame)),
-    ]
+    _stage_mission(outputs, "mission.waypoints", mission)
+    _stage_mission(outputs, "mission.plan", mission, vehicle_type=scenario.vehicle.kind.mav_type, **extra)
+    _stage_mission(outputs, "mission.geojson", mission, path_lat_lon_alt=flown, **extra)
+    outputs.write_text("trajectory.csv", trajectory_csv(traj, scenario.frame))
     if plot:
-        from .plots import render_plots, write_plots
-        from .report import write_report
+        from .plots import PLOT_FILES, render_plots
+        from .report import report_html
 
         images = render_plots(result)
-        written.extend(write_plots(result, out, images))
-        written.append(write_report(result, out, images, version=__version__))
-        summary["plots"] = [p.name for p in written if p.suffix == ".png"]
-    written.append(write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n"))
-    return written
+        for name, _make in PLOT_FILES:
+            outputs.write_bytes(name, images[name])
+        outputs.write_text("report.html", report_html(result, images, version=__version__))
+        summary["plots"] = [name for name, _make in PLOT_FILES]
+    outputs.write_text("summary.json", json.dumps(summary, indent=2) + "\n")
+    return outputs.commit()
 
 
 def _planner_options(args: argparse.Namespace):
@@ -170,18 +272,22 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         summary = plan_summary(plan, scenario_name=scenario.name, version=__version__)
         print(json.dumps(summary["sweep"], indent=2) if args.json else sweep_table(plan))
         return EXIT_OK
+    out = _output_dir(args.out, "--out")
     result = _run_pipeline(args.scenario, args)
     stages = _Stages(args.verbose)
-    written = _write_outputs(result, Path(args.out), args.plot)
+    with _writing_outputs(out) as outputs:
+        written = _write_outputs(result, outputs, args.plot)
     stages.log("write files")
     _report(result, written, args)
     return EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    out = _output_dir(args.out, "--out")
     result = _run_pipeline(default_scenario_path(), args)
     stages = _Stages(args.verbose)
-    written = _write_outputs(result, Path(args.out), not args.no_plot)
+    with _writing_outputs(out) as outputs:
+        written = _write_outputs(result, outputs, not args.no_plot)
     stages.log("write files and plots")
     _report(result, written, args)
     return EXIT_OK
@@ -254,10 +360,11 @@ def _scenario_home(scenario):
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .mission.formats import format_of, prepare_conversion, read_mission, write_mission
+    from .mission.formats import format_of, prepare_conversion, read_mission
     from .scenario import load_scenario
 
     kind = format_of(args.to)
+    target = _output_file(args.to, "--to")
     mission = read_mission(args.mission)
     scenario = load_scenario(args.scenario) if args.scenario else None
     home = args.home if args.home is not None else (_scenario_home(scenario) if scenario is not None else None)
@@ -266,7 +373,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
         vehicle_type=None if scenario is None else scenario.vehicle.kind.mav_type,
         vehicle_type_source=f"{args.scenario}: vehicle.type {scenario.vehicle.kind.value!r}" if scenario is not None else "vehicle_type",
     )
-    path = write_mission(conversion.mission, args.to)
+    with _writing_outputs(target.parent) as outputs:
+        _stage_mission(outputs, target.name, conversion.mission)
+        (path,) = outputs.commit()
     for what in conversion.dropped:
         print(f"gcsplan: note: {path}: dropped {what} of {args.mission} (--drop)", file=sys.stderr)
     if not args.quiet:
@@ -280,10 +389,17 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _link_options(args: argparse.Namespace):
-    from .link import LinkOptions, read_signing_key
+# The flag that sets each LinkOptions field (--timeout sets two: the item timeout is a sixth).
+_LINK_FLAGS = {"timeout_s": "--timeout", "item_timeout_s": "--timeout", "retries": "--retries",
+               "target_system": "--target-system", "boot_wait_s": "--boot-wait"}
 
-    kw = {}
+
+def _link_options(args: argparse.Namespace):
+    """The :class:`~gcsplan.link.LinkOptions` of the link flags; a refused value names the flag the user typed."""
+    from .link import LinkOptions, read_signing_key
+    from .link.options import LinkOptionError
+
+    kw: dict[str, Any] = {}
     if args.timeout is not None:
         # Keep the spec's 1500 ms / 250 ms ratio between the message and item timeouts.
         kw.update(timeout_s=args.timeout, item_timeout_s=args.timeout / 6.0)
@@ -297,19 +413,26 @@ def _link_options(args: argparse.Namespace):
         kw["signing_key"] = read_signing_key(args.signing_key_file)
     try:
         return LinkOptions(**kw)
-    except ValueError as exc:
-        raise InputError(f"link options: {exc}") from None
+    except LinkOptionError as exc:
+        flag = _LINK_FLAGS.get(exc.field)
+        if flag is None:  # not a field the command line sets
+            raise
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if exc.field == "item_timeout_s":  # a --timeout so small that its sixth is 0
+            raise InputError(f"--timeout: must be a number whose sixth (the item timeout) is > 0, got {value!r}") from None
+        raise InputError(f"{flag}: {exc.reason}, got {value!r}") from None
 
 
 def _as_json(value) -> str:
     import dataclasses
 
     def default(obj):
-        if dataclasses.is_dataclass(obj):
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
             return dataclasses.asdict(obj)
         return str(obj)
 
-    return json.dumps(dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value, indent=2,
+    plain = dataclasses.asdict(value) if dataclasses.is_dataclass(value) and not isinstance(value, type) else value
+    return json.dumps(plain, indent=2,
                       default=default)
 
 
@@ -416,12 +539,13 @@ def _cmd_download(args: argparse.Namespace) -> int:
     from .link import download_mission, open_connection
     from .link.home import read_home
     from .mission.fence_items import with_downloads
-    from .mission.formats import format_of, write_mission
+    from .mission.formats import format_of
     from .scenario import Autopilot
 
     if args.type not in ("mission", "all"):
         raise _UsageError(f"gcsplan download: --type: expected 'mission' or 'all', got {args.type!r}")
-    format_of(args.out)  # an unwritable extension is refused before the link is opened
+    format_of(args.out)  # an unwritable extension or place is refused before the link is opened
+    target = _output_file(args.out, "--out")
     options = _link_options(args)
     home = None
     extra: dict[int, object] = {}
@@ -443,7 +567,9 @@ def _cmd_download(args: argparse.Namespace) -> int:
                                               home_amsl_m=home.amsl_m)
     if extra:
         mission = with_downloads(mission, extra.get(1), extra.get(2), args.connect)  # type: ignore[arg-type]
-    path = write_mission(mission, args.out)
+    with _writing_outputs(target.parent) as outputs:
+        _stage_mission(outputs, target.name, mission)
+        (path,) = outputs.commit()
     if args.json:
         print(_as_json({"connect": args.connect, "out": str(path), "items": len(mission), "vehicle_home": home,
                         "fence_items": len(extra[1]) if 1 in extra else None,  # type: ignore[arg-type]
@@ -501,8 +627,11 @@ def _cmd_rehearse(args: argparse.Namespace) -> int:
 
     mission = read_mission(args.mission)
     scenario = load_scenario(args.scenario)
-    if args.plot is not None and not Path(args.plot).resolve().parent.is_dir():
-        raise InputError(f"--plot: {args.plot}: no such directory")  # refused before SITL starts
+    plot = None
+    if args.plot is not None:  # refused before SITL starts
+        plot = _output_file(args.plot, "--plot")
+        if not plot.resolve().parent.is_dir():
+            raise InputError(f"--plot: {args.plot}: no such directory")
     stages = _Stages(args.verbose)
     current = ["check the mission"]
 
@@ -514,10 +643,12 @@ def _cmd_rehearse(args: argparse.Namespace) -> int:
                               time_limit_s=args.time_limit, progress=stage_started)
     stages.log(f"rehearse: {current[0]}")
     summary = {"mission": args.mission, "scenario": args.scenario, **result.summary()}
-    if args.plot is not None:
-        from .rehearsal.plot import write_rehearsal_plot
+    if plot is not None:
+        from .rehearsal.plot import rehearsal_profile_png
 
-        summary["plot"] = str(write_rehearsal_plot(result, args.plot))
+        with _writing_outputs(plot.parent) as outputs:
+            outputs.write_bytes(plot.name, rehearsal_profile_png(result))
+            summary["plot"] = str(outputs.commit()[0])
         stages.log("plot")
     missing = [w for w in result.waypoints if w not in result.reached]
     if args.json:
@@ -527,9 +658,9 @@ def _cmd_rehearse(args: argparse.Namespace) -> int:
         print(f"{args.mission}: {reached}/{len(result.waypoints)} waypoints reached"
               f"{' in order' if result.all_reached else ''}, flight {result.flight_time_s:.0f} s, "
               f"wall {result.wall_time_s:.0f} s at {result.speedup:g}x")
-        low = result.minimum
-        if low is not None:
-            lat, lon = result.minimum_lat_lon_deg
+        low, where = result.minimum, result.minimum_lat_lon_deg
+        if low is not None and where is not None:
+            lat, lon = where
             print(f"lowest clearance past the first waypoint: {low.clearance_m:.1f} m (requested "
                   f"{result.requested_clearance_m:g} m) at {low.distance_m / 1000:.2f} km along the track "
                   f"({lat:.6f}, {lon:.6f}), t = {low.time_s:.1f} s")
@@ -557,6 +688,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="gcsplan",
         description="Plan a risk-optimal UAV path through a threat field and export it as a MAVLink mission.",
+        epilog=_EXIT_STATUS_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"gcsplan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -632,15 +765,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C's KeyboardInterrupt so every clean-up runs."""
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise _Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`_Terminated` for the block (main thread, default handler only), then the old handler is back."""
+    sigterm = getattr(signal, "SIGTERM", None)
+    if (sigterm is None or threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(sigterm) is not signal.SIG_DFL):
+        yield
+        return
+    before = signal.signal(sigterm, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(sigterm, before)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``gcsplan`` with ``argv`` (default: ``sys.argv[1:]``) and return the exit status."""
+    """Run ``gcsplan`` with ``argv`` (default: ``sys.argv[1:]``) and return the exit status (see the module docstring)."""
     parser = build_parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
-        if args.command is None:
-            parser.print_help(sys.stderr)
-            return EXIT_BAD_INPUT
-        return int(args.func(args))
+        with _sigterm_as_interrupt():
+            args = parser.parse_args(None if argv is None else list(argv))
+            if args.command is None:
+                parser.print_help(sys.stderr)
+                return EXIT_BAD_INPUT
+            return int(args.func(args))
     except _UsageError as exc:
         print(f"gcsplan: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -654,9 +811,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"gcsplan: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILURE
+    except _Terminated:
+        print("gcsplan: error: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("gcsplan: error: interrupted", file=sys.stderr)
-        return EXIT_FAILURE
+        return EXIT_INTERRUPTED
     except Exception as exc:  # the funnel: no traceback for the user unless asked
         if os.environ.get("GCSPLAN_DEBUG"):
             raise

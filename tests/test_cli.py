@@ -51,7 +51,7 @@ def test_bad_scenario_exits_2_with_one_line(tmp_path, capsys):
 
 def test_missing_scenario_exits_2(tmp_path, capsys):
     assert main(["plan", str(tmp_path / "none.toml")]) == 2
-    assert capsys.readouterr().err == f"gcsplan: error: {tmp_path / 'none.toml'}: cannot read: No such file or directory\n"
+    assert capsys.readouterr().err == f"gcsplan: error: {tmp_path / 'none.toml'}: no such scenario\n"
 
 
 def test_unexpected_errors_have_no_traceback(monkeypatch, capsys):

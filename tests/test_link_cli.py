@@ -96,3 +96,33 @@ def test_upload_and_download_carry_a_plans_fence_and_rally_points(tmp_path, caps
         assert "gcsplan: note: " in capsys.readouterr().err
         assert main(["upload", "--clear", "--type", "all", "--connect", vehicle.url, "--quiet"]) == 0
         assert vehicle.holds(0) == () and vehicle.holds(1) == () and vehicle.holds(2) == ()
+
+
+@pytest.mark.parametrize(("flags", "line"), [
+    (["--timeout", "-1"], "--timeout: must be a finite number > 0, got -1.0"),
+    (["--timeout", "nan"], "--timeout: must be a finite number > 0, got nan"),
+    (["--timeout", "1e-323"], "--timeout: must be a number whose sixth (the item timeout) is > 0, got 1e-323"),
+    (["--retries", "101"], "--retries: must be an integer in [0, 100], got 101"),
+    (["--target-system", "0"], "--target-system: must be an integer in [1, 255], got 0"),
+    (["--boot-wait", "inf"], "--boot-wait: must be a finite number > 0, got inf"),
+])
+@pytest.mark.parametrize("command", [["upload", "--clear"], ["download", "--out", "m.plan"]])
+def test_a_bad_link_option_names_the_flag_the_user_typed(tmp_path, capsys, monkeypatch, command, flags, line):
+    monkeypatch.chdir(tmp_path)
+    with UdpVehicle(FakeVehicle(ARDUPILOT)) as vehicle:
+        assert main([*command, "--connect", vehicle.url, *flags]) == 2
+        assert vehicle.datagrams_in == 0  # refused before the link is opened
+    assert capsys.readouterr().err == f"gcsplan: error: {line}\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_python_api_names_the_keyword_argument():
+    from gcsplan.link import LinkOptions
+    from gcsplan.link.options import LinkOptionError
+
+    with pytest.raises(LinkOptionError) as info:
+        LinkOptions(timeout_s=-1)
+    assert str(info.value) == "link options: timeout_s: must be a finite number > 0, got -1"
+    assert (info.value.field, info.value.reason, info.value.value) == ("timeout_s", "must be a finite number > 0", -1)
+    with pytest.raises(LinkOptionError, match=r"^link options: signing_key: must be 32 bytes, got 5$"):
+        LinkOptions(signing_key=b"short")

@@ -243,3 +243,35 @@ def test_write_bytes_atomic_names_the_target_not_its_temporary_file(tmp_path, mo
         write_bytes_atomic(target, b"new")
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
     assert _listing(tmp_path) == {"a.png": b"old"}
+
+
+def test_a_signal_while_the_staging_is_made_leaves_nothing(tmp_path, monkeypatch):
+    import tempfile
+
+    real_mkdtemp = tempfile.mkdtemp
+
+    def mkdtemp(*args, **kwargs):
+        made = real_mkdtemp(*args, **kwargs)
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C just after the directory exists
+        return made
+
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
+    with pytest.raises(KeyboardInterrupt), OutputSet(tmp_path / "new" / "out"):
+        pytest.fail("the block must not run")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_while_a_temporary_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    import tempfile
+
+    real_mkstemp = tempfile.mkstemp
+
+    def mkstemp(*args, **kwargs):
+        made = real_mkstemp(*args, **kwargs)
+        signal.raise_signal(signal.SIGINT)
+        return made
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    with pytest.raises(KeyboardInterrupt):
+        write_bytes_atomic(tmp_path / "a.png", b"new")
+    assert list(tmp_path.iterdir()) == []

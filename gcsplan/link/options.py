@@ -5,22 +5,37 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
 
 from ..errors import InputError
 
-__all__ = ["LinkOptions", "read_signing_key"]
+__all__ = ["LinkOptionError", "LinkOptions", "read_signing_key"]
+
+
+class LinkOptionError(InputError):
+    """A :class:`LinkOptions` value refused: ``field`` (the keyword argument), ``reason`` and the ``value`` given.
+
+    The message names the keyword argument, ``link options: timeout_s: must be a finite number
+    > 0, got -1``; the command line re-words it with the flag the user typed (``--timeout``).
+    """
+
+    def __init__(self, field: str, reason: str, value: object, *, shown: str | None = None) -> None:
+        self.field = field
+        self.reason = reason
+        self.value = value
+        #: what the message shows of the value (its repr unless told)
+        self.shown = repr(value) if shown is None else shown
+        super().__init__(f"link options: {field}: {reason}, got {self.shown}")
 
 
 def _positive(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise InputError(f"link options: {name}: must be a finite number > 0, got {value!r}")
+        raise LinkOptionError(name, "must be a finite number > 0", value)
     return float(value)
 
 
 def _count(name: str, value: object, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise InputError(f"link options: {name}: must be an integer in [{low}, {high}], got {value!r}")
+        raise LinkOptionError(name, f"must be an integer in [{low}, {high}]", value)
     return value
 
 
@@ -61,11 +76,11 @@ class LinkOptions:
     boot_wait_s: float = 15.0
     heartbeat_timeout_s: float = 5.0
     heartbeat_interval_s: float = 1.0
-    target_system: Optional[int] = None
-    target_component: Optional[int] = None
+    target_system: int | None = None
+    target_component: int | None = None
     source_system: int = 255
     source_component: int = 190
-    signing_key: Optional[bytes] = None
+    signing_key: bytes | None = None
     signing_link_id: int = 0
 
     def __post_init__(self) -> None:
@@ -83,7 +98,7 @@ class LinkOptions:
         if self.signing_key is not None:
             if not isinstance(self.signing_key, (bytes, bytearray)) or len(self.signing_key) != 32:
                 got = len(self.signing_key) if isinstance(self.signing_key, (bytes, bytearray)) else type(self.signing_key).__name__
-                raise InputError(f"link options: signing_key: must be 32 bytes, got {got}")
+                raise LinkOptionError("signing_key", "must be 32 bytes", self.signing_key, shown=str(got))
             object.__setattr__(self, "signing_key", bytes(self.signing_key))
 
     def __repr__(self) -> str:  # never print a secret key
