@@ -235,7 +235,7 @@ def test_upload_from_the_command_line_to_mavsdks_mission_server(tmp_path, capsys
         assert main(["upload", str(out / "mission.plan"), "--connect", server.url, "--verify"]) == 0
         text = capsys.readouterr().out
         assert server.wait_for_mission(1, timeout_s=5.0)
-        result, items = server.incoming[-1]
+        _result, items = server.incoming[-1]
         assert len(items) == 13
         assert "13 items accepted" in text and "verify: 13 items match" in text
         # MAVSDK's peer is a GENERIC autopilot: the download is a PX4-style mission without a

@@ -42,6 +42,15 @@ def _new_set():
     return {name: f"new {name}\n".encode() for name in NAMES}
 
 
+def _write_and_commit(out, extra=None):
+    """Stage the new set (and ``extra``, a staged name nobody writes) in ``out`` and commit it."""
+    with OutputSet(out) as outputs:
+        _write_new_set(outputs)
+        if extra is not None:
+            outputs.path(extra)
+        return outputs.commit()
+
+
 def _full_disk_after(monkeypatch, writes):
     real = atomicio._write_all
     calls = []
@@ -85,9 +94,8 @@ def test_a_full_disk_at_any_write_leaves_the_old_set(tmp_path, monkeypatch, writ
     out = tmp_path / "out"
     before = _old_set(out)
     _full_disk_after(monkeypatch, writes)
-    with pytest.raises(OSError) as info, OutputSet(out) as outputs:
-        _write_new_set(outputs)
-        outputs.commit()
+    with pytest.raises(OSError, match="No space left") as info:
+        _write_and_commit(out)
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(out / NAMES[writes])
     assert _listing(out) == before
 
@@ -96,9 +104,8 @@ def test_a_full_disk_at_any_write_leaves_the_old_set(tmp_path, monkeypatch, writ
 def test_a_full_disk_at_any_write_leaves_no_new_directory(tmp_path, monkeypatch, writes):
     out = tmp_path / "new" / "out"
     _full_disk_after(monkeypatch, writes)
-    with pytest.raises(OSError, match="No space left"), OutputSet(out) as outputs:
-        _write_new_set(outputs)
-        outputs.commit()
+    with pytest.raises(OSError, match="No space left"):
+        _write_and_commit(out)
     assert list(tmp_path.iterdir()) == []  # not even the parent it made
 
 
@@ -125,7 +132,7 @@ def test_a_failed_move_puts_back_every_file_already_moved(tmp_path, monkeypatch,
                 raise OSError(errno.EPERM, os.strerror(errno.EPERM))
 
             monkeypatch.setattr(os, "link", no_link)
-        with pytest.raises(OSError) as info:
+        with pytest.raises(OSError, match="Input/output error") as info:
             outputs.commit()
         monkeypatch.undo()
     assert info.value.errno == errno.EIO and info.value.filename == str(out / NAMES[failing_move])
@@ -136,9 +143,8 @@ def test_a_directory_where_an_output_file_goes_is_named(tmp_path):
     out = tmp_path / "out"
     before = _old_set(out)
     (out / "d.json").mkdir()
-    with pytest.raises(IsADirectoryError) as info, OutputSet(out) as outputs:
-        _write_new_set(outputs)
-        outputs.commit()
+    with pytest.raises(IsADirectoryError) as info:
+        _write_and_commit(out)
     assert info.value.filename == str(out / "d.json")
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
 
@@ -172,10 +178,14 @@ def test_an_unwritable_directory_is_named(tmp_path):
 def test_an_exception_before_the_commit_discards_everything(tmp_path):
     out = tmp_path / "out"
     before = _old_set(out)
-    with pytest.raises(KeyboardInterrupt), OutputSet(out) as outputs:
-        _write_new_set(outputs)
-        (outputs.path("e.txt")).write_text("by a writer of its own")
-        raise KeyboardInterrupt
+    def interrupted():
+        with OutputSet(out) as outputs:
+            _write_new_set(outputs)
+            (outputs.path("e.txt")).write_text("by a writer of its own")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        interrupted()
     assert _listing(out) == before
 
 
@@ -191,10 +201,8 @@ def test_a_writer_of_its_own_writes_at_the_staged_path(tmp_path):
 
 def test_a_staged_path_nobody_wrote_fails_the_commit_naming_it(tmp_path):
     out = tmp_path / "out"
-    with pytest.raises(FileNotFoundError) as info, OutputSet(out) as outputs:
-        outputs.write_text("a.txt", "a")
-        outputs.path("never.txt")
-        outputs.commit()
+    with pytest.raises(FileNotFoundError) as info:
+        _write_and_commit(out, extra="never.txt")
     assert info.value.filename == str(out / "never.txt")
     assert not out.exists()
 
@@ -217,9 +225,8 @@ def test_a_signal_during_the_commit_is_delivered_after_it(tmp_path, monkeypatch)
         real_replace(src, dst)
 
     monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(KeyboardInterrupt), OutputSet(out) as outputs:
-        _write_new_set(outputs)
-        outputs.commit()
+    with pytest.raises(KeyboardInterrupt):
+        _write_and_commit(out)
     monkeypatch.undo()
     listing = _listing(out)
     assert {n: listing[n] for n in NAMES} == _new_set()  # the whole new set, then the interrupt
@@ -239,7 +246,7 @@ def test_write_bytes_atomic_names_the_target_not_its_temporary_file(tmp_path, mo
     target = tmp_path / "a.png"
     target.write_bytes(b"old")
     _full_disk_after(monkeypatch, 0)
-    with pytest.raises(OSError) as info:
+    with pytest.raises(OSError, match="No space left") as info:
         write_bytes_atomic(target, b"new")
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
     assert _listing(tmp_path) == {"a.png": b"old"}
