@@ -5,8 +5,9 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+import tomllib
 import types
-from importlib.metadata import version
+from importlib.metadata import files, version
 from pathlib import Path
 
 import gcsplan
@@ -89,3 +90,12 @@ def test_import_gcsplan_loads_nothing_heavy():
             " print(sorted({m.split('.')[0] for m in sys.modules} & heavy))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_py_typed_ships_so_users_type_checkers_read_the_annotations():
+    assert (ROOT / "gcsplan" / "py.typed").is_file()
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "py.typed" in config["tool"]["setuptools"]["package-data"]["gcsplan"]
+    installed = {str(f) for f in files("gcsplan") or ()}
+    if any(f.startswith("gcsplan/") and f.endswith(".py") for f in installed):  # installed from a wheel
+        assert "gcsplan/py.typed" in installed

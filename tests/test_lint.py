@@ -1,0 +1,101 @@
+"""The code's habits, checked in CI: ruff and mypy with the configuration in pyproject.toml.
+
+Both tools come with the ``test`` extra, so CI (``pip install ".[test]"`` then pytest) runs
+them; a test is skipped, saying why, only when its tool is not installed at all.  Each runs
+as ``python -m <tool>`` from the repository root, so it reads ``[tool.ruff]`` and
+``[tool.mypy]`` there, and a failure shows the tool's whole report.
+
+The paths are the ones that are clean today (phase 1 of issue 14); the rest of the package
+joins them once its own lint pass is done, until ``CHECKED`` is simply the four trees.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# Clean under both ruff and mypy.  Whole directories where the whole directory is clean.
+CHECKED = (
+    "gcsplan/__init__.py",
+    "gcsplan/errors.py",
+    "gcsplan/geo.py",
+    "gcsplan/geofence.py",
+    "gcsplan/summary.py",
+    "gcsplan/link/__init__.py",
+    "gcsplan/link/api.py",
+    "gcsplan/link/codec.py",
+    "gcsplan/link/connection.py",
+    "gcsplan/link/home.py",
+    "gcsplan/link/protocol.py",
+    "gcsplan/link/pymavlink_transport.py",
+    "gcsplan/link/verify.py",
+    "gcsplan/mission/items.py",
+    "gcsplan/mission/fence_items.py",
+    "gcsplan/mission/takeoff.py",
+    "gcsplan/mission/validate.py",
+    "sitl_fixtures",
+    "bench/bench_link.py",
+    "bench/bench_planner.py",
+    "bench/bench_rugged.py",
+    "bench/bench_terrain.py",
+    "bench/fmm_baseline.py",
+    "tests/conftest.py",
+    "tests/reference_optimum.py",
+    "tests/rugged_terrain.py",
+    "tests/test_geo.py",
+    "tests/test_lint.py",
+    "tests/test_link_boot.py",
+    "tests/test_link_home.py",
+    "tests/test_link_loss.py",
+    "tests/test_link_lossy_peers.py",
+    "tests/test_link_mavsdk.py",
+    "tests/test_link_protocol.py",
+    "tests/test_link_udp.py",
+    "tests/test_link_verify.py",
+    "tests/test_mission_optimality.py",
+    "tests/test_planner_area.py",
+    "tests/test_planner_blas.py",
+    "tests/test_planner_reference.py",
+    "tests/test_planner_warm.py",
+    "tests/test_plots.py",
+    "tests/test_project.py",
+    "tests/test_reference_optimum.py",
+    "tests/test_report.py",
+    "tests/test_takeoff.py",
+    "tests/test_validate.py",
+)
+
+# Clean under ruff; mypy waits for gcsplan.terrain's Terrain protocol to accept a read-only
+# ``name`` (GridTerrain's is a frozen field).
+RUFF_ONLY = ("bench/bench_lift.py",)
+
+
+def _run(tool: str, *args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m tool args`` in the repository root, its output captured."""
+    if importlib.util.find_spec(tool) is None:
+        pytest.skip(f"{tool} is not installed (it comes with the test extra: pip install '.[test]')")
+    return subprocess.run([sys.executable, "-m", tool, *args], cwd=ROOT, capture_output=True, text=True,
+                          check=False, timeout=300)
+
+
+def test_the_checked_paths_exist():
+    missing = [p for p in (*CHECKED, *RUFF_ONLY) if not (ROOT / p).exists()]
+    assert not missing, f"paths in tests/test_lint.py that do not exist: {missing}"
+
+
+def test_ruff_finds_nothing():
+    done = _run("ruff", "check", "--no-cache", *CHECKED, *RUFF_ONLY)
+    assert done.returncode == 0, f"ruff check found problems:\n{done.stdout}{done.stderr}"
+
+
+def test_mypy_finds_nothing(tmp_path):
+    # Modules imported from the checked ones but not yet in CHECKED are analysed, not reported
+    # ("silent"); once CHECKED is the whole package the flag changes nothing.
+    done = _run("mypy", "--cache-dir", str(tmp_path / "mypy-cache"), "--follow-imports=silent", *CHECKED)
+    assert done.returncode == 0, f"mypy found problems:\n{done.stdout}{done.stderr}"
