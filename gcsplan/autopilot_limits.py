@@ -296,7 +296,8 @@ def read_parm_file(path: str | os.PathLike[str]) -> dict[str, float]:
     One parameter a line, as ArduPilot's ``--defaults`` files and MAVProxy write them (``NAME
     VALUE``, any spaces or tabs), as Mission Planner's ``.param`` (``NAME,VALUE``), or as
     QGroundControl's ``.params`` (``SYSID COMPID NAME VALUE TYPE``, tab-separated).  ``#`` starts
-    a comment, to the end of the line; blank lines are skipped.  A name given twice keeps its
+    a comment, to the end of the line; blank lines are skipped; a trailing ``@READONLY`` (ArduPilot's
+    mark of a default users cannot change) is ignored.  A name given twice keeps its
     last value, as ArduPilot does.  Names are ArduPilot's: an upper-case letter, then upper-case
     letters, digits and ``_``, at most 16 characters.  A bad line is an :class:`InputError`
     ``FILE:LINE: field: reason``; an unreadable file one naming the file.
@@ -315,6 +316,8 @@ def read_parm_file(path: str | os.PathLike[str]) -> dict[str, float]:
         if not line:
             continue
         fields = [f.strip() for f in line.split(",")] if "," in line else line.split()
+        if len(fields) == 3 and fields[2].upper() == "@READONLY":  # ArduPilot's defaults: a value users cannot change
+            fields = fields[:2]
         if len(fields) == _QGC_FIELDS and fields[0].isdigit() and fields[1].isdigit():
             fields = fields[2:4]
         if len(fields) != 2 or not all(fields):
@@ -410,6 +413,13 @@ def _sink_bound(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str, 
     return limits.sink_max_m_s, "TECS_SINK_MAX", f"TECS_SINK_MAX {limits.sink_max_m_s:g} m/s"
 
 
+def _whence(limits: AutopilotLimits, *names: str) -> str:
+    """`` (SOURCE)``, or, for a limit the source did not give, `` (ArduPlane's default; not in SOURCE)``."""
+    if any(name in limits.assumed for name in names):
+        return f" (ArduPlane's default; not in {limits.source})"
+    return f" ({limits.source})"
+
+
 def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[LimitMismatch]:
     """The limits of the scenario's ``vehicle`` that exceed the autopilot's ``limits``, one :class:`LimitMismatch` each.
 
@@ -417,47 +427,49 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
     AIRSPEED_MAX, ``vehicle.max_climb_m_s`` above TECS_CLMB_MAX or above the climb the AUTO
     pitch limit allows at the slowest scenario speed (V1·sin θmax), ``vehicle.max_descent_m_s``
     likewise against TECS_SINK_MAX and V1·sin|θmin|, ``vehicle.max_bank_deg`` above
-    ROLL_LIMIT_DEG or not set (the planner then assumes any turn can be flown).  An empty list:
-    the scenario is flown as planned.  :class:`InputError` for a multirotor vehicle.
+    ROLL_LIMIT_DEG or not set (the planner then assumes any turn can be flown).  Each message ends
+    with where the autopilot's value came from, or says it is ArduPlane's default when the
+    source did not give it.  An empty list: the scenario is flown as planned.
+    :class:`InputError` for a multirotor vehicle.
     """
     _check_plane(vehicle)
-    src = limits.source
     out: list[LimitMismatch] = []
     if vehicle.speed_min_m_s < limits.airspeed_min_m_s:
         out.append(LimitMismatch(
             key="vehicle.speed_m_s[0]", parameter="AIRSPEED_MIN", scenario_value=vehicle.speed_min_m_s,
             autopilot_value=limits.airspeed_min_m_s,
             message=f"vehicle.speed_m_s[0] {vehicle.speed_min_m_s:g} m/s is below the autopilot's AIRSPEED_MIN "
-                    f"{limits.airspeed_min_m_s:g} m/s ({src})"))
+                    f"{limits.airspeed_min_m_s:g} m/s{_whence(limits, 'AIRSPEED_MIN')}"))
     if vehicle.speed_max_m_s > limits.airspeed_max_m_s:
         out.append(LimitMismatch(
             key="vehicle.speed_m_s[1]", parameter="AIRSPEED_MAX", scenario_value=vehicle.speed_max_m_s,
             autopilot_value=limits.airspeed_max_m_s,
             message=f"vehicle.speed_m_s[1] {vehicle.speed_max_m_s:g} m/s is above the autopilot's AIRSPEED_MAX "
-                    f"{limits.airspeed_max_m_s:g} m/s ({src})"))
+                    f"{limits.airspeed_max_m_s:g} m/s{_whence(limits, 'AIRSPEED_MAX')}"))
     climb, climb_name, climb_how = _climb_bound(limits, vehicle)
     if vehicle.max_climb_m_s > climb:
         out.append(LimitMismatch(
             key="vehicle.max_climb_m_s", parameter=climb_name, scenario_value=vehicle.max_climb_m_s,
             autopilot_value=climb,
-            message=f"vehicle.max_climb_m_s {vehicle.max_climb_m_s:g} m/s exceeds the autopilot's climb: {climb_how} "
-                    f"({src})"))
+            message=f"vehicle.max_climb_m_s {vehicle.max_climb_m_s:g} m/s exceeds the autopilot's climb: {climb_how}"
+                    f"{_whence(limits, climb_name)}"))
     sink, sink_name, sink_how = _sink_bound(limits, vehicle)
     if vehicle.max_descent_m_s > sink:
         out.append(LimitMismatch(
             key="vehicle.max_descent_m_s", parameter=sink_name, scenario_value=vehicle.max_descent_m_s,
             autopilot_value=sink,
-            message=f"vehicle.max_descent_m_s {vehicle.max_descent_m_s:g} m/s exceeds the autopilot's sink: {sink_how} "
-                    f"({src})"))
+            message=f"vehicle.max_descent_m_s {vehicle.max_descent_m_s:g} m/s exceeds the autopilot's sink: {sink_how}"
+                    f"{_whence(limits, sink_name)}"))
     bank = vehicle.max_bank_deg
     if bank is None or bank > limits.roll_limit_deg:
         radius = limits.turn_radius_m(vehicle.speed_max_m_s)
-        said = "is not set (any turn)" if bank is None else f"{bank:g} deg is above"
+        said = ("is not set (any turn), but the autopilot banks at most" if bank is None
+                else f"{bank:g} deg is above the autopilot's")
         out.append(LimitMismatch(
             key="vehicle.max_bank_deg", parameter="ROLL_LIMIT_DEG", scenario_value=bank,
             autopilot_value=limits.roll_limit_deg,
-            message=f"vehicle.max_bank_deg {said} the autopilot's ROLL_LIMIT_DEG {limits.roll_limit_deg:g} deg "
-                    f"(a turn radius of {radius:.0f} m at speed_m_s[1] {vehicle.speed_max_m_s:g} m/s) ({src})"))
+            message=f"vehicle.max_bank_deg {said} ROLL_LIMIT_DEG {limits.roll_limit_deg:g} deg (a turn radius of "
+                    f"{radius:.0f} m at speed_m_s[1] {vehicle.speed_max_m_s:g} m/s){_whence(limits, 'ROLL_LIMIT_DEG')}"))
     return out
 
 

@@ -337,11 +337,12 @@ def test_parm_formats_comments_and_blank_lines(tmp_path):
             "ROLL_LIMIT_DEG , 55 \n"
             "TECS_CLMB_MAX 4.0  # trailing comment\n"
             "1\t1\tPTCH_LIM_MIN_DEG\t-20.0\t9\n"
+            "SERIAL0_BAUD 115 @READONLY\n"
             "   \n"
             "WP_RADIUS 60\n")
     assert read_parm_file(_write(tmp_path, text)) == {
         "WP_RADIUS": 60.0, "LOG_BITMASK": 65535.0, "AIRSPEED_CRUISE": 22.5, "ROLL_LIMIT_DEG": 55.0,
-        "TECS_CLMB_MAX": 4.0, "PTCH_LIM_MIN_DEG": -20.0}
+        "TECS_CLMB_MAX": 4.0, "PTCH_LIM_MIN_DEG": -20.0, "SERIAL0_BAUD": 115.0}
 
 
 def test_parm_with_bom_and_crlf(tmp_path):
@@ -507,10 +508,22 @@ def test_climb_and_sink_against_tecs_rates_when_the_pitch_allows_more():
     ]
 
 
+def test_a_limit_the_source_did_not_give_is_said_to_be_the_default():
+    limits = limits_from_parameters({"AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0}, "my.parm")
+    found = compare_with_scenario(limits, _vehicle(max_climb_m_s=6.0, max_bank_deg=50.0))
+    assert [m.message for m in found] == [
+        ("vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 15 deg at speed_m_s[0] 18 m/s climbs "
+        "at most 4.66 m/s (V sin pitch) (ArduPlane's default; not in my.parm)"),
+        ("vehicle.max_bank_deg 50 deg is above the autopilot's ROLL_LIMIT_DEG 45 deg (a turn radius of 64 m at "
+        "speed_m_s[1] 25 m/s) (ArduPlane's default; not in my.parm)"),
+    ]
+
+
 def test_an_unset_bank_limit_is_reported():
     found = compare_with_scenario(PLANE, _vehicle(max_bank_deg=None))
     assert [(m.key, m.scenario_value) for m in found] == [("vehicle.max_bank_deg", None)]
-    assert found[0].message == ("vehicle.max_bank_deg is not set (any turn) the autopilot's ROLL_LIMIT_DEG 45 deg "
+    assert found[0].message == ("vehicle.max_bank_deg is not set (any turn), but the autopilot banks at most "
+                                "ROLL_LIMIT_DEG 45 deg "
                                 f"(a turn radius of {25.0**2 / STANDARD_GRAVITY_M_S2:.0f} m at speed_m_s[1] 25 m/s) "
                                 "(plane.parm)")
 
