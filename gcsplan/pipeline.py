@@ -127,6 +127,24 @@ def _length_limit_3d(scenario: Scenario, speed_m_s: float) -> float:
     return min(limit, speed_m_s * scenario.vehicle.flight_time_max_s)
 
 
+def _too_long_in_3d(scenario: Scenario, trajectory: Trajectory, speed_m_s: float, limit_m: float, bound_m: float,
+                    chord_m: float) -> str:
+    """The message for a 3D trajectory over the scenario's length or time limit that no shorter path fixes.
+
+    ``limit_m`` is :func:`_length_limit_3d` at ``speed_m_s``; ``bound_m`` the 2D length the re-plan
+    needed, below ``chord_m`` (|AB|) or another limit.  Names the key the limit comes from.
+    """
+    by_time = speed_m_s * scenario.vehicle.flight_time_max_s
+    if scenario.max_length_m is not None and scenario.max_length_m <= by_time:
+        key, what = "route.max_length", f"the maximum length {scenario.max_length_m:.6g} m"
+    else:
+        key = "vehicle.flight_time_s"
+        what = f"V*T2 = {speed_m_s:.4g} m/s * {scenario.vehicle.flight_time_max_s:.6g} s = {by_time:.6g} m"
+    return (f"{key}: the 3D trajectory ({trajectory.length_3d_m:.6g} m, its climbs and descents included) exceeds"
+            f" {what}, and a 2D path short enough for it ({bound_m:.6g} m) would be shorter than the straight"
+            f" distance |AB| = {chord_m:.6g} m or the shortest admissible length")
+
+
 def _limits(scenario: Scenario) -> AltitudeLimits:
     return AltitudeLimits(clearance_m=scenario.altitude.clearance_m, ceiling_m=scenario.altitude.ceiling_m,
                           max_climb_m_s=scenario.vehicle.max_climb_m_s,
@@ -263,7 +281,12 @@ class _Run:
                     f" {cap:.4g} m/s (a length bound of {cap * sc.vehicle.flight_time_max_s:.6g} m)"
                 )
                 problem = replace(problem, speed_range_m_s=(v1, cap))
-                plan = self.plan(problem, penalties)
+                try:
+                    plan = self.plan(problem, penalties)
+                except InfeasibleError as exc:
+                    raise InfeasibleError(
+                        f"vehicle.flight_time_s: the path is flyable only at {cap:.4g} m/s or slower (the terrain),"
+                        f" and no path within the limits flies at that speed: {exc}") from None
                 continue
             speed = float(found.speed_m_s)  # type: ignore[arg-type]
             flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
@@ -284,7 +307,10 @@ class _Run:
                 # Flown slower than the range allows: the re-plan keeps the speed (and the reason) it found.
                 problem = replace(problem, speed_range_m_s=(v1, speed))
                 held = found.limiting or held
-            plan = self.plan(problem, penalties, warm=plan)
+            try:
+                plan = self.plan(problem, penalties, warm=plan)
+            except InfeasibleError:
+                raise InfeasibleError(_too_long_in_3d(sc, traj, speed, limit, bound, problem.chord_m)) from None
         raise AssertionError("unreachable")  # pragma: no cover - the loop returns on its last attempt
 
 

@@ -190,6 +190,21 @@ class MissionOptions:
         if not 0.0 <= self.takeoff_pitch_deg < 90.0:
             raise ValueError(f"takeoff_pitch_deg: must be >= 0 and < 90 degrees, got {self.takeoff_pitch_deg}")
 
+    @property
+    def minimum_items(self) -> int:
+        """The fewest items a mission with these options has, whatever the tolerance.
+
+        Home (ArduPilot only), NAV_TAKEOFF, DO_CHANGE_SPEED, a waypoint at the start and one at
+        the goal, and the end action: 6 for ArduPilot, 5 for PX4.
+        """
+        return minimum_mission_items(self.autopilot)
+
+
+def minimum_mission_items(autopilot: Autopilot | str) -> int:
+    """:attr:`MissionOptions.minimum_items` for ``autopilot``."""
+    home = 1 if Autopilot(autopilot) is Autopilot.ARDUPILOT else 0
+    return home + 1 + 1 + 2 + 1
+
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class Scenario:
@@ -730,6 +745,12 @@ def _rally_points(top: _Table, frame: LocalFrame, unit_m: float) -> tuple[RallyP
     return tuple(points)
 
 
+_ITEMS_NEEDED = {
+    Autopilot.ARDUPILOT: "home, takeoff, speed change, a waypoint at the start and at the goal, the end action",
+    Autopilot.PX4: "takeoff, speed change, a waypoint at the start and at the goal, the end action",
+}
+
+
 def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
     """Validate a scenario TOML ``text``; ``source`` names it in errors, ``base_dir`` resolves terrain paths."""
     try:
@@ -790,6 +811,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     vt = top.table("vehicle", required=True)
     v1, v2 = vt.pair("speed_m_s", check=_positive)
     t1, t2 = vt.pair("flight_time_s", (0.0, math.inf), check=_non_negative_or_inf)
+    if not math.isfinite(t1):
+        raise vt.error_at("vehicle.flight_time_s[0]", "must be finite (the shortest flight time; inf is for the longest), got inf")
     vehicle = Vehicle(
         speed_min_m_s=v1,
         speed_max_m_s=v2,
@@ -836,10 +859,15 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         if mt.has("takeoff_pitch_deg") and not plane:
             raise mt.error("takeoff_pitch_deg", f"only for vehicle.type 'fixed_wing' or 'vtol' (a multirotor climbs vertically),"
                                                 f" not {vehicle.kind.value!r}")
+        autopilot = Autopilot(mt.string("autopilot", "ardupilot", choices=tuple(a.value for a in Autopilot)))
+        fewest = minimum_mission_items(autopilot)
+        max_items = mt.integer("max_items", 700)
+        if max_items < fewest:
+            raise mt.error("max_items", f"must be >= {fewest} for this mission ({_ITEMS_NEEDED[autopilot]}), got {max_items}")
         mission = MissionOptions(
-            autopilot=Autopilot(mt.string("autopilot", "ardupilot", choices=tuple(a.value for a in Autopilot))),
+            autopilot=autopilot,
             tolerance_m=mt.number("tolerance_m", 10.0, check=_positive),
-            max_items=mt.integer("max_items", 700, minimum=2),
+            max_items=max_items,
             takeoff_alt_m=mt.number("takeoff_alt_m", 30.0, check=_positive),
             end=EndAction(mt.string("end", "rtl", choices=tuple(e.value for e in EndAction))),
             takeoff_pitch_deg=mt.number("takeoff_pitch_deg", DEFAULT_TAKEOFF_PITCH_DEG,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcsplan import load_scenario
-from gcsplan.errors import PlanningError
+from gcsplan.errors import InfeasibleError, PlanningError
 from gcsplan.geo import LocalFrame
 from gcsplan.mission.build import POSITION_ERROR_M, build_mission, simplify_trajectory
 from gcsplan.mission.formats import waypoints
@@ -201,10 +201,28 @@ def test_end_actions_at_the_goal(end, command):
 
 
 def test_capacity_is_enforced_with_a_clear_message():
-    with pytest.raises(PlanningError) as info:
-        build(max_items=5)
-    msg = str(info.value)
-    assert msg.startswith("mission: ") and "exceed the vehicle's capacity of 5 (mission.max_items)" in msg
+    _track, _terrain, built = build()
+    needed = len(built.mission.items)
+    assert needed > 7
+    with pytest.raises(InfeasibleError) as info:
+        build(max_items=7)
+    assert str(info.value) == (
+        f"mission.max_items: the mission needs {needed} items at mission.tolerance_m = 5 m, more than the capacity"
+        " of 7; allow a larger mission.tolerance_m or mission.max_items")
+
+
+@pytest.mark.parametrize("autopilot, fewest", [(Autopilot.ARDUPILOT, 6), (Autopilot.PX4, 5)])
+def test_a_capacity_below_any_mission_names_the_minimum_not_the_tolerance(autopilot, fewest):
+    # Home (ArduPilot), takeoff, speed change, start and goal waypoints, end: no tolerance makes fewer.
+    with pytest.raises(InfeasibleError) as info:
+        build(max_items=2, autopilot=autopilot, tolerance_m=1e6)
+    assert str(info.value) == (
+        f"mission.max_items: must be >= {fewest} for this mission (home on ArduPilot, takeoff, speed change,"
+        " a waypoint at the start and at the goal, the end action), got 2")
+    assert isinstance(info.value, ValueError)  # an InfeasibleError: exit 2 on the command line
+    # With a huge tolerance the mission has exactly that many items.
+    _track, _terrain, built = build(max_items=fewest, autopilot=autopilot, tolerance_m=1e6)
+    assert len(built.mission.items) == fewest
 
 
 # --------------------------------------------------------------------------- planned scenarios

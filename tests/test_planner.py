@@ -57,16 +57,19 @@ def test_speed_range_for_a_length_and_proposition_1_speed():
     assert fastest_speed(p, 12.0) == 2.4
     with pytest.raises(InfeasibleError) as info:
         fastest_speed(p, 40.0)
-    assert str(info.value) == "planner: length_m: no admissible speed flies 40 m; needs V in [5, 4] m/s"
+    assert str(info.value) == ("vehicle.flight_time_s: no admissible speed flies a path of 40 m within the flight times;"
+                               " it needs V in [5, 4] m/s (vehicle.speed_m_s and length / T2 .. length / T1)")
 
 
 @pytest.mark.parametrize("kw, message", [
     (dict(speeds=(1.0, 2.0), times=(0.0, 4.0)),
-     "planner: limits: straight distance |AB| = 10 m exceeds V2*T2 = 2 m/s * 4 s = 8 m"),
+     "vehicle.flight_time_s: the straight distance |AB| = 10 m exceeds V2*T2 = 2 m/s * 4 s = 8 m, the longest path"
+     " the top speed flies in the longest flight time"),
     (dict(max_length_m=9.0),
-     "planner: limits: straight distance |AB| = 10 m exceeds the maximum length 9 m"),
+     "route.max_length: the straight distance |AB| = 10 m exceeds the maximum length 9 m"),
     (dict(speeds=(3.0, 4.0), times=(10.0, 100.0), max_length_m=20.0),
-     "planner: limits: the shortest admissible length V1*T1 = 3 m/s * 10 s = 30 m exceeds the longest, 20 m"),
+     "vehicle.flight_time_s: the shortest admissible length V1*T1 = 3 m/s * 10 s = 30 m exceeds the longest, 20 m"
+     " (route.max_length)"),
 ])
 def test_unreachable_limits_name_the_numbers(kw, message):
     with pytest.raises(InfeasibleError) as info:

@@ -210,7 +210,7 @@ BAD = [
     ('autopilot = "ardupilot"', 'autopilot = "inav"', "s.toml: mission.autopilot: must be one of 'ardupilot', 'px4', got 'inav'"),
     ("tolerance_m = 10.0", "tolerance_m = 0.0", "s.toml: mission.tolerance_m: must be > 0, got 0.0"),
     ("max_items = 700", "max_items = 7.5", "s.toml: mission.max_items: must be an integer, got 7.5"),
-    ("max_items = 700", "max_items = 1", "s.toml: mission.max_items: must be >= 2, got 1"),
+    ("max_items = 700", "max_items = 1", "s.toml: mission.max_items: must be >= 6 for this mission (home, takeoff, speed change, a waypoint at the start and at the goal, the end action), got 1"),
     ('end = "rtl"', 'end = "crash"', "s.toml: mission.end: must be one of 'land', 'rtl', 'loiter', got 'crash'"),
     ('end = "rtl"', "end = [", "s.toml: toml: Invalid value (at end of document)"),
 ]

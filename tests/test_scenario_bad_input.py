@@ -212,3 +212,48 @@ def test_the_examples_still_load():
     for path in (EXAMPLES / "seed-example.toml", EXAMPLES / "ridge-valley.toml"):
         scenario = load_scenario(path)
         assert np.isfinite(scenario.start_xy_m).all()
+
+
+# --------------------------------------------------------------------------- limits that name their keys
+
+
+@pytest.mark.parametrize("autopilot, fewest, needed", [
+    ("ardupilot", 6, "home, takeoff, speed change, a waypoint at the start and at the goal, the end action"),
+    ("px4", 5, "takeoff, speed change, a waypoint at the start and at the goal, the end action"),
+])
+def test_a_capacity_no_mission_fits_names_the_minimum(autopilot, fewest, needed):
+    text = with_(with_(SEED, "max_items = 700", "max_items = 2"), 'autopilot = "ardupilot"', f'autopilot = "{autopilot}"')
+    assert error_of(text) == f"s.toml: mission.max_items: must be >= {fewest} for this mission ({needed}), got 2"
+    assert parse(with_(text, "max_items = 2", f"max_items = {fewest}")).mission.max_items == fewest
+
+
+def test_an_infinite_shortest_flight_time_is_refused_at_read():
+    text = with_(SEED, "speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [inf, inf]")
+    assert error_of(text) == ("s.toml: vehicle.flight_time_s[0]: must be finite (the shortest flight time;"
+                              " inf is for the longest), got inf")
+
+
+def test_flight_times_too_short_for_the_route_name_vehicle_flight_time_s():
+    from gcsplan.errors import InfeasibleError
+    from gcsplan.pipeline import plan_mission
+
+    scenario = parse(with_(SEED, "speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 1.0]"))
+    with pytest.raises(InfeasibleError) as info:
+        plan_mission(scenario)
+    assert str(info.value) == ("vehicle.flight_time_s: the straight distance |AB| = 9.21954 m exceeds V2*T2 = 4 m/s * 1 s"
+                               " = 4 m, the longest path the top speed flies in the longest flight time")
+
+
+def test_a_3d_trajectory_over_the_length_limit_names_route_max_length_not_the_tightened_bound():
+    from gcsplan.errors import InfeasibleError
+    from gcsplan.pipeline import plan_mission
+
+    # |AB| = 9.22 m; the 2D path fits 9.3 m, its 3D trajectory (climbs) does not, and no shorter 2D path exists.
+    text = with_(with_(SEED, "max_length = 14.561", "max_length = 9.3"),
+                 "speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 2.4]")
+    with pytest.raises(InfeasibleError) as info:
+        plan_mission(parse(text))
+    message = str(info.value)
+    assert message.startswith("route.max_length: the 3D trajectory (")
+    assert "exceeds the maximum length 9.3 m, and a 2D path short enough for it (" in message
+    assert message.endswith("would be shorter than the straight distance |AB| = 9.21954 m or the shortest admissible length")

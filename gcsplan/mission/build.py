@@ -40,7 +40,7 @@ from typing import Optional, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import OutOfTerrainError, PlanningError
+from ..errors import InfeasibleError, OutOfTerrainError, PlanningError
 from ..geo import LocalFrame
 from ..scenario import AltitudeFrame, AltitudePolicy, Autopilot, EndAction, MissionOptions
 from ..terrain import Terrain
@@ -407,7 +407,8 @@ def build_mission(
     terrain frame (altitudes are converted to AMSL, and a note says so).  The legs stay below
     ``altitude.ceiling_m`` and, when the trajectory has ``climb_gradient_limit`` and
     ``descent_gradient_limit``, within them (:func:`simplify_trajectory`).  Raises
-    :class:`PlanningError` when the mission needs more items than ``options.max_items``.
+    :class:`~gcsplan.errors.InfeasibleError` (a :class:`PlanningError`) when the mission needs more items
+    than ``options.max_items``, naming the fewest any mission of these options has when that is more.
     """
     xyz = np.asarray(trajectory.xyz_m, dtype=float)
     clearance = altitude.clearance_m if clearance_m is None else float(clearance_m)
@@ -488,10 +489,17 @@ def build_mission(
                            z=float(z_items[-1])))
         times.append(float(t_s[-1]))
         dists.append(float(d_m[-1]))
+    # A capacity the user set that the mission cannot meet is bad input (InfeasibleError, exit 2).
+    fewest = options.minimum_items
+    if options.max_items < fewest:
+        raise InfeasibleError(
+            f"mission.max_items: must be >= {fewest} for this mission (home on ArduPilot, takeoff, speed change,"
+            f" a waypoint at the start and at the goal, the end action), got {options.max_items}"
+        )
     if len(items) > options.max_items:
-        raise PlanningError(
-            f"mission: {len(items)} items exceed the vehicle's capacity of {options.max_items}"
-            f" (mission.max_items) at a tolerance of {options.tolerance_m:g} m; allow a larger mission.tolerance_m"
+        raise InfeasibleError(
+            f"mission.max_items: the mission needs {len(items)} items at mission.tolerance_m = {options.tolerance_m:g} m,"
+            f" more than the capacity of {options.max_items}; allow a larger mission.tolerance_m or mission.max_items"
         )
     mission = Mission(
         items=tuple(items), autopilot=options.autopilot, home_lat_deg=home_lat, home_lon_deg=home_lon,

@@ -139,21 +139,25 @@ def length_bounds(problem: PlanningProblem) -> tuple[float, float, str]:
     (v1, v2), (t1, t2) = problem.speed_range_m_s, problem.time_range_s
     chord = problem.chord_m
     hi, which = v2 * t2, "speed_time"
+    # Messages name the scenario keys the limits come from (vehicle.speed_m_s = [V1, V2],
+    # vehicle.flight_time_s = [T1, T2], route.max_length), the words a user can act on.
     if chord > hi:
         raise InfeasibleError(
-            f"planner: limits: straight distance |AB| = {chord:.6g} m exceeds V2*T2 = {v2:.6g} m/s * {t2:.6g} s = {hi:.6g} m"
+            f"vehicle.flight_time_s: the straight distance |AB| = {chord:.6g} m exceeds V2*T2 = {v2:.6g} m/s *"
+            f" {t2:.6g} s = {hi:.6g} m, the longest path the top speed flies in the longest flight time"
         )
     if problem.max_length_m is not None and problem.max_length_m < hi:
         hi, which = problem.max_length_m, "max_length"
         if chord > hi:
             raise InfeasibleError(
-                f"planner: limits: straight distance |AB| = {chord:.6g} m exceeds the maximum length {hi:.6g} m"
+                f"route.max_length: the straight distance |AB| = {chord:.6g} m exceeds the maximum length {hi:.6g} m"
             )
     lo = max(chord, v1 * t1)
     if lo > hi:
+        # V1 T1 <= V2 T2 always (V1 <= V2, T1 <= T2): only a maximum length can be shorter.
         raise InfeasibleError(
-            f"planner: limits: the shortest admissible length V1*T1 = {v1:.6g} m/s * {t1:.6g} s = {v1 * t1:.6g} m"
-            f" exceeds the longest, {hi:.6g} m"
+            f"vehicle.flight_time_s: the shortest admissible length V1*T1 = {v1:.6g} m/s * {t1:.6g} s = {v1 * t1:.6g} m"
+            f" exceeds the longest, {hi:.6g} m (route.max_length)"
         )
     return lo, hi, which
 
@@ -176,7 +180,9 @@ def fastest_speed(problem: PlanningProblem, length_m: float) -> float:
     """
     lo, hi = admissible_speed_range(problem, length_m)
     if lo > hi * (1.0 + 1e-12):
-        raise InfeasibleError(f"planner: length_m: no admissible speed flies {length_m:.6g} m; needs V in [{lo:.6g}, {hi:.6g}] m/s")
+        raise InfeasibleError(
+            f"vehicle.flight_time_s: no admissible speed flies a path of {length_m:.6g} m within the flight times;"
+            f" it needs V in [{lo:.6g}, {hi:.6g}] m/s (vehicle.speed_m_s and length / T2 .. length / T1)")
     return hi
 
 

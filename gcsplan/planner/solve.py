@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import simpson
 
-from ..errors import PlanningError
+from ..errors import InfeasibleError, PlanningError
 from ..threats import FINEST_SIMPSON_SAMPLES
 from ._blas import single_blas_thread
 from .bvp import BvpSolution, Scaling, initial_state, solve_fixed_length, solve_free_length
@@ -634,9 +634,10 @@ def _dense_path(ctx: _Context, st: _State) -> NDArray[np.float64]:
 def _straight(problem: PlanningProblem, options: PlannerOptions, lo: float, hi: float) -> PathPlan:
     """The zero field: every path is free of risk, the straight segment is the shortest."""
     if lo > problem.chord_m:
-        raise PlanningError(
-            f"planner: zero threat field with V1*T1 = {lo:.6g} m above |AB| = {problem.chord_m:.6g} m:"
-            " the path would have to loiter, which gcsplan does not plan"
+        # A limit the user set that no path meets: bad input (exit 2), as every InfeasibleError.
+        raise InfeasibleError(
+            f"vehicle.flight_time_s: with no threat on the way the straight segment is optimal, but V1*T1 = {lo:.6g} m"
+            f" exceeds |AB| = {problem.chord_m:.6g} m: the path would have to loiter, which gcsplan does not plan"
         )
     path = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
                       np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
