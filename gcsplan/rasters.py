@@ -47,6 +47,9 @@ from __future__ import annotations
 import math
 import re
 import stat
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,6 +115,16 @@ def _gdal_reason(exc: Exception) -> str:
     """GDAL's message on one line, cut to 200 characters."""
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= 200 else text[:197] + "..."
+
+
+@contextmanager
+def _georeferencing_checked_here() -> Iterator[None]:
+    """rasterio's warning for a file without a geotransform silenced: :func:`open_dem` refuses such a file in one line."""
+    from rasterio.errors import NotGeoreferencedWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        yield
 
 
 def _check_file(path: Path) -> None:
@@ -284,10 +297,12 @@ def open_dem(paths: tuple[Path, ...], *, crs: CRS | None = None) -> DemSource:
         elif suffix == ".asc":
             _asc_precheck(path)
         try:
-            with rasterio.Env(GTIFF_REPORT_COMPD_CS=True), rasterio.open(path) as ds:
+            with _georeferencing_checked_here(), rasterio.Env(GTIFF_REPORT_COMPD_CS=True), rasterio.open(path) as ds:
                 if ds.count < 1:
                     raise _error(name, "bands", "the file holds no raster band")
                 t = ds.transform
+                if t.is_identity:
+                    raise _error(name, "transform", "the file is not georeferenced (it has no geotransform)")
                 wkt = ds.crs.to_wkt() if ds.crs is not None else None
                 info = {"a": t.a, "b": t.b, "c": t.c, "d": t.d, "e": t.e, "f": t.f, "width": ds.width,
                         "height": ds.height, "nodata": ds.nodata, "unit": ds.units[0] if ds.units else None,
@@ -459,7 +474,7 @@ def read_window(dem: DemSource, window: tuple[float, float, float, float] | None
         if not np.isnan(region).any():
             continue  # an earlier tile already holds all of it
         try:
-            with rasterio.open(tile.path) as ds:
+            with _georeferencing_checked_here(), rasterio.open(tile.path) as ds:
                 raw = ds.read(1, window=Window(tc0 - tile.col0, tr0 - tile.row0, tc1 - tc0, tr1 - tr0))
         except RasterioError as exc:
             raise _error(str(tile.path), "band 1", f"GDAL cannot read it: {_gdal_reason(exc)}") from None
@@ -487,7 +502,10 @@ def _geodetic_of(grid: SourceGrid, frame: LocalFrame, unit_m: float, u: float, v
     elif is_wgs84_geographic(grid.dem.crs):
         lat, lon = v, u
     else:
-        lon, lat = Transformer.from_crs(grid.dem.crs, _WGS84, always_xy=True).transform(u, v)
+        try:
+            lon, lat = Transformer.from_crs(grid.dem.crs, _WGS84, always_xy=True).transform(u, v)
+        except ProjError as exc:
+            raise _error(grid.dem.name, "crs", f"pyproj cannot transform {_crs_label(grid.dem.crs)} to WGS84: {exc}") from None
     return float(lat), float(lon)
 
 
@@ -645,4 +663,6 @@ def grid_terrain(grid: SourceGrid, frame: LocalFrame, *, unit_m: float = 1.0,
     except ValueError as exc:
         # the terrain class's name ("GridTerrain: ") means nothing to the user
         raise _error(dem.name, "grid", re.sub(r"^[A-Za-z]+Terrain: ", "", str(exc))) from None
+    except ProjError as exc:
+        raise _error(dem.name, "crs", f"pyproj cannot transform between WGS84 and {_crs_label(dem.crs)}: {exc}") from None
 

@@ -368,3 +368,43 @@ def test_an_all_void_dem_read_whole_says_the_file_has_no_valid_heights(tmp_path)
         with pytest.raises(TerrainDataError) as info:
             call()
         assert one_line(info.value) == f"{path}: band 1: no valid heights: all 25 cells are void (no-data)"
+
+
+def test_a_raster_without_georeferencing_is_one_line_and_no_warning(tmp_path, recwarn):
+    import numpy as np
+    import rasterio
+
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.rasters import open_dem
+
+    path = tmp_path / "plain.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=4, height=4, count=1, dtype="float32") as ds:
+        ds.write(np.ones((4, 4), dtype="float32"), 1)
+    recwarn.clear()
+    with pytest.raises(TerrainDataError) as info:
+        open_dem((path,))
+    assert one_line(info.value) == f"{path}: transform: the file is not georeferenced (it has no geotransform)"
+    assert not [w for w in recwarn if "geotransform" in str(w.message)]
+
+
+def test_an_engineering_crs_that_pyproj_cannot_transform_is_one_line(tmp_path):
+    import numpy as np
+    import rasterio
+    from rasterio.transform import from_origin
+
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.geo import LocalFrame
+    from gcsplan.rasters import grid_terrain, open_dem, read_window
+
+    # found by tests/test_fuzz_readers.py: a byte flip turned a GeoTIFF's CRS into this one
+    wkt = ('ENGCRS["WGS 84",EDATUM["Unknown engineering datum"],CS[Cartesian,2],AXIS["easting",east,ORDER[1],'
+           'LENGTHUNIT["unknown",1]],AXIS["northing",north,ORDER[2],LENGTHUNIT["unknown",1]]]')
+    path = tmp_path / "eng.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=4, height=4, count=1, dtype="float32", crs=wkt,
+                       transform=from_origin(0.0, 4.0, 1.0, 1.0)) as ds:
+        ds.write(np.ones((4, 4), dtype="float32"), 1)
+    grid = read_window(open_dem((path,)))
+    with pytest.raises(TerrainDataError) as info:
+        grid_terrain(grid, LocalFrame(origin_lat_deg=0.0, origin_lon_deg=0.0))
+    assert one_line(info.value) == (f"{path}: crs: pyproj cannot transform between WGS84 and 'WGS 84':"
+                                    " Error creating Transformer from CRS.")
