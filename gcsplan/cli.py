@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import errno
 import json
+import math
 import os
 import signal
 import sys
@@ -115,14 +116,29 @@ class _Progress:
 def _output_dir(text: str, flag: str) -> Path:
     """The output directory ``text`` of ``flag``, refused before any work when it cannot be one.
 
-    A file where the directory (or one of its parents) should be is bad input (InputError, exit
-    2); a directory the user may not write in is a runtime fault (PermissionError, exit 1).  The
-    directory itself is made only when the outputs are put in place.
+    An empty name, a name too long for the filesystem, or a file where the directory (or one of
+    its parents) should be is bad input (InputError, exit 2); a directory the user may not
+    write in is a runtime fault (exit 1).  The directory itself is made only when the outputs
+    are put in place.
     """
+    from .inputfiles import quote_value
+
+    if not text:
+        raise InputError(f"{flag}: must not be empty")
     path = Path(text)
     probe = path
-    while not os.path.lexists(probe) and probe.parent != probe:
-        probe = probe.parent
+    while True:
+        try:
+            os.lstat(probe)
+            break
+        except FileNotFoundError:
+            if probe.parent == probe:
+                break
+            probe = probe.parent
+        except OSError as exc:
+            if exc.errno == errno.ENAMETOOLONG:
+                raise InputError(f"{flag}: {quote_value(text)}: file name too long") from None
+            raise _OutputFault(f"{probe}: cannot write: {exc.strerror or exc}") from None
     if os.path.lexists(probe) and not probe.is_dir():
         where = "" if probe == path else f" ({probe} is a file)"
         raise InputError(f"{flag}: {text}: not a directory{where}")
@@ -133,7 +149,16 @@ def _output_dir(text: str, flag: str) -> Path:
 
 def _output_file(text: str, flag: str) -> Path:
     """The output file ``text`` of ``flag``; refused before any work when it is a directory or its directory cannot be."""
+    from .inputfiles import quote_value
+
+    if not text:
+        raise InputError(f"{flag}: must not be empty")
     path = Path(text)
+    try:
+        os.lstat(path)
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise InputError(f"{flag}: {quote_value(text)}: file name too long") from None
     if path.is_dir():
         raise InputError(f"{flag}: {text}: is a directory, expected a file")
     _output_dir(str(path.parent), flag)
@@ -534,7 +559,6 @@ _TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 def _cmd_download(args: argparse.Namespace) -> int:
     import dataclasses
-    import math
 
     from .link import download_mission, open_connection
     from .link.home import read_home
@@ -625,6 +649,9 @@ def _cmd_rehearse(args: argparse.Namespace) -> int:
     from .rehearsal import rehearse_mission
     from .scenario import load_scenario
 
+    for flag, value in (("--speedup", args.speedup), ("--time-limit", args.time_limit)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(f"{flag}: must be a finite number > 0, got {value!r}")
     mission = read_mission(args.mission)
     scenario = load_scenario(args.scenario)
     plot = None

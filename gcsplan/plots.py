@@ -26,7 +26,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
-from .atomicio import write_bytes_atomic
+from .atomicio import OutputSet
 from .mission.items import MavCmd, MavFrame
 
 if TYPE_CHECKING:
@@ -359,9 +359,12 @@ def write_plots(result: "MissionPlan", out_dir: str | os.PathLike[str],
                 images: dict[str, bytes] | None = None) -> list[Path]:
     """Write every figure as PNG into ``out_dir`` (created if needed); return the paths written.
 
-    All figures are rendered before the first file is written, and each file is written
-    atomically.  ``images``: already rendered bytes (from :func:`render_plots`) to write instead.
+    All figures are rendered before the first file is written, and the files are put in place
+    together (:class:`gcsplan.atomicio.OutputSet`): a failure leaves the old figures or none.
+    ``images``: already rendered bytes (from :func:`render_plots`) to write instead.
     """
     rendered = render_plots(result) if images is None else images
-    out = Path(out_dir)
-    return [write_bytes_atomic(out / name, rendered[name]) for name, _ in PLOT_FILES]
+    with OutputSet(out_dir) as outputs:
+        for name, _ in PLOT_FILES:
+            outputs.write_bytes(name, rendered[name])
+        return outputs.commit()

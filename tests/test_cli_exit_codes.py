@@ -182,6 +182,32 @@ def test_download_to_a_directory_exits_2_before_the_link_is_opened(tmp_path, cap
     assert capsys.readouterr().err == f"gcsplan: error: --out: {tmp_path / 'd.plan'}: is a directory, expected a file\n"
 
 
+@pytest.mark.parametrize("command", [["plan", str(SEED), "--out"], ["demo", "--out"], ["export", "m.plan", "--to"],
+                                     ["download", "--connect", "udpout:127.0.0.1:9", "--out"]])
+def test_an_empty_output_name_exits_2(tmp_path, monkeypatch, capsys, planned, command):
+    monkeypatch.chdir(tmp_path)  # "" would have been the current directory
+    (tmp_path / "m.plan").write_text("x")
+    assert main([*command, ""]) == 2
+    err = capsys.readouterr().err
+    assert err.endswith(": must not be empty\n") or "extension" in err  # export/download check the extension first
+    assert err.count("\n") == 1 and sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"] and planned == []
+
+
+def test_an_output_name_too_long_exits_2_cut_to_a_sane_length(tmp_path, capsys, planned):
+    long = str(tmp_path / ("x" * 300))
+    assert main(["plan", str(SEED), "--out", long]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gcsplan: error: --out: '") and err.endswith("characters): file name too long\n")
+    assert len(err) < 130 and planned == []  # the 363-character name cut to 60
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--speedup", "-1"), ("--speedup", "nan"), ("--time-limit", "0")])
+def test_rehearse_numbers_name_the_flag_before_any_file_is_read(tmp_path, capsys, flag, value):
+    assert main(["rehearse", str(tmp_path / "none.plan"), "--scenario", str(tmp_path / "none.toml"),
+                 "--sitl", "/bin/true", flag, value]) == 2
+    assert capsys.readouterr().err == f"gcsplan: error: {flag}: must be a finite number > 0, got {float(value)!r}\n"
+
+
 # ---------------------------------------------------------------- interrupts in-process
 
 
