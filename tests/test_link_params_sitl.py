@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -77,6 +78,20 @@ def test_values_read_over_udp_are_plane_parms(tuned):
     # One request each, 16 names, a window of 10: no retry was needed, so well inside one timeout per window.
     assert elapsed_s < 2 * 1.0, f"reading {len(names)} parameters took {elapsed_s:.2f} s"
     print(f"\nread {len(names)} parameters over UDP from ArduPlane SITL in {elapsed_s:.3f} s")
+
+
+def test_every_value_of_plane_parm_even_when_requests_overflow_the_vehicle_queue(tuned):
+    # 80 requests at once: ArduPilot queues about 20 and drops the rest, which are repeated after timeout_s.
+    in_file = read_parm_file(PLANE_PARM)
+    with open_connection(tuned.url, OPTIONS) as link:
+        got = read_parameters(link, list(in_file), window=len(in_file), timeout_s=0.5)
+    assert len(in_file) == 80
+    assert got == {name: _float32(value) for name, value in in_file.items()}
+
+
+def _float32(value: float) -> float:
+    """``value`` as the float32 that PARAM_VALUE carries."""
+    return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
 def test_the_defaults_table_is_the_firmwares(bare):
