@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import TYPE_CHECKING
 
@@ -853,6 +853,18 @@ class PathStations:
     def length_2d_m(self) -> float:
         """The horizontal length of the path (m)."""
         return float(self.distance_m[-1])
+
+    def with_extra_clearance(self, extra_m: ArrayLike) -> PathStations:
+        """These stations with the altitude floor raised by ``extra_m`` (metres, ``(n,)`` or scalar, >= 0).
+
+        The floor a lift keeps is terrain + clearance + ``bulge_m``; the extra height is added to
+        the bulge, so the lift's envelope, checks and smoothing keep it like terrain between
+        stations (:mod:`gcsplan.flown_clearance` uses it to start climbs earlier).
+        """
+        extra = np.broadcast_to(np.asarray(extra_m, dtype=float), self.bulge_m.shape)
+        if not (np.isfinite(extra).all() and (extra >= 0).all()):
+            raise ValueError("trajectory: extra_m: must be finite and >= 0")
+        return replace(self, bulge_m=self.bulge_m + extra)
 
 
 def path_stations(path_m: ArrayLike, terrain: Terrain, *, options: TrajectoryOptions = TrajectoryOptions()) -> PathStations:

@@ -28,6 +28,7 @@ is the real time of the whole run.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import tempfile
@@ -70,6 +71,8 @@ _MAV_CMD_DO_SET_MODE = 176
 _MAV_CMD_COMPONENT_ARM_DISARM = 400
 _MAV_CMD_SET_MESSAGE_INTERVAL = 511
 _MSG_GLOBAL_POSITION_INT = 33
+_MSG_NAV_CONTROLLER_OUTPUT = 62
+_MSG_VFR_HUD = 74
 _MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 _MAV_MODE_FLAG_SAFETY_ARMED = 128
 _FIXED_WING, _GROUND_ROVER = 1, 10
@@ -93,7 +96,10 @@ class FlownTrack:
     ``time_s`` (simulated seconds since the vehicle booted), ``lat_deg``, ``lon_deg``,
     ``amsl_m`` (metres AMSL), ``relative_alt_m`` (metres above home), ``target_seq`` (the
     mission item the vehicle was flying to, from the latest ``MISSION_CURRENT``; -1 before
-    the first): all ``(n,)``, read-only.
+    the first): all ``(n,)``, read-only.  ``target_amsl_m``: the autopilot's own altitude
+    target (metres AMSL: the altitude plus ``NAV_CONTROLLER_OUTPUT.alt_error``, the latest one
+    before the sample) and ``airspeed_m_s`` (``VFR_HUD.airspeed``), NaN where the vehicle sent
+    none (default all NaN).
     """
 
     time_s: NDArray[np.float64]
@@ -102,10 +108,16 @@ class FlownTrack:
     amsl_m: NDArray[np.float64]
     relative_alt_m: NDArray[np.float64]
     target_seq: NDArray[np.int64]
+    target_amsl_m: NDArray[np.float64] | None = None
+    airspeed_m_s: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.time_s)
-        for name in ("time_s", "lat_deg", "lon_deg", "amsl_m", "relative_alt_m", "target_seq"):
+        for name in ("target_amsl_m", "airspeed_m_s"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(n, np.nan))
+        for name in ("time_s", "lat_deg", "lon_deg", "amsl_m", "relative_alt_m", "target_seq", "target_amsl_m",
+                     "airspeed_m_s"):
             a = np.asarray(getattr(self, name), dtype=np.int64 if name == "target_seq" else float)
             if a.shape != (n,):
                 raise ValueError(f"track: {name}: expected shape ({n},), got {a.shape}")
@@ -357,7 +369,9 @@ class _Recorder:
 
     def __init__(self, last_waypoint: int):
         self.last_waypoint = last_waypoint
-        self.rows: list[tuple[float, float, float, float, float, int]] = []
+        self.rows: list[tuple[float, float, float, float, float, int, float, float]] = []
+        self.alt_error_m = math.nan  # the latest NAV_CONTROLLER_OUTPUT.alt_error
+        self.airspeed_m_s = math.nan  # the latest VFR_HUD.airspeed
         self.current = -1
         self.reached: list[int] = []
         self.reached_t: list[float] = []
@@ -372,8 +386,14 @@ class _Recorder:
         if kind == "GLOBAL_POSITION_INT":
             t = int(msg.time_boot_ms) / 1000.0
             if not self.rows or t > self.rows[-1][0]:
-                self.rows.append((t, int(msg.lat) / 1e7, int(msg.lon) / 1e7, int(msg.alt) / 1000.0,
-                                  int(msg.relative_alt) / 1000.0, self.current))
+                amsl = int(msg.alt) / 1000.0
+                self.rows.append((t, int(msg.lat) / 1e7, int(msg.lon) / 1e7, amsl,
+                                  int(msg.relative_alt) / 1000.0, self.current, amsl + self.alt_error_m,
+                                  self.airspeed_m_s))
+        elif kind == "NAV_CONTROLLER_OUTPUT":
+            self.alt_error_m = float(msg.alt_error)
+        elif kind == "VFR_HUD":
+            self.airspeed_m_s = float(msg.airspeed)
         elif kind == "MISSION_CURRENT":
             self.current = int(msg.seq)
             if self.flying and self.current > self.last_waypoint:
@@ -526,8 +546,10 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
                 say("upload")
                 upload_mission(link, mission, LinkOptions())
                 interval_us = 1e6 / position_rate_hz
-                _until_accepted(link, recorder, process, deadline, "GLOBAL_POSITION_INT's rate",
-                                _MAV_CMD_SET_MESSAGE_INTERVAL, _MSG_GLOBAL_POSITION_INT, interval_us)
+                for msg_id, name in ((_MSG_GLOBAL_POSITION_INT, "GLOBAL_POSITION_INT"),
+                                     (_MSG_NAV_CONTROLLER_OUTPUT, "NAV_CONTROLLER_OUTPUT"), (_MSG_VFR_HUD, "VFR_HUD")):
+                    _until_accepted(link, recorder, process, deadline, f"{name}'s rate",
+                                    _MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
                 auto = _AUTO_PLANE_ROVER if link.target_type in (_FIXED_WING, _GROUND_ROVER) else _AUTO_COPTER
                 _until_accepted(link, recorder, process, deadline, "mode AUTO", _MAV_CMD_DO_SET_MODE,
                                 _MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, auto)
@@ -556,9 +578,9 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
 
 
 def recorder_track(recorder: _Recorder) -> FlownTrack:
-    rows = np.array(recorder.rows, dtype=float).reshape(-1, 6).T
+    rows = np.array(recorder.rows, dtype=float).reshape(-1, 8).T
     return FlownTrack(time_s=rows[0], lat_deg=rows[1], lon_deg=rows[2], amsl_m=rows[3], relative_alt_m=rows[4],
-                      target_seq=rows[5].astype(np.int64))
+                      target_seq=rows[5].astype(np.int64), target_amsl_m=rows[6], airspeed_m_s=rows[7])
 
 
 def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached: tuple[int, ...],
@@ -577,16 +599,14 @@ def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached:
     inside = np.asarray(scenario.terrain.contains(xy), dtype=bool).reshape(-1)
     terrain = np.full(len(track), np.nan)
     if inside.any():
-        try:
+        with contextlib.suppress(OutOfTerrainError):  # pragma: no cover - contains() said inside
             terrain[inside] = scenario.terrain.height_m(xy[:, inside])
-        except OutOfTerrainError:  # pragma: no cover - contains() said inside
-            pass
     if (~inside).any():
         notes.append(f"{int((~inside).sum())} of {len(track)} flown samples are outside the scenario's terrain data: "
                      f"their clearance is unknown")
     clearance = flown_clearance_m(track.amsl_m, terrain)
     distance = along_track_m(xy)
-    first_time = next((t for s, t in zip(reached, reached_times_s) if s == waypoints[0]), math.inf)
+    first_time = next((t for s, t in zip(reached, reached_times_s, strict=True) if s == waypoints[0]), math.inf)
     past = track.time_s >= first_time
     minimum = clearance_minimum(clearance, past, distance_m=distance, time_s=track.time_s, amsl_m=track.amsl_m)
     fraction = time_fraction_below(track.time_s, clearance, scenario.altitude.clearance_m, past)

@@ -1,0 +1,231 @@
+"""The clearance a mission keeps as the autopilot flies it, and a mission that keeps the requested one.
+
+A mission's legs can keep the requested clearance while the aircraft does not: the autopilot
+climbs late, behind its target (:mod:`gcsplan.altitude_response`), and flies a small descent at
+the start of its leg.  :func:`predict_flown_clearance` predicts the clearance along a mission's
+legs with that model; :func:`keep_flown_clearance` raises the trajectory's altitude floor where
+the prediction falls short (the floor's climb limits then start the climb earlier, in front of
+the rising terrain), rebuilds the mission and predicts again, until the predicted flight keeps
+the requested clearance plus the model's measured error (:data:`PREDICTION_MARGIN_M`).
+
+Only the part of the flight past the first waypoint after the takeoff is held to it (the takeoff
+climb and the turn onto the route are the takeoff check's business,
+:mod:`gcsplan.mission.takeoff`); the prediction starts there at the altitude a steady climb from
+the takeoff altitude would have reached (at most the waypoint's), a pessimistic start.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .altitude_response import AltitudeResponse, PredictedAltitudes, predict_altitudes
+from .errors import InfeasibleError, PlanningError
+from .mission.items import MavCmd, MavFrame, Mission, canonical_frame
+
+if TYPE_CHECKING:
+    from .mission.build import BuiltMission
+    from .scenario import Scenario
+    from .trajectory import PathStations, Trajectory
+
+__all__ = [
+    "PREDICTION_MARGIN_M",
+    "FlownClearance",
+    "mission_route",
+    "predict_flown_clearance",
+    "keep_flown_clearance",
+]
+
+#: Metres the flown altitude fell below the model's prediction at worst, on the demo mission flown in
+#: ArduPlane V4.7.0-dev SITL (``bench/bench_response.py`` measures it again), rounded up to 0.5 m.
+PREDICTION_MARGIN_M = 2.5
+
+_SAMPLE_M = 10.0
+# A raise of the floor by d at a station raises the predicted flight there by less than d (the lag
+# averages over the climb before it): each round raises by this multiple of the deficit.
+_OVERSHOOT = 1.5
+_SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it  # terrain samples along the legs, metres apart at most
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class FlownClearance:
+    """The predicted flight of a mission over the terrain (arrays ``(n,)`` along the legs).
+
+    ``distance_m`` from the first waypoint after the takeoff; ``terrain_m`` under the legs;
+    ``flown_m`` the predicted altitude, ``clearance_m`` their difference (metres);
+    ``requested_m`` the scenario's clearance; ``minimum_m`` and ``minimum_at_m`` the lowest
+    predicted clearance and where; ``fraction_below`` the fraction of the distance predicted
+    below ``requested_m``; ``prediction`` the model's full output.
+    """
+
+    distance_m: NDArray[np.float64]
+    terrain_m: NDArray[np.float64]
+    flown_m: NDArray[np.float64]
+    clearance_m: NDArray[np.float64]
+    requested_m: float
+    minimum_m: float
+    minimum_at_m: float
+    fraction_below: float
+    prediction: PredictedAltitudes
+
+    def summary(self) -> dict[str, float]:
+        """The figures for summary.json (metres; a fraction)."""
+        return {"predicted_min_clearance_m": round(self.minimum_m, 3),
+                "predicted_min_clearance_at_m": round(self.minimum_at_m, 3),
+                "predicted_fraction_below_requested": round(self.fraction_below, 4)}
+
+
+def mission_route(mission: Mission, scenario: Scenario) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """The mission's route past its takeoff: ``(xy_m (2, m), amsl_m (m,), takeoff_amsl_m)``.
+
+    The NAV_WAYPOINT positions from the first one after the NAV_TAKEOFF (or the first one),
+    metres east/north in ``scenario.frame`` and metres AMSL (relative and terrain frames
+    converted); ``takeoff_amsl_m`` the takeoff's altitude AMSL, NaN without a takeoff.
+    Raises ``ValueError`` for a mission with fewer than two such waypoints or a frame it cannot
+    place.
+    """
+    home = mission.home_amsl_m
+    lat: list[float] = []
+    lon: list[float] = []
+    alt: list[float] = []
+    terrain_rows: list[int] = []
+    takeoff = math.nan
+    items = mission.items[1:] if mission.has_home_item else mission.items
+    for item in items:
+        frame = canonical_frame(item.frame)
+        base = home if frame == MavFrame.GLOBAL_RELATIVE_ALT else 0.0
+        if item.command == MavCmd.NAV_TAKEOFF:
+            takeoff = item.z_m + base
+            continue
+        if item.command != MavCmd.NAV_WAYPOINT:
+            continue
+        if frame == MavFrame.GLOBAL_TERRAIN_ALT:
+            terrain_rows.append(len(alt))
+        lat.append(item.lat_deg)
+        lon.append(item.lon_deg)
+        alt.append(item.z_m + base)
+    if len(alt) < 2:
+        raise ValueError("flown clearance: the mission has fewer than two waypoints")
+    x, y = scenario.frame.geodetic_to_enu(np.array(lat), np.array(lon))
+    xy = np.vstack((np.asarray(x, dtype=float), np.asarray(y, dtype=float)))
+    z = np.array(alt, dtype=float)
+    if terrain_rows:
+        rows = np.array(terrain_rows)
+        z[rows] += np.asarray(scenario.terrain.height_m(xy[:, rows]), dtype=float)
+    return xy, z, float(takeoff)
+
+
+def predict_flown_clearance(mission: Mission, scenario: Scenario, response: AltitudeResponse,
+                            speed_m_s: float) -> FlownClearance:
+    """The clearance the autopilot of ``response`` is predicted to keep flying ``mission`` at ``speed_m_s``.
+
+    Along the legs from the first waypoint after the takeoff (module docstring), over
+    ``scenario``'s terrain, against ``scenario.altitude.clearance_m``.
+    """
+    xy, z, takeoff = mission_route(mission, scenario)
+    climb = scenario.vehicle.max_climb_m_s
+    start = float(z[0])
+    if math.isfinite(takeoff) and takeoff < start:
+        start = max(takeoff, start - min(climb, response.climb_max_m_s) * response.ramp_lag_s)
+    prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
+    seg = np.hypot(*np.diff(xy, axis=1))
+    ends = np.concatenate(([0.0], np.cumsum(seg)))
+    total = float(ends[-1])
+    n = max(2, math.ceil(total / _SAMPLE_M) + 1)
+    s = np.linspace(0.0, total, n)
+    points = np.vstack((np.interp(s, ends, xy[0]), np.interp(s, ends, xy[1])))
+    terrain = np.asarray(scenario.terrain.height_m(points), dtype=float)
+    flown = prediction.flown_at(s)
+    clearance = flown - terrain
+    requested = float(scenario.altitude.clearance_m)
+    i = int(np.argmin(clearance))
+    below = clearance < requested
+    fraction = float(below[1:].sum() + below[:-1].sum()) / (2.0 * (n - 1))
+    return FlownClearance(distance_m=s, terrain_m=terrain, flown_m=flown, clearance_m=clearance,
+                          requested_m=requested, minimum_m=float(clearance[i]), minimum_at_m=float(s[i]),
+                          fraction_below=fraction, prediction=prediction)
+
+
+def _station_deficit(stations: PathStations, flown: FlownClearance, route_xy: NDArray[np.float64],
+                     need_m: float) -> NDArray[np.float64]:
+    """Per station: how much higher the predicted flight must be near it (metres, >= 0).
+
+    The deficit along the legs is carried to the stations by distance, scaled from the legs'
+    length to the path's (the legs follow the path within the mission's tolerance).
+    """
+    deficit = np.maximum(need_m - flown.clearance_m, 0.0)
+    scale = stations.length_2d_m / max(float(flown.distance_m[-1]), 1e-9)
+    # The route starts at the first waypoint after the takeoff: where that is on the path.
+    offset = float(np.hypot(*(route_xy[:, 0] - stations.xy_m[:, 0])))
+    s_on_path = offset + flown.distance_m * scale
+    out = np.zeros(stations.distance_m.size)
+    if not (deficit > 0).any():
+        return out
+    # A station takes the largest deficit of the leg samples within half a sample spacing of it.
+    idx = np.clip(np.searchsorted(stations.distance_m, s_on_path), 0, out.size - 1)
+    np.maximum.at(out, idx, deficit)
+    return out
+
+
+def keep_flown_clearance(
+    stations: PathStations,
+    lift: Callable[[PathStations], Trajectory],
+    build: Callable[[Trajectory], BuiltMission],
+    scenario: Scenario,
+    response: AltitudeResponse,
+    speed_m_s: float,
+    *,
+    first: tuple[Trajectory, BuiltMission] | None = None,
+    margin_m: float = PREDICTION_MARGIN_M,
+    max_rounds: int = 8,
+) -> tuple[Trajectory, BuiltMission, FlownClearance, list[str]]:
+    """A trajectory and mission whose predicted flight keeps ``clearance_m + margin_m`` past the takeoff.
+
+    ``lift(stations)`` lifts stations into a trajectory at ``speed_m_s`` (e.g.
+    :func:`gcsplan.trajectory.lift_stations` with the scenario's limits); ``build(trajectory)``
+    makes its mission (e.g. :func:`gcsplan.mission.build.mission_from_scenario`); ``first``: the
+    pair already made from ``stations`` unraised (made here when None).  ``lift`` and ``build`` should
+    keep ``clearance_m + margin_m`` themselves (a level leg is flown at its altitude, so legs
+    built at the bare clearance leave no room for the margin).  Each round raises the
+    stations' floor by the predicted deficit (through :meth:`PathStations.with_extra_clearance`),
+    lifts and builds again, at most ``max_rounds`` times.  When a raised floor cannot be lifted
+    (the ceiling) or built, the last good pair is kept and a note says what the flight is
+    predicted to keep.  Returns ``(trajectory, built, predicted, notes)``.
+    """
+    traj, built = first if first is not None else (lambda t: (t, build(t)))(lift(stations))
+    need = float(scenario.altitude.clearance_m) + float(margin_m)
+    predicted = predict_flown_clearance(built.mission, scenario, response, speed_m_s)
+    notes: list[str] = []
+    extra = np.zeros(stations.distance_m.size)
+    rounds = 0
+    while predicted.minimum_m < need - _SLACK_M and rounds < max_rounds:
+        route_xy = mission_route(built.mission, scenario)[0]
+        add = _station_deficit(stations, predicted, route_xy, need)
+        if not (add > 0).any():
+            break
+        extra = extra + _OVERSHOOT * add
+        rounds += 1
+        try:
+            t2 = lift(stations.with_extra_clearance(extra))
+            b2 = build(t2)
+        except (InfeasibleError, PlanningError) as exc:
+            notes.append(f"the autopilot is predicted to fly as low as {predicted.minimum_m:.1f} m above the terrain "
+                         f"({predicted.minimum_at_m:.0f} m along the route), under the requested "
+                         f"{predicted.requested_m:g} m; raising the plan there does not fit ({exc})")
+            break
+        traj, built = t2, b2
+        predicted = predict_flown_clearance(built.mission, scenario, response, speed_m_s)
+    if rounds and predicted.minimum_m >= need - _SLACK_M:
+        notes.append(f"climbs placed earlier for the autopilot's lag ({response.ramp_lag_s:.1f} s): the altitude floor "
+                     f"raised by up to {float(extra.max()):.1f} m in {rounds} round(s); predicted flown clearance "
+                     f">= {predicted.minimum_m:.1f} m")
+    elif predicted.minimum_m < need - _SLACK_M and not notes:
+        notes.append(f"the autopilot is predicted to fly as low as {predicted.minimum_m:.1f} m above the terrain "
+                     f"({predicted.minimum_at_m:.0f} m along the route; asked: {predicted.requested_m:g} m plus the "
+                     f"model's {margin_m:g} m margin) after {rounds} round(s) of raising the plan")
+    return traj, built, predicted, notes
