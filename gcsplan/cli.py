@@ -183,8 +183,9 @@ def _stage_mission(outputs: OutputSet, name: str, mission, **kwargs) -> Path:
     """Write ``mission`` as ``name`` of ``outputs`` through :func:`~gcsplan.mission.formats.write_mission`.
 
     The writer sees the staged path: a refusal it reports (MissionFormatError, bad input) is
-    re-worded to name the final file, and the OSError it wraps in a MissionFormatError (its
-    ``cannot write``) is raised as the OSError it was (a runtime fault), naming the final file.
+    re-worded to name the final file, and an OSError -- raised, or wrapped in a
+    MissionFormatError as the writer's ``cannot write`` -- is raised as the OSError it was (a
+    runtime fault), naming the final file.
     """
     from .errors import MissionFormatError
     from .mission.formats import write_mission
@@ -192,6 +193,10 @@ def _stage_mission(outputs: OutputSet, name: str, mission, **kwargs) -> Path:
     staged, final = outputs.path(name), outputs.final_path(name)
     try:
         write_mission(mission, staged, **kwargs)
+    except OSError as exc:  # a writer that lets it through
+        if exc.errno is None:
+            raise
+        raise type(exc)(exc.errno, exc.strerror or os.strerror(exc.errno), str(final)) from None
     except MissionFormatError as exc:
         cause = exc.__cause__ or exc.__context__
         if isinstance(cause, OSError) and cause.errno is not None:
@@ -390,7 +395,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     kind = format_of(args.to)
     target = _output_file(args.to, "--to")
-    mission = read_mission(args.mission)
+    mission = read_mission(args.mission, writable=True)  # a refused item names this file and its line
     scenario = load_scenario(args.scenario) if args.scenario else None
     home = args.home if args.home is not None else (_scenario_home(scenario) if scenario is not None else None)
     conversion = prepare_conversion(

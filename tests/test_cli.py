@@ -270,3 +270,12 @@ def test_output_files_get_the_usual_permissions(tmp_path):
         os.umask(old)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
     assert path.read_text() == "x\n"
+
+
+def test_export_names_the_input_file_and_line_of_an_item_no_writer_takes(tmp_path, capsys):
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.36\t149.16\t584\t1\n"
+                   "1\t0\t3\t16\t0\t0\t0\t0\t-35.36\t190.5\t50\t1\n")
+    assert main(["export", str(bad), "--to", str(tmp_path / "o.plan")]) == 2
+    assert capsys.readouterr().err == f"gcsplan: error: {bad}:3: lon_deg: must be within [-180, 180] degrees, got 190.5\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.waypoints"]
