@@ -182,7 +182,8 @@ def test_plan_infeasible_limits_exit_2_naming_the_numbers(tmp_path, capsys):
                                                                         "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 2.0]"))
     assert main(["plan", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == (
-        f"gcsplan: error: {bad}: planner: limits: straight distance |AB| = 9.21954 m exceeds V2*T2 = 4 m/s * 2 s = 8 m\n")
+        f"gcsplan: error: {bad}: vehicle.flight_time_s: the straight distance |AB| = 9.21954 m exceeds V2*T2 = "
+        "4 m/s * 2 s = 8 m, the longest path the top speed flies in the longest flight time\n")
     assert not (tmp_path / "out").exists()
 
 
