@@ -393,22 +393,37 @@ def _check_plane(vehicle: Vehicle) -> None:
                          "vehicle, not 'multirotor'")
 
 
+def _slowest_flown(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str]:
+    """The slowest airspeed the autopilot flies the scenario at, m/s, and what it is.
+
+    The scenario's ``speed_m_s[0]`` brought within ``[AIRSPEED_MIN, AIRSPEED_MAX]``: the
+    autopilot flies no slower than AIRSPEED_MIN whatever the mission asks.
+    """
+    if vehicle.speed_min_m_s < limits.airspeed_min_m_s:
+        return limits.airspeed_min_m_s, "AIRSPEED_MIN"
+    if vehicle.speed_min_m_s > limits.airspeed_max_m_s:
+        return limits.airspeed_max_m_s, "AIRSPEED_MAX"
+    return vehicle.speed_min_m_s, "speed_m_s[0]"
+
+
 def _climb_bound(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str, str]:
-    """The climb rate the autopilot flies at every scenario speed: (m/s, parameter, how)."""
-    pitch = limits.pitch_limited_climb_m_s(vehicle.speed_min_m_s)
+    """The climb rate the autopilot can demand at every speed it flies the scenario at: (m/s, parameter, how)."""
+    speed, label = _slowest_flown(limits, vehicle)
+    pitch = limits.pitch_limited_climb_m_s(speed)
     name = "TECS_PITCH_MAX" if limits.tecs_pitch_max_deg > 0.0 else "PTCH_LIM_MAX_DEG"
     if pitch < limits.climb_max_m_s:
-        return pitch, name, (f"{name} {limits.auto_pitch_max_deg:g} deg at speed_m_s[0] {vehicle.speed_min_m_s:g} m/s "
+        return pitch, name, (f"{name} {limits.auto_pitch_max_deg:g} deg at {label} {speed:g} m/s "
                              f"climbs at most {pitch:.2f} m/s (V sin pitch)")
     return limits.climb_max_m_s, "TECS_CLMB_MAX", f"TECS_CLMB_MAX {limits.climb_max_m_s:g} m/s"
 
 
 def _sink_bound(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str, str]:
-    """The sink rate the autopilot flies at every scenario speed: (m/s, parameter, how)."""
-    pitch = limits.pitch_limited_sink_m_s(vehicle.speed_min_m_s)
+    """The sink rate the autopilot can demand at every speed it flies the scenario at: (m/s, parameter, how)."""
+    speed, label = _slowest_flown(limits, vehicle)
+    pitch = limits.pitch_limited_sink_m_s(speed)
     name = "TECS_PITCH_MIN" if limits.tecs_pitch_min_deg < 0.0 else "PTCH_LIM_MIN_DEG"
     if pitch < limits.sink_max_m_s:
-        return pitch, name, (f"{name} {limits.auto_pitch_min_deg:g} deg at speed_m_s[0] {vehicle.speed_min_m_s:g} m/s "
+        return pitch, name, (f"{name} {limits.auto_pitch_min_deg:g} deg at {label} {speed:g} m/s "
                              f"sinks at most {pitch:.2f} m/s (V sin pitch)")
     return limits.sink_max_m_s, "TECS_SINK_MAX", f"TECS_SINK_MAX {limits.sink_max_m_s:g} m/s"
 
@@ -425,8 +440,9 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
 
     In this order: ``vehicle.speed_m_s[0]`` below AIRSPEED_MIN, ``vehicle.speed_m_s[1]`` above
     AIRSPEED_MAX, ``vehicle.max_climb_m_s`` above TECS_CLMB_MAX or above the climb the AUTO
-    pitch limit allows at the slowest scenario speed (V1·sin θmax), ``vehicle.max_descent_m_s``
-    likewise against TECS_SINK_MAX and V1·sin|θmin|, ``vehicle.max_bank_deg`` above
+    pitch limit allows at the slowest speed flown (V1·sin θmax, V1 the scenario's slowest speed
+    brought within the airspeed range), ``vehicle.max_descent_m_s`` likewise against
+    TECS_SINK_MAX and V1·sin|θmin|, ``vehicle.max_bank_deg`` above
     ROLL_LIMIT_DEG or not set (the planner then assumes any turn can be flown).  Each message ends
     with where the autopilot's value came from, or says it is ArduPlane's default when the
     source did not give it.  An empty list: the scenario is flown as planned.

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 import struct
 from collections import Counter
 from pathlib import Path
@@ -482,18 +483,19 @@ def test_each_mismatch_with_its_message():
     assert [(m.key, m.parameter, m.scenario_value, m.autopilot_value) for m in found] == [
         ("vehicle.speed_m_s[0]", "AIRSPEED_MIN", 8.0, 10.0),
         ("vehicle.speed_m_s[1]", "AIRSPEED_MAX", 35.0, 30.0),
-        ("vehicle.max_climb_m_s", "TECS_PITCH_MAX", 6.0, pytest.approx(8.0 * math.sin(math.radians(20.0)))),
-        ("vehicle.max_descent_m_s", "TECS_PITCH_MIN", 5.0, pytest.approx(8.0 * math.sin(math.radians(15.0)))),
+        ("vehicle.max_climb_m_s", "TECS_PITCH_MAX", 6.0, pytest.approx(10.0 * math.sin(math.radians(20.0)))),
+        ("vehicle.max_descent_m_s", "TECS_PITCH_MIN", 5.0, pytest.approx(10.0 * math.sin(math.radians(15.0)))),
         ("vehicle.max_bank_deg", "ROLL_LIMIT_DEG", 60.0, 45.0),
     ]
     radius = 35.0**2 / STANDARD_GRAVITY_M_S2
     assert [m.message for m in found] == [
         "vehicle.speed_m_s[0] 8 m/s is below the autopilot's AIRSPEED_MIN 10 m/s (plane.parm)",
         "vehicle.speed_m_s[1] 35 m/s is above the autopilot's AIRSPEED_MAX 30 m/s (plane.parm)",
-        ("vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 20 deg at speed_m_s[0] 8 m/s climbs "
-        "at most 2.74 m/s (V sin pitch) (plane.parm)"),
-        ("vehicle.max_descent_m_s 5 m/s exceeds the autopilot's sink: TECS_PITCH_MIN -15 deg at speed_m_s[0] 8 m/s sinks "
-        "at most 2.07 m/s (V sin pitch) (plane.parm)"),
+        # The plane flies no slower than AIRSPEED_MIN: the pitch-limited rates are taken there.
+        ("vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 20 deg at AIRSPEED_MIN 10 m/s climbs "
+         "at most 3.42 m/s (V sin pitch) (plane.parm)"),
+        ("vehicle.max_descent_m_s 5 m/s exceeds the autopilot's sink: TECS_PITCH_MIN -15 deg at AIRSPEED_MIN 10 m/s sinks "
+         "at most 2.59 m/s (V sin pitch) (plane.parm)"),
         (f"vehicle.max_bank_deg 60 deg is above the autopilot's ROLL_LIMIT_DEG 45 deg (a turn radius of {radius:.0f} m "
         "at speed_m_s[1] 35 m/s) (plane.parm)"),
     ]
@@ -560,3 +562,31 @@ def test_limits_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         PLANE.roll_limit_deg = 30.0  # type: ignore[misc]
     assert isinstance(PLANE, AutopilotLimits)
+
+
+def test_capping_random_vehicles_leaves_no_mismatch_and_only_tightens():
+    rng = random.Random(17)
+    for _ in range(300):
+        low = rng.uniform(5.0, 28.0)
+        vehicle = Vehicle(speed_min_m_s=low, speed_max_m_s=rng.uniform(low, 35.0), max_climb_m_s=rng.uniform(0.5, 8.0),
+                          max_descent_m_s=rng.uniform(0.5, 8.0),
+                          max_bank_deg=rng.choice([None, rng.uniform(10.0, 80.0)]))
+        if vehicle.speed_max_m_s < PLANE.airspeed_min_m_s or vehicle.speed_min_m_s > PLANE.airspeed_max_m_s:
+            with pytest.raises(InfeasibleError):
+                capped_vehicle(PLANE, vehicle)
+            continue
+        capped = capped_vehicle(PLANE, vehicle)
+        assert compare_with_scenario(PLANE, capped) == []
+        assert capped.speed_min_m_s >= vehicle.speed_min_m_s and capped.speed_max_m_s <= vehicle.speed_max_m_s
+        assert capped.max_climb_m_s <= vehicle.max_climb_m_s and capped.max_descent_m_s <= vehicle.max_descent_m_s
+        keys = {m.key for m in compare_with_scenario(PLANE, vehicle)}
+        assert (capped is vehicle) == (not keys)
+        assert ("vehicle.max_climb_m_s" in keys) == (capped.max_climb_m_s < vehicle.max_climb_m_s)
+
+
+def test_a_speed_range_above_the_autopilots_takes_the_pitch_rate_at_airspeed_max():
+    shallow = dataclasses.replace(PLANE, tecs_pitch_max_deg=5.0)
+    found = compare_with_scenario(shallow, _vehicle(speed_min_m_s=31.0, speed_max_m_s=33.0))
+    assert [m.message for m in found][1] == (
+        "vehicle.max_climb_m_s 4 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 5 deg at AIRSPEED_MAX 30 m/s "
+        "climbs at most 2.61 m/s (V sin pitch) (plane.parm)")
