@@ -268,11 +268,15 @@ class OutputSet:
         putting back every file already moved and removing the staging.
         """
         staging = self._staging_dir()
+        try:  # the slow part (fsync), before signals are held
+            for name in self._names:  # a writer of its own may also have failed to write its file
+                self._fsync_file(staging, name)
+            _fsync_dir(staging)
+        except BaseException:
+            self.discard()
+            raise
         with _signals_held():
             try:
-                for name in self._names:  # a writer of its own may have failed to write its file
-                    self._fsync_file(staging, name)
-                _fsync_dir(staging)
                 if not self.directory.exists():
                     self._commit_new(staging)
                 else:
