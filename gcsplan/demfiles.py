@@ -34,6 +34,8 @@ from gcsplan.inputfiles import MAX_INPUT_BYTES, quote_value, read_input_bytes
 __all__ = [
     "MAX_ASC_BYTES",
     "MAX_CSV_BYTES",
+    "MAX_HEIGHT_M",
+    "MAX_LOCAL_COORDINATE",
     "HeightsKind",
     "ScatteredHeights",
     "check_ascii_grid",
@@ -263,6 +265,11 @@ def check_ascii_grid(text: str, name: str) -> None:
 # --------------------------------------------------------------------------- CSV points
 
 _CSV_COLUMNS = {frozenset(("x", "y", "h")): HeightsKind.XY, frozenset(("lat", "lon", "h")): HeightsKind.LATLON}
+#: Largest |x|, |y| of local-frame points (frame units): a million km in metres.  The Delaunay
+#: triangulation squares coordinates; far beyond this it loses the points' differences or overflows.
+MAX_LOCAL_COORDINATE = 1e9
+#: Largest |h| of a height, metres (100 km: Earth's relief is -11 km to +9 km).
+MAX_HEIGHT_M = 1e5
 
 
 def parse_height_csv(text: str, name: str) -> ScatteredHeights:
@@ -271,7 +278,9 @@ def parse_height_csv(text: str, name: str) -> ScatteredHeights:
     The first row is a header naming the columns, in any order: ``x,y,h``
     (local-frame metres) or ``lat,lon,h`` (WGS84 degrees); spaces around names
     and values are allowed, names are case-insensitive.  ``h`` is metres AMSL.
-    Blank lines are skipped.  At least 3 points, not all collinear, no point
+    Numbers are ASCII decimals; ``x``, ``y`` within +-:data:`MAX_LOCAL_COORDINATE`
+    frame units, ``h`` within +-:data:`MAX_HEIGHT_M` metres.  A byte-order mark and
+    CRLF line ends are read; blank lines are skipped.  At least 3 points, not all collinear, no point
     twice.  Returns :class:`ScatteredHeights` (``a``, ``b`` = x, y or lat, lon).
     Raises TerrainDataError naming the line, e.g. ``file.csv:12: h: not a number: 'abc'``.
     """
@@ -323,6 +332,12 @@ def _parse_rows(rows: _CsvReader, name: str) -> ScatteredHeights:
                 raise TerrainDataError(f"{name}:{lineno}: lat: must be within [-90, 90], got {parsed[0]!r}")
             if not -180.0 <= parsed[1] <= 180.0:
                 raise TerrainDataError(f"{name}:{lineno}: lon: must be within [-180, 180], got {parsed[1]!r}")
+        else:
+            for label, v in zip("xy", parsed[:2], strict=False):
+                if not abs(v) <= MAX_LOCAL_COORDINATE:
+                    raise TerrainDataError(f"{name}:{lineno}: {label}: must be within [-1e9, 1e9] (frame units), got {v!r}")
+        if not abs(parsed[2]) <= MAX_HEIGHT_M:
+            raise TerrainDataError(f"{name}:{lineno}: h: must be within [-1e5, 1e5] metres, got {parsed[2]!r}")
         values.append((parsed[0], parsed[1], parsed[2]))
         line_of.append(lineno)
     n = len(values)

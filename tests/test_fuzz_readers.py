@@ -34,7 +34,7 @@ from pyproj import CRS
 from rasterio.transform import from_origin
 
 from gcsplan import InputError
-from gcsplan.demfiles import ScatteredHeights, read_height_csv
+from gcsplan.demfiles import ScatteredHeights, parse_height_csv, read_height_csv
 from gcsplan.geo import LocalFrame
 from gcsplan.mission.formats import geojson as geojson_format
 from gcsplan.mission.formats import qgc_plan, read_mission, waypoints
@@ -255,6 +255,20 @@ def test_height_csv_reader_never_crashes(workdir, data):
     # what the reader accepts, the Delaunay terrain built from it takes (scaled to metres)
     xy = np.vstack([pts.a, pts.b])
     DelaunayTerrain(xy_m=xy, heights_m=pts.heights_m)
+
+
+_COORDINATE = st.one_of(st.floats(-2e9, 2e9), st.integers(-5, 5).map(float), st.floats(-1e-9, 1e-9),
+                        st.sampled_from((0.0, 1e9, -1e9, 5e-324, 1e-300, 1e308, -1e308, 1e5, 1e5 + 1)))
+
+
+@FUZZ
+@given(points=st.lists(st.tuples(_COORDINATE, _COORDINATE, _COORDINATE), min_size=3, max_size=8))
+def test_height_csv_of_random_numbers_triangulates_or_is_refused(points):
+    """Found a bug: points near 1e308 passed the reader and failed in the triangulation."""
+    text = "x,y,h\n" + "".join(f"{x!r},{y!r},{h!r}\n" for x, y, h in points)
+    pts = outcome(lambda: parse_height_csv(text, "pts.csv"))
+    if pts is not None:
+        DelaunayTerrain(xy_m=np.vstack([pts.a, pts.b]), heights_m=pts.heights_m)
 
 
 # --------------------------------------------------------------------------- ESRI ASCII grids

@@ -280,11 +280,34 @@ def test_height_csv_with_bom_and_crlf_reads_the_same_points():
         assert (got.a.tolist(), got.b.tolist(), got.heights_m.tolist()) == (plain.a.tolist(), plain.b.tolist(), plain.heights_m.tolist())
 
 
-def test_height_csv_near_the_float_limit_is_not_called_collinear():
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("x,y,h\n1e308,0,1\n-1e308,0,2\n0,1e308,3\n", "pts.csv:2: x: must be within [-1e9, 1e9] (frame units), got 1e+308"),
+        ("x,y,h\n0,0,1\n1,0,2\n0,-1.5e9,3\n", "pts.csv:4: y: must be within [-1e9, 1e9] (frame units), got -1500000000.0"),
+        ("lat,lon,h\n0,0,1\n1,0,2e5\n0,1,3\n", "pts.csv:3: h: must be within [-1e5, 1e5] metres, got 200000.0"),
+    ],
+    ids=["x-huge", "y-beyond", "h-beyond"],
+)
+def test_height_csv_values_a_triangulation_can_hold(text, message):
+    """Found by fuzzing: points near 1e308 passed the reader and failed in the Delaunay triangulation."""
     from gcsplan.demfiles import parse_height_csv
+    from gcsplan.errors import TerrainDataError
 
-    pts = parse_height_csv("x,y,h\n1e308,0,1\n-1e308,0,2\n0,1e308,3\n", "pts.csv")
-    assert pts.a.tolist() == [1e308, -1e308, 0.0]
+    with pytest.raises(TerrainDataError) as info:
+        parse_height_csv(text, "pts.csv")
+    assert one_line(info.value) == message
+
+
+def test_height_csv_at_the_limits_triangulates():
+    import numpy as np
+
+    from gcsplan.demfiles import parse_height_csv
+    from gcsplan.terrain import DelaunayTerrain
+
+    pts = parse_height_csv("x,y,h\n1e9,0,1e5\n-1e9,1e-9,-1e5\n0,1e9,3\n1e-300,0,0\n", "pts.csv")
+    terrain = DelaunayTerrain(xy_m=np.vstack([pts.a, pts.b]), heights_m=pts.heights_m)
+    assert float(terrain.height_m([0.0, 5e8])) == pytest.approx(1.5, abs=1e-3)
 
 
 def test_terrain_files_that_are_directories_devices_or_endless(tmp_path):
