@@ -337,3 +337,28 @@ def test_python_m_gcsplan_signalled_while_it_writes_leaves_all_or_nothing(tmp_pa
     else:  # rendering the plots takes ~1 s: nearly always here
         assert proc.returncode == status and err.count("\n") == 1
         assert not out.exists() or set(FILES_WITH_PLOTS) <= {p.name for p in out.iterdir()}
+
+
+def test_sigterm_while_waiting_for_a_vehicle_exits_143_at_once(tmp_path):
+    """The link's waits are interrupted too: SIGTERM during the heartbeat wait of an upload to nobody."""
+    from gcsplan.mission.formats import write_mission
+    from sitl_fixtures import free_udp_port
+    from sitl_fixtures.missions import sample_mission
+
+    mission = write_mission(sample_mission(5), tmp_path / "m.waypoints")
+    ready = "import sys; from gcsplan.cli import main; import gcsplan.link; print('ready', flush=True); sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen([sys.executable, "-c", ready, "upload", str(mission), "--connect",
+                             f"udpout:127.0.0.1:{free_udp_port()}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT)
+    try:
+        assert _wait_for_line(proc, 60.0) == "ready"
+        time.sleep(1.0)  # into the 5 s heartbeat wait
+        signalled = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143 and err == "gcsplan: error: terminated (SIGTERM)\n"
+    assert time.monotonic() - signalled < 2.0
