@@ -71,6 +71,7 @@ from .terrain import (
 )
 
 __all__ = [
+    "MAX_WINDOW_CELLS",
     "NOT_DECLARED",
     "RASTER_SUFFIXES",
     "DemSource",
@@ -93,6 +94,9 @@ RASTER_SUFFIXES = (".tif", ".tiff", ".hgt", ".dt0", ".dt1", ".dt2", ".asc", ".vr
 NOT_DECLARED = "not declared (taken as mean sea level)"
 #: Cells read beyond the requested rectangle on each side, for the interpolation.
 MARGIN_CELLS = 2
+#: Most cells :func:`read_window` reads (1e8: 800 MB of float64 heights; four 1-arc-second SRTM
+#: tiles are 5.2e7).  A finer DEM over a larger planning area is refused rather than run out of memory.
+MAX_WINDOW_CELLS = 100_000_000
 #: How far (cells) :func:`fill_voids` looks for valid cells around a void.
 FILL_DISTANCE_CELLS = 100
 
@@ -455,14 +459,23 @@ def read_window(dem: DemSource, window: tuple[float, float, float, float] | None
     r_lo, r_hi = dem.rows
     if window is not None:
         u0, u1, v0, v1 = window
-        # cell centre col k at x_origin + (k + 0.5) dx: cells whose centres bracket [u0, u1]
-        c0 = math.floor((u0 - dem.x_origin) / dem.dx - 0.5) - MARGIN_CELLS
-        c1 = math.ceil((u1 - dem.x_origin) / dem.dx - 0.5) + MARGIN_CELLS + 1
-        r0 = math.floor((dem.y_origin - v1) / dem.dy - 0.5) - MARGIN_CELLS
-        r1 = math.ceil((dem.y_origin - v0) / dem.dy - 0.5) + MARGIN_CELLS + 1
+        # cell centre col k at x_origin + (k + 0.5) dx: cells whose centres bracket [u0, u1];
+        # indices clipped near the data first (a tiny cell size makes them overflow to infinity)
+        def clip(index: float, lo: int, hi: int) -> float:
+            return min(max(index, lo - MARGIN_CELLS - 1.0), hi + MARGIN_CELLS + 1.0)
+
+        c0 = math.floor(clip((u0 - dem.x_origin) / dem.dx - 0.5, c_lo, c_hi)) - MARGIN_CELLS
+        c1 = math.ceil(clip((u1 - dem.x_origin) / dem.dx - 0.5, c_lo, c_hi)) + MARGIN_CELLS + 1
+        r0 = math.floor(clip((dem.y_origin - v1) / dem.dy - 0.5, r_lo, r_hi)) - MARGIN_CELLS
+        r1 = math.ceil(clip((dem.y_origin - v0) / dem.dy - 0.5, r_lo, r_hi)) + MARGIN_CELLS + 1
         c_lo, c_hi, r_lo, r_hi = max(c_lo, c0), min(c_hi, c1), max(r_lo, r0), min(r_hi, r1)
     if c_hi - c_lo < 2 or r_hi - r_lo < 2:
         raise _error(dem.name, "extent", "the planning area lies outside the data")
+    if (c_hi - c_lo) * (r_hi - r_lo) > MAX_WINDOW_CELLS:
+        where = "the file" if window is None else "the planning window"
+        raise _error(dem.name, "size", f"{where} covers {c_hi - c_lo} x {r_hi - r_lo} cells, more than the"
+                                       f" {MAX_WINDOW_CELLS:,} gcsplan reads; resample the DEM to coarser cells"
+                                       " or plan over a smaller area (route.area, terrain.window_margin_m)")
     heights = np.full((r_hi - r_lo, c_hi - c_lo), np.nan)
     cells = 0
     for tile in dem.tiles:

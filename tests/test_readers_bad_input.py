@@ -431,3 +431,41 @@ def test_an_engineering_crs_that_pyproj_cannot_transform_is_one_line(tmp_path):
         grid_terrain(grid, LocalFrame(origin_lat_deg=0.0, origin_lon_deg=0.0))
     assert one_line(info.value) == (f"{path}: crs: pyproj cannot transform between WGS84 and 'WGS 84':"
                                     " Error creating Transformer from CRS.")
+
+
+def _tif(path: Path, transform, n: int = 4) -> Path:
+    import numpy as np
+    import rasterio
+    from pyproj import CRS
+
+    with rasterio.open(path, "w", driver="GTiff", width=n, height=n, count=1, dtype="float32",
+                       crs=CRS.from_epsg(4326).to_wkt(), transform=transform) as ds:
+        ds.write(np.arange(n * n, dtype="float32").reshape(n, n), 1)
+    return path
+
+
+def test_a_window_of_more_cells_than_gcsplan_reads_is_refused(tmp_path, monkeypatch):
+    from rasterio.transform import from_origin
+
+    from gcsplan import rasters
+    from gcsplan.errors import TerrainDataError
+
+    path = _tif(tmp_path / "fine.tif", from_origin(-84.6, 36.6, 0.01, 0.01), n=20)
+    dem = rasters.open_dem((path,))
+    monkeypatch.setattr(rasters, "MAX_WINDOW_CELLS", 100)
+    assert rasters.read_window(dem, (-84.55, -84.53, 36.55, 36.57)).heights_m.shape == (8, 8)  # 2 cells + margins
+    with pytest.raises(TerrainDataError) as info:
+        rasters.read_window(dem, (-84.55, -84.50, 36.50, 36.57))
+    assert one_line(info.value) == (f"{path}: size: the planning window covers 11 x 13 cells, more than the 100 gcsplan"
+                                    " reads; resample the DEM to coarser cells or plan over a smaller area"
+                                    " (route.area, terrain.window_margin_m)")
+
+
+def test_a_cell_size_near_zero_does_not_overflow_the_window_indices(tmp_path):
+    """Found by reading the window arithmetic: (u - x0) / dx overflowed to infinity and math.floor raised."""
+    from rasterio.transform import from_origin
+
+    from gcsplan import rasters
+
+    dem = rasters.open_dem((_tif(tmp_path / "tiny.tif", from_origin(0.0, 1e-300, 1e-310, 1e-310)),))
+    assert rasters.read_window(dem, (-1.0, 1.0, -1.0, 1.0)).heights_m.shape == (4, 4)
