@@ -624,6 +624,33 @@ def _window_length_m(start: tuple[float, float], goal: tuple[float, float], max_
     return max(bound, chord)
 
 
+#: The longest path (metres) the planner and the terrain window may consider: the window's and
+#: the search box's ellipse squares it, so its square must be a double (sqrt(1.8e308) = 1.34e154 m).
+_MAX_PATH_M = math.sqrt(float(np.finfo(float).max))
+
+
+def _check_longest_path(vt: _Table, rt: _Table, longest_m: float, start: tuple[float, float], goal: tuple[float, float],
+                        max_length_m: float | None, vehicle: Vehicle) -> None:
+    """Refuse limits whose longest path (:func:`_window_length_m`, metres) is beyond :data:`_MAX_PATH_M`.
+
+    The key named is the one that sets that length: ``route.max_length``, the longest flight
+    time (``V2 T2``), or, with neither, the route itself (three times ``max(|AB|, V1 T1)``).
+    """
+    if longest_m <= _MAX_PATH_M:
+        return
+    reason = f"makes the longest path {longest_m:.3g} m, beyond {_MAX_PATH_M:.3g} m (its square must be a double)"
+    if max_length_m is not None and longest_m <= max_length_m:
+        raise rt.error("max_length", reason)
+    if math.isfinite(vehicle.flight_time_max_s):
+        raise vt.error_at("vehicle.flight_time_s[1]", f"with vehicle.speed_m_s[1] = {_fmt(vehicle.speed_max_m_s)}, {reason}")
+    if vehicle.speed_min_m_s * vehicle.flight_time_min_s > math.hypot(goal[0] - start[0], goal[1] - start[1]):
+        raise vt.error_at("vehicle.flight_time_s[0]", f"with vehicle.speed_m_s[0] = {_fmt(vehicle.speed_min_m_s)}, {reason}")
+    chord = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    raise rt.error("goal", f"is {chord:.3g} m from route.start: with no route.max_length or longest flight time the"
+                           f" planner searches paths up to three times that, {longest_m:.3g} m, beyond {_MAX_PATH_M:.3g} m"
+                           " (its square must be a double)")
+
+
 def _check_rates(tables: list[_Table], threats: ThreatField, length_m: float) -> None:
     """Refuse a field whose peak rate the planner cannot sum without overflow.
 
@@ -824,7 +851,9 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         kind=VehicleType(vt.string("type", VehicleType.FIXED_WING.value, choices=tuple(k.value for k in VehicleType))),
     )
     vt.finish()
-    _check_rates(threat_tables, threats, _window_length_m(start, goal, max_length_m, vehicle))
+    longest_m = _window_length_m(start, goal, max_length_m, vehicle)
+    _check_longest_path(vt, rt, longest_m, start, goal, max_length_m, vehicle)
+    _check_rates(threat_tables, threats, longest_m)
 
     base = Path(base_dir)
     terrain = _terrain(top.table("terrain"), base, frame, unit_m, start=start, goal=goal, max_length_m=max_length_m,

@@ -257,3 +257,21 @@ def test_a_3d_trajectory_over_the_length_limit_names_route_max_length_not_the_ti
     assert message.startswith("route.max_length: the 3D trajectory (")
     assert "exceeds the maximum length 9.3 m, and a 2D path short enough for it (" in message
     assert message.endswith("would be shorter than the straight distance |AB| = 9.21954 m or the shortest admissible length")
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 1e300]",
+     ("s.toml: vehicle.flight_time_s[1]: with vehicle.speed_m_s[1] = 4.0, makes the longest path 4e+300 m,"
+      " beyond 1.34e+154 m (its square must be a double)")),
+    ("[vehicle]", "[vehicle]", None),
+    ("max_length = 14.561", "max_length = 1e300", ("s.toml: route.max_length: makes the longest path 1e+300 m, beyond"
+                                                   " 1.34e+154 m (its square must be a double)")),
+])
+def test_a_longest_path_whose_square_overflows_names_the_key_that_sets_it(old, new, message):
+    text = with_(SEED if "max_length" in old else with_(SEED, "max_length = 14.561", ""), old, new)
+    if message is None:  # no max_length, no flight time limit: three times |AB| bounds the search
+        text = with_(with_(text, "start = { x = -3.0", "start = { x = -1e154"), "goal = { x = 3.0", "goal = { x = 1e154")
+        message = ("s.toml: route.goal: is 2e+154 m from route.start: with no route.max_length or longest flight time"
+                   " the planner searches paths up to three times that, 6e+154 m, beyond 1.34e+154 m (its square must"
+                   " be a double)")
+    assert error_of(text) == message
