@@ -46,9 +46,9 @@ from tests.mission_samples import ardupilot_mission, px4_mission, small_mission
 GOLDEN = Path(__file__).resolve().parent / "golden"
 T = TypeVar("T")
 
-FUZZ = settings(max_examples=150, deadline=None, derandomize=True, database=None,
+FUZZ = settings(max_examples=300, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-FUZZ_RASTER = settings(FUZZ, max_examples=60)
+FUZZ_RASTER = settings(FUZZ, max_examples=120)
 
 # --------------------------------------------------------------------------- mutations
 
@@ -339,6 +339,30 @@ def test_geotiff_reader_never_crashes(workdir, tif_seeds, data):
     path = workdir / "dem.tif"
     path.write_bytes(blob)
     _check_raster(path)
+
+
+# --------------------------------------------------------------------------- SRTM .hgt
+
+_HGT = (1000 + np.add.outer(np.arange(1201) // 3, np.arange(1201) % 500)).astype(">i2").tobytes()
+
+
+@settings(FUZZ, max_examples=25)
+@given(edits=st.lists(st.tuples(st.integers(0, len(_HGT) - 1), st.integers(1, 255)), min_size=1, max_size=40),
+       cut=st.sampled_from((0, 0, 0, 1, 2, len(_HGT) // 2)),
+       name=st.sampled_from(("N36W085.hgt", "n36w085.HGT", "N36W085.hgt", "X36W085.hgt")))
+def test_hgt_reader_never_crashes(workdir, edits, cut, name):
+    """An SRTM tile (big-endian int16, 1201 x 1201) with bytes flipped (voids, extremes), cut short or misnamed."""
+    data = bytearray(_HGT)
+    for i, x in edits:
+        data[i] ^= x
+    if cut:
+        del data[-cut:]
+    path = workdir / name
+    path.write_bytes(bytes(data))
+    try:
+        _check_raster(path)
+    finally:
+        path.unlink()
 
 
 def test_the_unmutated_seeds_are_read(workdir, tif_seeds):
