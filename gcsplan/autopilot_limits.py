@@ -223,18 +223,6 @@ class AutopilotLimits:
             raise InputError(f"turn_radius_m: speed_m_s: must be a finite number > 0, got {quote_value(speed_m_s)}")
         return float(speed_m_s) ** 2 / (STANDARD_GRAVITY_M_S2 * math.tan(math.radians(self.roll_limit_deg)))
 
-    def pitch_limited_climb_m_s(self, speed_m_s: float) -> float:
-        """The climb rate at ``speed_m_s`` (m/s) with the flight path at the AUTO pitch limit, m/s: V·sin θmax.
-
-        An upper bound (the flight path angle is the pitch less the angle of attack); together
-        with TECS_CLMB_MAX the climb rate the autopilot can demand at that airspeed.
-        """
-        return float(speed_m_s) * math.sin(math.radians(self.auto_pitch_max_deg))
-
-    def pitch_limited_sink_m_s(self, speed_m_s: float) -> float:
-        """The sink rate at ``speed_m_s`` (m/s) with the flight path at the AUTO nose-down limit, m/s: V·sin|θmin|."""
-        return float(speed_m_s) * math.sin(math.radians(-self.auto_pitch_min_deg))
-
 
 def _finite_value(values: Mapping[str, float], name: str, source: str) -> float:
     value = values[name]
@@ -393,41 +381,6 @@ def _check_plane(vehicle: Vehicle) -> None:
                          "vehicle, not 'multirotor'")
 
 
-def _slowest_flown(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str]:
-    """The slowest airspeed the autopilot flies the scenario at, m/s, and what it is.
-
-    The scenario's ``speed_m_s[0]`` brought within ``[AIRSPEED_MIN, AIRSPEED_MAX]``: the
-    autopilot flies no slower than AIRSPEED_MIN whatever the mission asks.
-    """
-    if vehicle.speed_min_m_s < limits.airspeed_min_m_s:
-        return limits.airspeed_min_m_s, "AIRSPEED_MIN"
-    if vehicle.speed_min_m_s > limits.airspeed_max_m_s:
-        return limits.airspeed_max_m_s, "AIRSPEED_MAX"
-    return vehicle.speed_min_m_s, "speed_m_s[0]"
-
-
-def _climb_bound(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str, str]:
-    """The climb rate the autopilot can demand at every speed it flies the scenario at: (m/s, parameter, how)."""
-    speed, label = _slowest_flown(limits, vehicle)
-    pitch = limits.pitch_limited_climb_m_s(speed)
-    name = "TECS_PITCH_MAX" if limits.tecs_pitch_max_deg > 0.0 else "PTCH_LIM_MAX_DEG"
-    if pitch < limits.climb_max_m_s:
-        return pitch, name, (f"{name} {limits.auto_pitch_max_deg:g} deg at {label} {speed:g} m/s "
-                             f"climbs at most {pitch:.2f} m/s (V sin pitch)")
-    return limits.climb_max_m_s, "TECS_CLMB_MAX", f"TECS_CLMB_MAX {limits.climb_max_m_s:g} m/s"
-
-
-def _sink_bound(limits: AutopilotLimits, vehicle: Vehicle) -> tuple[float, str, str]:
-    """The sink rate the autopilot can demand at every speed it flies the scenario at: (m/s, parameter, how)."""
-    speed, label = _slowest_flown(limits, vehicle)
-    pitch = limits.pitch_limited_sink_m_s(speed)
-    name = "TECS_PITCH_MIN" if limits.tecs_pitch_min_deg < 0.0 else "PTCH_LIM_MIN_DEG"
-    if pitch < limits.sink_max_m_s:
-        return pitch, name, (f"{name} {limits.auto_pitch_min_deg:g} deg at {label} {speed:g} m/s "
-                             f"sinks at most {pitch:.2f} m/s (V sin pitch)")
-    return limits.sink_max_m_s, "TECS_SINK_MAX", f"TECS_SINK_MAX {limits.sink_max_m_s:g} m/s"
-
-
 def _whence(limits: AutopilotLimits, *names: str) -> str:
     """`` (SOURCE)``, or, for a limit the source did not give, `` (ArduPlane's default; not in SOURCE)``."""
     if any(name in limits.assumed for name in names):
@@ -439,14 +392,17 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
     """The limits of the scenario's ``vehicle`` that exceed the autopilot's ``limits``, one :class:`LimitMismatch` each.
 
     In this order: ``vehicle.speed_m_s[0]`` below AIRSPEED_MIN, ``vehicle.speed_m_s[1]`` above
-    AIRSPEED_MAX, ``vehicle.max_climb_m_s`` above TECS_CLMB_MAX or above the climb the AUTO
-    pitch limit allows at the slowest speed flown (V1·sin θmax, V1 the scenario's slowest speed
-    brought within the airspeed range), ``vehicle.max_descent_m_s`` likewise against
-    TECS_SINK_MAX and V1·sin|θmin|, ``vehicle.max_bank_deg`` above
-    ROLL_LIMIT_DEG or not set (the planner then assumes any turn can be flown).  Each message ends
-    with where the autopilot's value came from, or says it is ArduPlane's default when the
-    source did not give it.  An empty list: the scenario is flown as planned.
-    :class:`InputError` for a multirotor vehicle.
+    AIRSPEED_MAX, ``vehicle.max_climb_m_s`` above TECS_CLMB_MAX, ``vehicle.max_descent_m_s``
+    above TECS_SINK_MAX, ``vehicle.max_bank_deg`` above ROLL_LIMIT_DEG or not set (the planner
+    then assumes any turn can be flown).  Each message ends with where the autopilot's value
+    came from, or says it is ArduPlane's default when the source did not give it.  An empty
+    list: the scenario is flown as planned.  :class:`InputError` for a multirotor vehicle.
+
+    The pitch limits are not compared: V·sin(pitch limit) is no bound on the climb flown.
+    Measured in ArduPlane SITL (plane.parm, 10x speed-up, the best climb over 5 s on a leg
+    asking for 260 m in 600 m): at 22 m/s with TECS_PITCH_MAX 10 deg, 4.85 m/s (V sin 10° =
+    3.82); with the default 15 deg, 4.86 m/s at 22 m/s and 4.63 m/s at 15 m/s (V sin 15° =
+    3.88); with TECS_CLMB_MAX 8 and TECS_PITCH_MAX 25, 7.73 m/s.  TECS_CLMB_MAX binds.
     """
     _check_plane(vehicle)
     out: list[LimitMismatch] = []
@@ -462,20 +418,18 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
             autopilot_value=limits.airspeed_max_m_s,
             message=f"vehicle.speed_m_s[1] {vehicle.speed_max_m_s:g} m/s is above the autopilot's AIRSPEED_MAX "
                     f"{limits.airspeed_max_m_s:g} m/s{_whence(limits, 'AIRSPEED_MAX')}"))
-    climb, climb_name, climb_how = _climb_bound(limits, vehicle)
-    if vehicle.max_climb_m_s > climb:
+    if vehicle.max_climb_m_s > limits.climb_max_m_s:
         out.append(LimitMismatch(
-            key="vehicle.max_climb_m_s", parameter=climb_name, scenario_value=vehicle.max_climb_m_s,
-            autopilot_value=climb,
-            message=f"vehicle.max_climb_m_s {vehicle.max_climb_m_s:g} m/s exceeds the autopilot's climb: {climb_how}"
-                    f"{_whence(limits, climb_name)}"))
-    sink, sink_name, sink_how = _sink_bound(limits, vehicle)
-    if vehicle.max_descent_m_s > sink:
+            key="vehicle.max_climb_m_s", parameter="TECS_CLMB_MAX", scenario_value=vehicle.max_climb_m_s,
+            autopilot_value=limits.climb_max_m_s,
+            message=f"vehicle.max_climb_m_s {vehicle.max_climb_m_s:g} m/s is above the autopilot's TECS_CLMB_MAX "
+                    f"{limits.climb_max_m_s:g} m/s{_whence(limits, 'TECS_CLMB_MAX')}"))
+    if vehicle.max_descent_m_s > limits.sink_max_m_s:
         out.append(LimitMismatch(
-            key="vehicle.max_descent_m_s", parameter=sink_name, scenario_value=vehicle.max_descent_m_s,
-            autopilot_value=sink,
-            message=f"vehicle.max_descent_m_s {vehicle.max_descent_m_s:g} m/s exceeds the autopilot's sink: {sink_how}"
-                    f"{_whence(limits, sink_name)}"))
+            key="vehicle.max_descent_m_s", parameter="TECS_SINK_MAX", scenario_value=vehicle.max_descent_m_s,
+            autopilot_value=limits.sink_max_m_s,
+            message=f"vehicle.max_descent_m_s {vehicle.max_descent_m_s:g} m/s is above the autopilot's TECS_SINK_MAX "
+                    f"{limits.sink_max_m_s:g} m/s{_whence(limits, 'TECS_SINK_MAX')}"))
     bank = vehicle.max_bank_deg
     if bank is None or bank > limits.roll_limit_deg:
         radius = limits.turn_radius_m(vehicle.speed_max_m_s)
@@ -493,7 +447,7 @@ def capped_vehicle(limits: AutopilotLimits, vehicle: Vehicle) -> Vehicle:
     """The scenario's ``vehicle`` with each limit :func:`compare_with_scenario` reports brought within the autopilot's.
 
     The speed range is cut to ``[AIRSPEED_MIN, AIRSPEED_MAX]``, the climb and descent rates
-    to the bounds compared against (after the speed cut), the bank limit to ROLL_LIMIT_DEG;
+    to TECS_CLMB_MAX and TECS_SINK_MAX, the bank limit to ROLL_LIMIT_DEG;
     other fields are kept.  A vehicle already within the limits is returned unchanged.
     :class:`InfeasibleError` when the scenario's speed range lies outside the autopilot's.
     """
@@ -505,10 +459,8 @@ def capped_vehicle(limits: AutopilotLimits, vehicle: Vehicle) -> Vehicle:
             f"vehicle.speed_m_s: [{vehicle.speed_min_m_s:g}, {vehicle.speed_max_m_s:g}] m/s lies outside the "
             f"autopilot's airspeed range [{limits.airspeed_min_m_s:g}, {limits.airspeed_max_m_s:g}] m/s "
             f"(AIRSPEED_MIN, AIRSPEED_MAX; {limits.source})")
-    capped = dataclasses.replace(vehicle, speed_min_m_s=low, speed_max_m_s=high)
-    climb = _climb_bound(limits, capped)[0]
-    sink = _sink_bound(limits, capped)[0]
     bank = limits.roll_limit_deg if vehicle.max_bank_deg is None else min(vehicle.max_bank_deg, limits.roll_limit_deg)
-    capped = dataclasses.replace(capped, max_climb_m_s=min(vehicle.max_climb_m_s, climb),
-                                 max_descent_m_s=min(vehicle.max_descent_m_s, sink), max_bank_deg=bank)
+    capped = dataclasses.replace(vehicle, speed_min_m_s=low, speed_max_m_s=high,
+                                 max_climb_m_s=min(vehicle.max_climb_m_s, limits.climb_max_m_s),
+                                 max_descent_m_s=min(vehicle.max_descent_m_s, limits.sink_max_m_s), max_bank_deg=bank)
     return vehicle if capped == vehicle else capped

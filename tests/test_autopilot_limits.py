@@ -453,10 +453,8 @@ def test_turn_radius_closed_form():
 def test_auto_pitch_limits():
     limits = limits_from_parameters({}, "x")
     assert (limits.auto_pitch_max_deg, limits.auto_pitch_min_deg) == (15.0, -25.0)  # TECS_PITCH_MAX 15, MIN 0
-    assert limits.pitch_limited_climb_m_s(20.0) == pytest.approx(20.0 * math.sin(math.radians(15.0)))
     flat = limits_from_parameters({"TECS_PITCH_MAX": 0.0, "TECS_PITCH_MIN": -10.0}, "x")
     assert (flat.auto_pitch_max_deg, flat.auto_pitch_min_deg) == (20.0, -10.0)
-    assert flat.pitch_limited_sink_m_s(20.0) == pytest.approx(20.0 * math.sin(math.radians(10.0)))
 
 
 # ----------------------------------------------------------------------------- scenario comparison
@@ -483,39 +481,34 @@ def test_each_mismatch_with_its_message():
     assert [(m.key, m.parameter, m.scenario_value, m.autopilot_value) for m in found] == [
         ("vehicle.speed_m_s[0]", "AIRSPEED_MIN", 8.0, 10.0),
         ("vehicle.speed_m_s[1]", "AIRSPEED_MAX", 35.0, 30.0),
-        ("vehicle.max_climb_m_s", "TECS_PITCH_MAX", 6.0, pytest.approx(10.0 * math.sin(math.radians(20.0)))),
-        ("vehicle.max_descent_m_s", "TECS_PITCH_MIN", 5.0, pytest.approx(10.0 * math.sin(math.radians(15.0)))),
+        ("vehicle.max_climb_m_s", "TECS_CLMB_MAX", 6.0, 5.0),
+        ("vehicle.max_descent_m_s", "TECS_SINK_MAX", 5.0, 4.0),
         ("vehicle.max_bank_deg", "ROLL_LIMIT_DEG", 60.0, 45.0),
     ]
     radius = 35.0**2 / STANDARD_GRAVITY_M_S2
     assert [m.message for m in found] == [
         "vehicle.speed_m_s[0] 8 m/s is below the autopilot's AIRSPEED_MIN 10 m/s (plane.parm)",
         "vehicle.speed_m_s[1] 35 m/s is above the autopilot's AIRSPEED_MAX 30 m/s (plane.parm)",
-        # The plane flies no slower than AIRSPEED_MIN: the pitch-limited rates are taken there.
-        ("vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 20 deg at AIRSPEED_MIN 10 m/s climbs "
-         "at most 3.42 m/s (V sin pitch) (plane.parm)"),
-        ("vehicle.max_descent_m_s 5 m/s exceeds the autopilot's sink: TECS_PITCH_MIN -15 deg at AIRSPEED_MIN 10 m/s sinks "
-         "at most 2.59 m/s (V sin pitch) (plane.parm)"),
+        "vehicle.max_climb_m_s 6 m/s is above the autopilot's TECS_CLMB_MAX 5 m/s (plane.parm)",
+        "vehicle.max_descent_m_s 5 m/s is above the autopilot's TECS_SINK_MAX 4 m/s (plane.parm)",
         (f"vehicle.max_bank_deg 60 deg is above the autopilot's ROLL_LIMIT_DEG 45 deg (a turn radius of {radius:.0f} m "
         "at speed_m_s[1] 35 m/s) (plane.parm)"),
     ]
     assert all(isinstance(m, LimitMismatch) for m in found)
 
 
-def test_climb_and_sink_against_tecs_rates_when_the_pitch_allows_more():
-    found = compare_with_scenario(PLANE, _vehicle(max_climb_m_s=6.0, max_descent_m_s=4.5))
-    assert [m.message for m in found] == [
-        "vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_CLMB_MAX 5 m/s (plane.parm)",
-        "vehicle.max_descent_m_s 4.5 m/s exceeds the autopilot's sink: TECS_SINK_MAX 4 m/s (plane.parm)",
-    ]
+def test_the_pitch_limits_are_not_compared():
+    # A 10 deg TECS_PITCH_MAX at 18 m/s would allow only 18 sin 10° = 3.1 m/s if the flight path followed the pitch;
+    # ArduPlane SITL climbs at TECS_CLMB_MAX regardless (see compare_with_scenario).
+    shallow = dataclasses.replace(PLANE, tecs_pitch_max_deg=10.0, tecs_pitch_min_deg=-5.0)
+    assert compare_with_scenario(shallow, _vehicle(max_climb_m_s=5.0, max_descent_m_s=4.0)) == []
 
 
 def test_a_limit_the_source_did_not_give_is_said_to_be_the_default():
     limits = limits_from_parameters({"AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0}, "my.parm")
     found = compare_with_scenario(limits, _vehicle(max_climb_m_s=6.0, max_bank_deg=50.0))
     assert [m.message for m in found] == [
-        ("vehicle.max_climb_m_s 6 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 15 deg at speed_m_s[0] 18 m/s climbs "
-        "at most 4.66 m/s (V sin pitch) (ArduPlane's default; not in my.parm)"),
+        "vehicle.max_climb_m_s 6 m/s is above the autopilot's TECS_CLMB_MAX 5 m/s (ArduPlane's default; not in my.parm)",
         ("vehicle.max_bank_deg 50 deg is above the autopilot's ROLL_LIMIT_DEG 45 deg (a turn radius of 64 m at "
         "speed_m_s[1] 25 m/s) (ArduPlane's default; not in my.parm)"),
     ]
@@ -535,9 +528,7 @@ def test_capped_vehicle_meets_every_limit():
                                            max_descent_m_s=5.0, max_bank_deg=None), flight_time_max_s=900.0)
     capped = capped_vehicle(PLANE, vehicle)
     assert (capped.speed_min_m_s, capped.speed_max_m_s, capped.max_bank_deg) == (10.0, 30.0, 45.0)
-    # The climb bound is taken at the capped slowest speed, 10 m/s: 10 sin 20° = 3.42 m/s < TECS_CLMB_MAX.
-    assert capped.max_climb_m_s == pytest.approx(10.0 * math.sin(math.radians(20.0)))
-    assert capped.max_descent_m_s == pytest.approx(10.0 * math.sin(math.radians(15.0)))
+    assert (capped.max_climb_m_s, capped.max_descent_m_s) == (5.0, 4.0)
     assert capped.flight_time_max_s == 900.0 and capped.kind is VehicleType.FIXED_WING
     assert compare_with_scenario(PLANE, capped) == []
 
@@ -582,11 +573,3 @@ def test_capping_random_vehicles_leaves_no_mismatch_and_only_tightens():
         keys = {m.key for m in compare_with_scenario(PLANE, vehicle)}
         assert (capped is vehicle) == (not keys)
         assert ("vehicle.max_climb_m_s" in keys) == (capped.max_climb_m_s < vehicle.max_climb_m_s)
-
-
-def test_a_speed_range_above_the_autopilots_takes_the_pitch_rate_at_airspeed_max():
-    shallow = dataclasses.replace(PLANE, tecs_pitch_max_deg=5.0)
-    found = compare_with_scenario(shallow, _vehicle(speed_min_m_s=31.0, speed_max_m_s=33.0))
-    assert [m.message for m in found][1] == (
-        "vehicle.max_climb_m_s 4 m/s exceeds the autopilot's climb: TECS_PITCH_MAX 5 deg at AIRSPEED_MAX 30 m/s "
-        "climbs at most 2.61 m/s (V sin pitch) (plane.parm)")
