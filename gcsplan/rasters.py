@@ -61,7 +61,7 @@ from pyproj.exceptions import CRSError, ProjError
 from .demfiles import MAX_ASC_BYTES, check_ascii_grid
 from .errors import TerrainDataError
 from .geo import LocalFrame
-from .inputfiles import read_input_bytes
+from .inputfiles import quote_value, read_input_bytes
 from .terrain import (
     GeographicGridTerrain,
     GridTerrain,
@@ -231,7 +231,7 @@ def _hgt_precheck(path: Path) -> None:
     base = path.name
     m = _HGT_NAME.fullmatch(base)
     if m is None:
-        raise _error(str(path), "name", f"expected a tile name like N36W085.hgt, got {base!r}")
+        raise _error(str(path), "name", f"expected a tile name like N36W085.hgt, got {quote_value(base)}")
     lat0 = int(m.group(2)) * (1 if m.group(1).upper() == "N" else -1)
     lon0 = int(m.group(4)) * (1 if m.group(3).upper() == "E" else -1)
     if not -90 <= lat0 <= 89:
@@ -259,7 +259,7 @@ def _vertical(crs: CRS, name: str) -> tuple[CRS, str, bool]:
     if crs.is_compound:
         horizontal, vertical = crs.sub_crs_list[0], crs.sub_crs_list[1]
         if not vertical.is_vertical:
-            raise _error(name, "crs", f"compound CRS {crs.name!r} has no vertical part")
+            raise _error(name, "crs", f"compound CRS {quote_value(crs.name)} has no vertical part")
         return horizontal, vertical.name, False
     if len(crs.axis_info) == 3:
         up = crs.axis_info[2]
@@ -274,7 +274,7 @@ def _band_scale(unit: str | None, name: str) -> float:
         return 1.0
     if u in _FEET:
         return _FEET[u]
-    raise _error(name, "band 1", f"unit {unit!r} is not metres or feet")
+    raise _error(name, "band 1", f"unit {quote_value(unit)} is not metres or feet")
 
 
 def open_dem(paths: tuple[Path, ...], *, crs: CRS | None = None) -> DemSource:
@@ -371,7 +371,7 @@ def _crs_label(crs: CRS | None) -> str:
     if crs is None:
         return "no CRS"
     code = crs.to_epsg()
-    return f"EPSG:{code}" if code is not None else repr(crs.name)
+    return f"EPSG:{code}" if code is not None else quote_value(crs.name)
 
 
 # --------------------------------------------------------------------------- the window

@@ -469,3 +469,18 @@ def test_a_cell_size_near_zero_does_not_overflow_the_window_indices(tmp_path):
 
     dem = rasters.open_dem((_tif(tmp_path / "tiny.tif", from_origin(0.0, 1e-300, 1e-310, 1e-310)),))
     assert rasters.read_window(dem, (-1.0, 1.0, -1.0, 1.0)).heights_m.shape == (4, 4)
+
+
+def test_values_echoed_by_the_converter_and_the_raster_reader_are_cut(tmp_path):
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.mission.formats import prepare_conversion
+    from gcsplan.rasters import open_dem
+
+    with pytest.raises(MissionFormatError) as info:
+        prepare_conversion(small_mission(), "plan", target="o.plan", drop={"f" * 1000})
+    assert one_line(info.value) == f"o.plan: drop: unknown '{'f' * 56}... (1000 characters), expected fence or rally"
+    name = "N36W085" + "x" * 100 + ".hgt"
+    (tmp_path / name).write_bytes(b"")
+    with pytest.raises(TerrainDataError) as info:
+        open_dem((tmp_path / name,))
+    assert one_line(info.value) == f"{tmp_path / name}: name: expected a tile name like N36W085.hgt, got '{name[:56]}... (111 characters)"

@@ -26,6 +26,7 @@ from typing import Any
 
 from ...errors import MissionFormatError
 from ...geofence import GeoFence, describe_rally, latlon_problem
+from ...inputfiles import quote_value
 from ..items import Mission, home_item
 
 __all__ = ["DROPPABLE", "Conversion", "HomePosition", "prepare_conversion", "unrecorded"]
@@ -49,7 +50,7 @@ class HomePosition:
         if problem:
             raise ValueError(f"home: {problem[0]}: {problem[1]}")
         if isinstance(self.amsl_m, bool) or not isinstance(self.amsl_m, (int, float)) or not math.isfinite(self.amsl_m):
-            raise ValueError(f"home: amsl_m: must be a finite number of metres, got {self.amsl_m!r}")
+            raise ValueError(f"home: amsl_m: must be a finite number of metres, got {quote_value(self.amsl_m)}")
         for name in ("lat_deg", "lon_deg", "amsl_m"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
@@ -122,7 +123,7 @@ def prepare_conversion(
     """
     unknown = sorted(set(drop) - set(DROPPABLE))
     if unknown:
-        raise MissionFormatError(f"{target}: drop: unknown {unknown[0]!r}, expected {' or '.join(DROPPABLE)}")
+        raise MissionFormatError(f"{target}: drop: unknown {quote_value(unknown[0])}, expected {' or '.join(DROPPABLE)}")
     dropped: list[str] = []
     changes: dict[str, Any] = {}
     if kind not in _HOLDS_FENCE_AND_RALLY:
