@@ -402,7 +402,9 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
     Measured in ArduPlane SITL (plane.parm, 10x speed-up, the best climb over 5 s on a leg
     asking for 260 m in 600 m): at 22 m/s with TECS_PITCH_MAX 10 deg, 4.85 m/s (V sin 10° =
     3.82); with the default 15 deg, 4.86 m/s at 22 m/s and 4.63 m/s at 15 m/s (V sin 15° =
-    3.88); with TECS_CLMB_MAX 8 and TECS_PITCH_MAX 25, 7.73 m/s.  TECS_CLMB_MAX binds.
+    3.88); with TECS_CLMB_MAX 8 and TECS_PITCH_MAX 25, 7.73 m/s.  TECS_CLMB_MAX binds, and
+    TECS_SINK_MAX likewise (180 m down in 600 m at 22 m/s: 5.04 m/s with TECS_SINK_MAX 5,
+    3.02 m/s with 3).
     """
     _check_plane(vehicle)
     out: list[LimitMismatch] = []
