@@ -30,8 +30,9 @@ from .mission.items import MavCmd, MavFrame, Mission, canonical_frame
 
 if TYPE_CHECKING:
     from .mission.build import BuiltMission
+    from .pipeline import MissionPlan
     from .scenario import Scenario
-    from .trajectory import PathStations, Trajectory
+    from .trajectory import PathStations, Trajectory, TrajectoryOptions
 
 __all__ = [
     "PREDICTION_MARGIN_M",
@@ -39,6 +40,8 @@ __all__ = [
     "mission_route",
     "predict_flown_clearance",
     "keep_flown_clearance",
+    "flown_clearance_applies",
+    "hold_flown_clearance",
 ]
 
 #: Metres the flown altitude fell below the model's prediction at worst, on the demo mission flown in
@@ -229,3 +232,77 @@ def keep_flown_clearance(
                      f"({predicted.minimum_at_m:.0f} m along the route; asked: {predicted.requested_m:g} m plus the "
                      f"model's {margin_m:g} m margin) after {rounds} round(s) of raising the plan")
     return traj, built, predicted, notes
+
+
+def flown_clearance_applies(scenario: Scenario) -> bool:
+    """Whether the model fits the scenario's vehicle: a fixed wing flown by ArduPilot (ArduPlane)."""
+    from .scenario import Autopilot, VehicleType
+
+    return scenario.mission.autopilot == Autopilot.ARDUPILOT and scenario.vehicle.kind == VehicleType.FIXED_WING
+
+
+def hold_flown_clearance(plan: MissionPlan, response: AltitudeResponse, *,
+                         trajectory_options: TrajectoryOptions | None = None,
+                         margin_m: float = PREDICTION_MARGIN_M, max_rounds: int = 8) -> MissionPlan:
+    """``plan`` with its altitudes placed so that the autopilot's predicted flight keeps the clearance.
+
+    The path and speed stay; the trajectory is lifted again at ``altitude.clearance_m + margin_m``
+    (falling back to the bare clearance when the ceiling leaves no room for the margin) and
+    raised by :func:`keep_flown_clearance` where the prediction falls short; the mission is built
+    again from it.  A raise that would take the trajectory over the scenario's length or
+    flight-time limit, the ceiling, or the mission builder's limits is not made, and a note says
+    what the flight is then predicted to keep.  The notes of this step are appended to
+    ``plan.notes``.  A plan whose vehicle the model does not fit
+    (:func:`flown_clearance_applies`) is returned unchanged.
+    """
+    from dataclasses import replace as _replace
+
+    from .mission.build import mission_from_scenario
+    from .trajectory import TrajectoryOptions as _Options
+    from .trajectory import lift_stations, path_stations
+
+    sc = plan.scenario
+    if not flown_clearance_applies(sc):
+        return plan
+    options = trajectory_options if trajectory_options is not None else _Options()
+    speed = plan.trajectory.speed_m_s
+    limit_3d = min(math.inf if sc.max_length_m is None else sc.max_length_m, speed * sc.vehicle.flight_time_max_s)
+    stations = path_stations(plan.plan.path_m, sc.terrain, options=options)
+
+    def at(margin: float) -> tuple[Callable[[PathStations], Trajectory], Callable[[Trajectory], BuiltMission]]:
+        lifted = _replace(sc, altitude=_replace(sc.altitude, clearance_m=sc.altitude.clearance_m + margin))
+
+        def lift(st: PathStations) -> Trajectory:
+            traj = lift_stations(st, speed_m_s=speed, clearance_m=lifted.altitude.clearance_m,
+                                 ceiling_m=sc.altitude.ceiling_m, max_climb_m_s=sc.vehicle.max_climb_m_s,
+                                 max_descent_m_s=sc.vehicle.max_descent_m_s, threats=sc.threats,
+                                 max_bank_deg=sc.vehicle.max_bank_deg, options=options)
+            if traj.length_3d_m > limit_3d * (1.0 + 1e-9):
+                raise InfeasibleError(f"the raised trajectory ({traj.length_3d_m:.6g} m) is longer than the "
+                                      f"scenario allows ({limit_3d:.6g} m)")
+            return traj
+
+        return lift, lambda t: mission_from_scenario(t, lifted)
+
+    notes: list[str] = []
+    first: tuple[Trajectory, BuiltMission] | None = None
+    for margin in (float(margin_m), 0.0):
+        lift, build = at(margin)
+        try:
+            t0 = lift(stations)
+            first = (t0, build(t0))
+        except (InfeasibleError, PlanningError):
+            continue
+        break
+    if first is None:  # not even the bare clearance lifts again: keep the plan as it was
+        predicted = predict_flown_clearance(plan.built.mission, sc, response, speed)
+        notes.append(f"the autopilot is predicted to fly as low as {predicted.minimum_m:.1f} m above the terrain "
+                     f"({predicted.minimum_at_m:.0f} m along the route), under the requested {predicted.requested_m:g} m")
+        return _replace(plan, notes=plan.notes + tuple(notes))
+    if margin == 0.0 and margin_m > 0.0:
+        notes.append(f"no room under the ceiling for the model's {margin_m:g} m margin: the flight is held to the bare "
+                     f"clearance")
+    traj, built, predicted, more = keep_flown_clearance(stations, lift, build, sc, response, speed, first=first,
+                                                        margin_m=margin, max_rounds=max_rounds)
+    notes.extend(more)
+    return _replace(plan, trajectory=traj, built=built, notes=plan.notes + tuple(notes))

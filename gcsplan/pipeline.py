@@ -34,6 +34,13 @@ what the separate stages do not see:
    scenario again with it (a path re-planned for the new limit can differ: then the value that
    re-plan asks for is taken, at most three rounds; a change that never plans is left out).
 
+6. **The altitudes as flown.**  With a model of the autopilot's altitude control
+   (``altitude_response``, :mod:`gcsplan.altitude_response`), every trajectory is lifted at the
+   clearance plus the model's measured error and raised where the autopilot is predicted to fly
+   under it (it climbs behind its target; it flies a small descent at the start of its leg), so
+   the climbs start earlier (:func:`gcsplan.flown_clearance.keep_flown_clearance`); its mission is
+   the one that prediction was made on.  The raised trajectory is what steps 3 and 5 judge.
+
 Every fallback is recorded in ``MissionPlan.notes``.  The extra work is paid only when the
 first trajectory is infeasible.
 """
@@ -48,7 +55,9 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from .errors import GcsplanError, InfeasibleError, PlanningError
+from .altitude_response import AltitudeResponse
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
+from .flown_clearance import PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance
 from .mission.build import BuiltMission, mission_from_scenario
 from .mission.takeoff import TakeoffCheck, check_takeoff
 from .planner import ActiveBound, PathPlan, PlannerOptions, PlanningProblem, plan_path, problem_from_scenario
@@ -106,7 +115,9 @@ class MissionPlan:
     flown; ``speed`` how that speed was chosen; ``takeoff`` the home and climb-out check;
     ``notes`` what was adjusted and why; ``timings_s`` the wall time of each stage, seconds;
     ``active_bound`` the scenario limit that decides the length (``plan.active_bound`` in the
-    scenario's terms: a bound tightened for the 3D length is reported as the limit it stands for).
+    scenario's terms: a bound tightened for the 3D length is reported as the limit it stands for);
+    ``flown`` the clearance the autopilot is predicted to keep flying the mission (step 6 of the
+    module docstring), None when no model of the autopilot was used.
     """
 
     scenario: Scenario
@@ -119,6 +130,7 @@ class MissionPlan:
     notes: tuple[str, ...]
     timings_s: tuple[tuple[str, float], ...]
     active_bound: str
+    flown: Optional[FlownClearance] = None
 
 
 def _length_limit_3d(scenario: Scenario, speed_m_s: float) -> float:
@@ -214,8 +226,13 @@ class _Run:
     """The state of one :func:`plan_mission` call: timings, notes, options."""
 
     def __init__(self, scenario: Scenario, planner_options: PlannerOptions, trajectory_options: TrajectoryOptions,
-                 progress: Optional[Callable[[int, int], None]], max_replans: int):
+                 progress: Optional[Callable[[int, int], None]], max_replans: int,
+                 response: Optional[AltitudeResponse] = None):
         self.scenario = scenario
+        self.response = response
+        # Trajectories whose altitudes were placed for the autopilot (step 6), by id: the trajectory
+        # (kept alive with its entry), its mission, the prediction and the notes of that step.
+        self.held: dict[int, tuple[Trajectory, BuiltMission, FlownClearance, list[str]]] = {}
         self.planner_options = planner_options
         self.trajectory_options = trajectory_options
         self.progress = progress
@@ -248,13 +265,51 @@ class _Run:
                           options=self.trajectory_options)
 
     def lift(self, stations: PathStations, speed_m_s: float) -> Trajectory:
-        sc = self.scenario
+        """The trajectory of ``stations`` at ``speed_m_s``; with a model of the autopilot, its altitudes
+        placed so that the predicted flight keeps the clearance (step 6)."""
+        traj = self._lift(stations, speed_m_s, self.scenario)
+        if self.response is None:
+            return traj
+        return self.timed("flown clearance", self._hold, stations, speed_m_s, traj)
+
+    def _lift(self, stations: PathStations, speed_m_s: float, sc: Scenario) -> Trajectory:
         return self.timed(
             "trajectory", lift_stations, stations, speed_m_s=speed_m_s, clearance_m=sc.altitude.clearance_m,
             ceiling_m=sc.altitude.ceiling_m, max_climb_m_s=sc.vehicle.max_climb_m_s,
             max_descent_m_s=sc.vehicle.max_descent_m_s, threats=sc.threats, max_bank_deg=sc.vehicle.max_bank_deg,
             options=self.trajectory_options,
         )
+
+    def _hold(self, stations: PathStations, speed_m_s: float, bare: Trajectory) -> Trajectory:
+        """Step 6 on one trajectory: lifted at the clearance plus the model's margin (the bare
+        clearance when the ceiling leaves no room), raised where the predicted flight falls short."""
+        sc, response = self.scenario, self.response
+        assert response is not None
+        for margin in (PREDICTION_MARGIN_M, 0.0):
+            lifted = replace(sc, altitude=replace(sc.altitude, clearance_m=sc.altitude.clearance_m + margin))
+            try:
+                first = self._lift(stations, speed_m_s, lifted) if margin else bare
+                built = mission_from_scenario(first, lifted, small_descent_m=response.glide_slope_min_m)
+            except (InfeasibleError, PlanningError):
+                continue
+            traj, built, predicted, notes = keep_flown_clearance(
+                stations, lambda st, sc_=lifted: self._lift(st, speed_m_s, sc_),
+                lambda t, sc_=lifted: mission_from_scenario(t, sc_, small_descent_m=response.glide_slope_min_m),
+                sc, response, speed_m_s,
+                first=(first, built), margin_m=margin)
+            if margin == 0.0 and PREDICTION_MARGIN_M > 0.0:
+                notes.insert(0, f"no room under the ceiling for the autopilot model's {PREDICTION_MARGIN_M:g} m margin:"
+                                " the predicted flight is held to the bare clearance")
+            self.held[id(traj)] = (traj, built, predicted, notes)
+            return traj
+        return bare
+
+    def mission(self, traj: Trajectory) -> BuiltMission:
+        """The mission of ``traj``: the one step 6 built for it, else built here."""
+        held = self.held.get(id(traj))
+        if held is not None and held[0] is traj:
+            return held[1]
+        return self.timed("mission", mission_from_scenario, traj, self.scenario)
 
     def search(self, stations: PathStations, low: float, high: float) -> SpeedSearch:
         return self.timed("speed", fastest_flyable_speed, stations, self.limits, low, high)
@@ -396,7 +451,7 @@ def _verified_changes(run: _Run, changes: tuple[LimitChange, ...]) -> tuple[Limi
                 break
             try:
                 plan_mission(changed, planner_options=run.planner_options, trajectory_options=run.trajectory_options,
-                             max_replans=run.max_replans, _suggest=False)
+                             max_replans=run.max_replans, altitude_response=run.response, _suggest=False)
             except _NothingFlies as exc:
                 again = [c.value for c in exc.changes if c.key == change.key]
                 if not again:
@@ -440,7 +495,7 @@ def _build(run: _Run, flight: _Flight, penalties: tuple[GaussianThreat, ...] = (
     too long in 3D, the path planned again for that slower speed (``depth`` times at most)."""
     sc = run.scenario
     try:
-        return flight, run.timed("mission", mission_from_scenario, flight.trajectory, sc)
+        return flight, run.mission(flight.trajectory)
     except PlanningError as exc:
         first = exc
     low = flight.speed.feasible_range_m_s[0]
@@ -469,7 +524,7 @@ def _build(run: _Run, flight: _Flight, penalties: tuple[GaussianThreat, ...] = (
                 out = (replace(out[0], speed=held), out[1])
             return out
         try:
-            built = run.timed("mission", mission_from_scenario, traj, sc)
+            built = run.mission(traj)
         except PlanningError:
             continue
         run.notes.append(note)
@@ -482,14 +537,17 @@ def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
     progress: Optional[Callable[[int, int], None]] = None, max_replans: int = 3, max_detours: int = 3,
+    altitude_response: Optional[AltitudeResponse] = None,
     _suggest: bool = True,
 ) -> MissionPlan:
     """Plan ``scenario`` end to end (module docstring).  Raises what the stages raise.
 
     ``max_replans`` bounds the re-plans for the speed and the 3D length of one path,
     ``max_detours`` the rounds of re-planning around unflyable stretches.
+    ``altitude_response``: the model of the autopilot's altitude control that step 6 places the
+    altitudes for (e.g. :func:`gcsplan.altitude_response.arduplane_response`); None skips step 6.
     """
-    run = _Run(scenario, planner_options, trajectory_options, progress, max_replans)
+    run = _Run(scenario, planner_options, trajectory_options, progress, max_replans, altitude_response)
     problem = problem_from_scenario(scenario)
     takeoff = run.timed("takeoff", check_home_and_takeoff, scenario)
     best = run.plan(problem)
@@ -542,6 +600,11 @@ def plan_mission(
         by_time = plan.speed_m_s * scenario.vehicle.flight_time_max_s
         user = math.inf if scenario.max_length_m is None else scenario.max_length_m
         bound = ActiveBound.SPEED_TIME if by_time < user else ActiveBound.MAX_LENGTH
+    held = run.held.get(id(flight.trajectory))
+    flown = None
+    if held is not None and held[0] is flight.trajectory:
+        run.notes.extend(held[3])
+        flown = held[2]
     return MissionPlan(scenario=scenario, problem=flight.problem, plan=plan, speed=flight.speed, takeoff=takeoff,
                        trajectory=flight.trajectory, built=built, notes=tuple(run.notes),
-                       timings_s=tuple(run.timings), active_bound=bound)
+                       timings_s=tuple(run.timings), active_bound=bound, flown=flown)

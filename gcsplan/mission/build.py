@@ -61,6 +61,12 @@ _SLACK_M = 1e-9
 
 # Terrain samples per check step along a leg.
 _REFINE = 4
+# Terrain under candidate legs, by the leg's ends and sample count, per terrain object: a leg between
+# two given stations is tested many times (different start altitudes, rebuilds of a trajectory whose
+# altitudes changed but whose stations did not).  Bounded: cleared when it holds this many legs.
+_GROUND_CACHE_LEGS = 50_000
+_ground_cache: dict[tuple[int, bytes, int], NDArray[np.float64] | None] = {}
+_ground_cache_owner: list[object] = []  # the terrains whose ids key the cache (kept alive with it)
 
 # Stations tried after the next one when the leg to the next one fails.
 _SCAN = 64
@@ -129,6 +135,7 @@ class _Limits:
     climb: Optional[float]
     descent: Optional[float]
     shrink_m: float
+    small_descent_m: Optional[float] = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +147,26 @@ class _Leg:
     horizontal: float = 0.0
     vertical: float = 0.0
     clearance: float = math.inf
+
+
+def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.float64] | None:
+    """Terrain heights at ``a + t (b - a)`` (None when a sample is outside the data), cached."""
+    key = (id(terrain), a.tobytes() + b.tobytes(), t.size)
+    if key in _ground_cache:
+        return _ground_cache[key]
+    if len(_ground_cache) >= _GROUND_CACHE_LEGS:
+        _ground_cache.clear()
+        _ground_cache_owner.clear()
+    if not any(o is terrain for o in _ground_cache_owner):
+        _ground_cache_owner.append(terrain)
+    d = b - a
+    try:
+        ground: NDArray[np.float64] | None = np.asarray(
+            terrain.height_m(np.vstack((a[0] + t * d[0], a[1] + t * d[1]))), dtype=float)
+    except OutOfTerrainError:
+        ground = None
+    _ground_cache[key] = ground
+    return ground
 
 
 def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0) -> _Leg:
@@ -186,9 +213,8 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
     # and _REFINE - 1 more between each two (the terrain can kink between them).
     n = max(2, int(math.ceil(length / lim.step_m)) + 1)
     t = np.linspace(0.0, 1.0, _REFINE * (n - 1) + 1)[1:]
-    try:
-        ground = terrain.height_m(np.vstack((a[0] + t * d[0], a[1] + t * d[1])))
-    except OutOfTerrainError:
+    ground = _ground(terrain, a, b, t)
+    if ground is None:
         return _Leg(ok=False)
     lo = max(lo, float(np.max((ground + lim.clearance_m - z_i * (1.0 - t)) / t)))
     if lim.ceiling_m is not None:
@@ -196,6 +222,14 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
     z_j = min(lo, hi) + lift * max(0.0, hi - lo)
+    if lim.small_descent_m is not None and z_i - lim.small_descent_m < z_j < z_i:
+        # A descent under GLIDE_SLOPE_MIN is flown at the leg's start: its end altitude must keep the
+        # clearance over the whole leg.
+        floor = float(np.max(ground)) + lim.clearance_m
+        if floor > z_j:
+            if floor > hi + _SLACK_M:
+                return _Leg(ok=False)
+            z_j = min(floor, hi)
     zl = z_i * (1.0 - t) + z_j * t
     clearance = float(np.min(zl - ground))
     vertical = float(np.max(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]))) if inner.shape[1] else 0.0
@@ -208,6 +242,7 @@ def simplify_trajectory(
     vertical_tolerance_m: Optional[float] = None, check_step_m: Optional[float] = None,
     max_climb_gradient: Optional[float] = None, max_descent_gradient: Optional[float] = None,
     ceiling_m: Optional[float] = None, position_error_m: float = POSITION_ERROR_M, lookahead: bool = True,
+    small_descent_m: Optional[float] = None,
 ) -> Simplification:
     """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
 
@@ -220,6 +255,9 @@ def simplify_trajectory(
     ``ceiling_m`` (m above terrain, None for none) bounds the legs from above.  ``lookahead``
     (default True) weighs each leg by how far the next one reaches (module docstring); False
     takes the farthest leg with its item as low as it can be, several times faster.
+    ``small_descent_m`` (ArduPlane's GLIDE_SLOPE_MIN, m; None: every leg is a straight line) makes
+    a leg that descends less than it keep the clearance at its end altitude over its whole length,
+    since such a descent is flown at the leg's start (:mod:`gcsplan.altitude_response`).
 
     When the trajectory itself meets these limits along its polyline (as
     :func:`gcsplan.trajectory.lift_path` makes it), a leg to the next station always exists
@@ -246,7 +284,8 @@ def simplify_trajectory(
                   tol_h=tol_h, tol_v=tol_v, step_m=step,
                   climb=None if max_climb_gradient is None else float(max_climb_gradient),
                   descent=None if max_descent_gradient is None else float(max_descent_gradient),
-                  shrink_m=2.0 * float(position_error_m))
+                  shrink_m=2.0 * float(position_error_m),
+                  small_descent_m=None if small_descent_m is None or small_descent_m <= 0 else float(small_descent_m))
     # Drop repeated stations: a zero-length leg has no direction.
     keep = np.concatenate(([True], np.hypot(*np.diff(xyz[:2], axis=1)) > 0.0))
     keep[-1] = True
@@ -396,13 +435,14 @@ def _item(seq: int, frame: int, command: int, *, lat: float = 0.0, lon: float = 
 
 def build_mission(
     trajectory: TrajectoryLike, terrain: Terrain, frame: LocalFrame, *, altitude: AltitudePolicy,
-    options: MissionOptions, clearance_m: Optional[float] = None,
+    options: MissionOptions, clearance_m: Optional[float] = None, small_descent_m: Optional[float] = None,
 ) -> BuiltMission:
     """The mission for ``trajectory``: home, takeoff, DO_CHANGE_SPEED, waypoints, end action.
 
     ``altitude`` gives the frame (AMSL 0, relative 3, terrain 10) and the home altitude
     (default: the terrain at the start); ``options`` the flavour, tolerance, capacity, takeoff
-    altitude (m above home) and end action; ``clearance_m`` defaults to ``altitude.clearance_m``.
+    altitude (m above home) and end action; ``clearance_m`` defaults to ``altitude.clearance_m``;
+    ``small_descent_m``: see :func:`simplify_trajectory`.
     ArduPilot missions start with the home item (seq 0, current); PX4 has no home item and no
     terrain frame (altitudes are converted to AMSL, and a note says so).  The legs stay below
     ``altitude.ceiling_m`` and, when the trajectory has ``climb_gradient_limit`` and
@@ -416,7 +456,7 @@ def build_mission(
         xyz, terrain, clearance_m=clearance, tolerance_m=options.tolerance_m,
         max_climb_gradient=getattr(trajectory, "climb_gradient_limit", None),
         max_descent_gradient=getattr(trajectory, "descent_gradient_limit", None),
-        ceiling_m=altitude.ceiling_m,
+        ceiling_m=altitude.ceiling_m, small_descent_m=small_descent_m,
     )
     notes: list[str] = []
     alt_frame = AltitudeFrame(altitude.frame)
@@ -509,7 +549,8 @@ def build_mission(
     return BuiltMission(mission=mission, simplification=simp, altitude_frame=alt_frame)
 
 
-def mission_from_scenario(trajectory: TrajectoryLike, scenario) -> BuiltMission:
+def mission_from_scenario(trajectory: TrajectoryLike, scenario, *,
+                          small_descent_m: Optional[float] = None) -> BuiltMission:
     """:func:`build_mission` with the scenario's terrain, frame, altitude policy and mission options."""
     return build_mission(trajectory, scenario.terrain, scenario.frame, altitude=scenario.altitude,
-                         options=scenario.mission)
+                         options=scenario.mission, small_descent_m=small_descent_m)
