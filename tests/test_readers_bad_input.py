@@ -484,3 +484,17 @@ def test_values_echoed_by_the_converter_and_the_raster_reader_are_cut(tmp_path):
     with pytest.raises(TerrainDataError) as info:
         open_dem((tmp_path / name,))
     assert one_line(info.value) == f"{tmp_path / name}: name: expected a tile name like N36W085.hgt, got '{name[:56]}... (111 characters)"
+
+
+def test_the_largest_mission_mavlink_can_number_is_within_the_size_limit():
+    from gcsplan.mission.formats import MAX_MISSION_BYTES
+    from gcsplan.mission.items import Mission, MissionItem, home_item
+
+    n = 65_535  # MAVLink's seq is a uint16
+    items = [home_item(lat_deg=-35.3632621, lon_deg=149.1652374, amsl_m=584.125)]
+    items += [MissionItem(seq=k, frame=3, command=16, param4=math.nan, lat_deg=-35.3632621 + k * 1.234567e-6,
+                          lon_deg=149.1652374 - k * 7.654321e-7, z_m=100.0 + k * 1.001e-3) for k in range(1, n)]
+    mission = Mission(items=tuple(items), home_lat_deg=-35.3632621, home_lon_deg=149.1652374, home_amsl_m=584.125,
+                      cruise_speed_m_s=18.5)
+    size = len(qgc_plan.dumps(mission).encode())  # the larger format: 38 MB; .waypoints 4.5 MB
+    assert size < 0.7 * MAX_MISSION_BYTES, size

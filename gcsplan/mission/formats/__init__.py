@@ -55,8 +55,8 @@ __all__ = [
     "write_mission",
 ]
 
-#: Largest mission file read, bytes (64 MiB): 65 535 items, the most MAVLink can number, are
-#: about 6 MB as ``.waypoints`` and 30 MB as ``.plan``.
+#: Largest mission file read, bytes (64 MiB): 65 535 waypoints, the most MAVLink can number, are
+#: 4.5 MB as ``.waypoints`` and 38 MB as ``.plan`` (measured).
 MAX_MISSION_BYTES = 64 * 1024 * 1024
 
 #: File extension -> format name; ``geojson`` is written only.
