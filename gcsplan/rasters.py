@@ -7,18 +7,19 @@ mosaics (``.vrt``) and anything else GDAL reads; :mod:`gcsplan.demfiles` keeps t
 CSV points.  The steps, each a function:
 
 1. :func:`source_paths` turns ``terrain.source`` (a file, a directory, a list of
-   files) into the files of a tile set; :func:`open_dem` reads their headers only
-   (CRS, grid, no-data value, units, vertical reference) into a :class:`DemSource`
-   and checks that the tiles share one CRS and one grid.
+   files) into the files of a tile set; :func:`open_dem` refuses a path that is not a
+   regular file (missing, a directory, a device or pipe) before GDAL sees it, reads
+   the headers only (CRS, grid, no-data value, units, vertical reference) into a
+   :class:`DemSource` and checks that the tiles share one CRS and one grid.
 2. :func:`source_window` gives the rectangle of the file's CRS that covers a
    rectangle of the local frame (metres), and :func:`read_window` reads only the
    cells of that rectangle, plus two cells for the interpolation, from each tile
    that holds some of them: a 1 x 1 degree tile or a national DEM costs only its
    window.  The result is a :class:`SourceGrid` on the file's own grid (heights are
    never resampled): node coordinates at cell centres, row 0 the southernmost,
-   voids NaN, and the number of cells read.
+   voids NaN, and the number of cells read (at most :data:`MAX_WINDOW_CELLS`).
 3. :func:`check_voids` refuses a void inside the window naming its latitude,
-   longitude and file; :func:`fill_voids` fills them instead with GDAL's
+   longitude and file (a window without one valid height as that, naming the window); :func:`fill_voids` fills them instead with GDAL's
    ``FillNodata`` (inverse-distance weighting of the valid cells around each void,
    searched up to 100 cells away, no smoothing passes).
 4. :func:`grid_terrain` makes the :mod:`gcsplan.terrain` model: a
