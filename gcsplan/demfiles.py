@@ -13,7 +13,7 @@ with malformed ones).
 Files are read through :func:`read_text` (size-limited by
 :func:`gcsplan.inputfiles.read_input_bytes`; a byte-order mark dropped); numbers are ASCII
 decimals, as the formats are written (Python's ``float`` would also take ``1_000`` and
-non-ASCII digits), and lines are counted at ``\n``, ``\r\n`` and ``\r`` only.
+non-ASCII digits), and lines are counted at ``\\n``, ``\\r\\n`` and ``\\r`` only.
 Unreadable files raise :class:`~gcsplan.errors.TerrainDataError` with a one-line
 message ``<name>[:<line>]: <field>: <reason>``, e.g. ``file.csv:12: h: not a number: 'abc'``.
 """
