@@ -12,7 +12,8 @@ the flown altitude):
    (altitude ``A[i-1]``) to ``i``, the target is ``A[i] - (A[i] - A[i-1]) * (1 - p)``, where
    ``p`` is the aircraft's progress along the leg (its projection on the leg, 0 at the start,
    1 at the end), held between the two altitudes: a straight line in altitude over the leg.
-   Except when the change ``|A[i] - A[i-1]|`` is under ``GLIDE_SLOPE_MIN`` (15 m by default):
+   Except when the change ``|A[i] - A[i-1]|`` is under ``ALT_SLOPE_MIN`` (``GLIDE_SLOPE_MIN``
+   before ArduPlane 4.7; 15 m by default):
    then the target is ``A[i]`` from the moment the leg starts, so a small descent is flown at
    the start of its leg, not along it; and a climb while the aircraft is at most 20 m above
    home is also flown at once.
@@ -37,14 +38,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from .autopilot_limits import AutopilotLimits
 
 __all__ = [
     "MEASURED_TRACKING_LAG_S",
     "AltitudeResponse",
     "PredictedAltitudes",
+    "arduplane_response",
     "predict_altitudes",
 ]
 
@@ -186,3 +192,21 @@ def predict_altitudes(xy_m: ArrayLike, amsl_m: ArrayLike, speed_m_s: float, resp
     flown = np.interp(time_s - lag, time_s, demand, left=h0) if lag > 0 else demand.copy()
     return PredictedAltitudes(time_s=time_s, distance_m=s_all, leg=legs, target_m=target, demand_m=demand,
                               flown_m=flown)
+
+
+def arduplane_response(limits: AutopilotLimits | None = None, *,
+                       tracking_lag_s: float = MEASURED_TRACKING_LAG_S) -> AltitudeResponse:
+    """The model for an ArduPlane with ``limits`` (default: ArduPlane's firmware defaults).
+
+    ``limits`` from :func:`gcsplan.autopilot_limits.limits_from_parm_file` (a parameter file) or
+    :func:`gcsplan.autopilot_limits.fetch_autopilot_limits` (the vehicle): TECS_CLMB_MAX,
+    TECS_SINK_MAX, TECS_HDEM_TCONST, ALT_SLOPE_MIN (GLIDE_SLOPE_MIN before ArduPlane 4.7) and
+    WP_RADIUS.
+    """
+    from .autopilot_limits import ARDUPLANE_DEFAULTS, limits_from_parameters
+
+    lim = limits if limits is not None else limits_from_parameters(ARDUPLANE_DEFAULTS, "ArduPlane defaults")
+    return AltitudeResponse(climb_max_m_s=lim.climb_max_m_s, sink_max_m_s=lim.sink_max_m_s,
+                            demand_time_constant_s=lim.height_demand_time_constant_s,
+                            glide_slope_min_m=lim.glide_slope_min_m, waypoint_radius_m=lim.wp_radius_m,
+                            tracking_lag_s=tracking_lag_s)

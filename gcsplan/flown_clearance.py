@@ -42,6 +42,7 @@ __all__ = [
     "keep_flown_clearance",
     "flown_clearance_applies",
     "hold_flown_clearance",
+    "takeoff_note",
 ]
 
 #: Metres the flown altitude fell below the model's prediction at worst, on the demo mission flown in
@@ -306,3 +307,26 @@ def hold_flown_clearance(plan: MissionPlan, response: AltitudeResponse, *,
                                                         margin_m=margin, max_rounds=max_rounds)
     notes.extend(more)
     return _replace(plan, trajectory=traj, built=built, notes=plan.notes + tuple(notes))
+
+
+def takeoff_note(mission: Mission, scenario: Scenario) -> str | None:
+    """A note when the takeoff ends under the clearance the first waypoint needs, else None.
+
+    A fixed wing reaches the route's first waypoint from the top of its takeoff climb (it turns
+    back to it when it is at home); a takeoff altitude under the terrain there plus the clearance
+    means it flies that stretch below the requested clearance.  Names the takeoff altitude that
+    avoids it (metres above home).
+    """
+    xy, z, takeoff = mission_route(mission, scenario)
+    if not math.isfinite(takeoff):
+        return None
+    ground = float(np.asarray(scenario.terrain.height_m(xy[:, :1]), dtype=float).reshape(-1)[0])
+    need = ground + float(scenario.altitude.clearance_m)
+    if takeoff >= need - _SLACK_M:
+        return None
+    home = mission.home_amsl_m
+    needed = math.ceil((need - home) * 10.0 - 1e-9) / 10.0
+    return (f"mission.takeoff_alt_m: the takeoff ends {takeoff - home:.4g} m above home, under the "
+            f"{scenario.altitude.clearance_m:g} m clearance at the first waypoint ({needed:.1f} m above home): "
+            f"the aircraft flies from the takeoff to it below the requested clearance; takeoff_alt_m >= "
+            f"{needed:.1f} avoids it")

@@ -57,7 +57,7 @@ import numpy as np
 from .errors import GcsplanError, InfeasibleError, PlanningError
 from .altitude_response import AltitudeResponse
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
-from .flown_clearance import PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance
+from .flown_clearance import PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance, takeoff_note
 from .mission.build import BuiltMission, mission_from_scenario
 from .mission.takeoff import TakeoffCheck, check_takeoff
 from .planner import ActiveBound, PathPlan, PlannerOptions, PlanningProblem, plan_path, problem_from_scenario
@@ -297,6 +297,9 @@ class _Run:
                 lambda t, sc_=lifted: mission_from_scenario(t, sc_, small_descent_m=response.glide_slope_min_m),
                 sc, response, speed_m_s,
                 first=(first, built), margin_m=margin)
+            note = takeoff_note(built.mission, sc)
+            if note is not None:
+                notes.append(note)
             if margin == 0.0 and PREDICTION_MARGIN_M > 0.0:
                 notes.insert(0, f"no room under the ceiling for the autopilot model's {PREDICTION_MARGIN_M:g} m margin:"
                                 " the predicted flight is held to the bare clearance")
