@@ -207,3 +207,12 @@ def test_a_scenario_contradicting_the_plans_vehicle_type_is_refused(tmp_path, ca
         " refusing to change it\n"
     )
     assert not out.exists()
+
+
+def test_an_item_no_writer_can_write_is_blamed_on_the_input_file_and_line(tmp_path, capsys):
+    src = tmp_path / "in.waypoints"
+    src.write_text(waypoints.dumps(small_mission()).replace("36.6000000000", "91.5"))
+    out = tmp_path / "out.plan"
+    assert main(["export", str(src), "--to", str(out)]) == 2
+    assert capsys.readouterr().err == f"gcsplan: error: {src}:5: lat_deg: must be within [-90, 90] degrees, got 91.5\n"
+    assert not out.exists()

@@ -41,7 +41,8 @@ from gcsplan.mission.formats import qgc_plan, read_mission, waypoints
 from gcsplan.mission.validate import validate_mission
 from gcsplan.rasters import check_voids, fill_voids, grid_terrain, open_dem, read_window
 from gcsplan.terrain import DelaunayTerrain
-from tests.mission_samples import ardupilot_mission, px4_mission, small_mission
+
+from mission_samples import ardupilot_mission, px4_mission, small_mission
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 T = TypeVar("T")

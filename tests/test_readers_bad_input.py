@@ -17,7 +17,8 @@ import pytest
 
 from gcsplan.errors import MissionFormatError
 from gcsplan.mission.formats import qgc_plan, read_mission, waypoints, write_mission
-from tests.mission_samples import small_mission
+
+from mission_samples import small_mission
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 WAYPOINTS = waypoints.dumps(small_mission())
