@@ -38,7 +38,10 @@ __all__ = [
     "PREDICTION_MARGIN_M",
     "FlownClearance",
     "mission_route",
+    "route_with_seqs",
+    "start_altitude_m",
     "predict_flown_clearance",
+    "predicted_along_track",
     "keep_flown_clearance",
     "flown_clearance_applies",
     "hold_flown_clearance",
@@ -90,10 +93,17 @@ def mission_route(mission: Mission, scenario: Scenario) -> tuple[NDArray[np.floa
     The NAV_WAYPOINT positions from the first one after the NAV_TAKEOFF (or the first one),
     metres east/north in ``scenario.frame`` and metres AMSL (relative and terrain frames
     converted); ``takeoff_amsl_m`` the takeoff's altitude AMSL, NaN without a takeoff.
-    Raises ``ValueError`` for a mission with fewer than two such waypoints or a frame it cannot
-    place.
+    Raises ``ValueError`` for a mission with fewer than two such waypoints.
     """
+    _, xy, z, takeoff = route_with_seqs(mission, scenario)
+    return xy, z, takeoff
+
+
+def route_with_seqs(mission: Mission, scenario: Scenario
+                    ) -> tuple[tuple[int, ...], NDArray[np.float64], NDArray[np.float64], float]:
+    """:func:`mission_route` with the mission seq of each route position first: ``(seqs, xy_m, amsl_m, takeoff)``."""
     home = mission.home_amsl_m
+    seqs: list[int] = []
     lat: list[float] = []
     lon: list[float] = []
     alt: list[float] = []
@@ -110,6 +120,7 @@ def mission_route(mission: Mission, scenario: Scenario) -> tuple[NDArray[np.floa
             continue
         if frame == MavFrame.GLOBAL_TERRAIN_ALT:
             terrain_rows.append(len(alt))
+        seqs.append(item.seq)
         lat.append(item.lat_deg)
         lon.append(item.lon_deg)
         alt.append(item.z_m + base)
@@ -121,7 +132,18 @@ def mission_route(mission: Mission, scenario: Scenario) -> tuple[NDArray[np.floa
     if terrain_rows:
         rows = np.array(terrain_rows)
         z[rows] += np.asarray(scenario.terrain.height_m(xy[:, rows]), dtype=float)
-    return xy, z, float(takeoff)
+    return tuple(seqs), xy, z, float(takeoff)
+
+
+def start_altitude_m(z: NDArray[np.float64], takeoff_amsl_m: float, scenario: Scenario,
+                     response: AltitudeResponse) -> float:
+    """Where the prediction starts at the first waypoint (metres AMSL): its altitude, or when the takeoff
+    ends lower, what a steady climb from the takeoff would have reached within the ramp lag (pessimistic)."""
+    start = float(z[0])
+    if math.isfinite(takeoff_amsl_m) and takeoff_amsl_m < start:
+        climb = min(scenario.vehicle.max_climb_m_s, response.climb_max_m_s)
+        start = max(takeoff_amsl_m, start - climb * response.ramp_lag_s)
+    return start
 
 
 def predict_flown_clearance(mission: Mission, scenario: Scenario, response: AltitudeResponse,
@@ -132,10 +154,7 @@ def predict_flown_clearance(mission: Mission, scenario: Scenario, response: Alti
     ``scenario``'s terrain, against ``scenario.altitude.clearance_m``.
     """
     xy, z, takeoff = mission_route(mission, scenario)
-    climb = scenario.vehicle.max_climb_m_s
-    start = float(z[0])
-    if math.isfinite(takeoff) and takeoff < start:
-        start = max(takeoff, start - min(climb, response.climb_max_m_s) * response.ramp_lag_s)
+    start = start_altitude_m(z, takeoff, scenario, response)
     prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
     seg = np.hypot(*np.diff(xy, axis=1))
     ends = np.concatenate(([0.0], np.cumsum(seg)))
@@ -317,7 +336,7 @@ def takeoff_note(mission: Mission, scenario: Scenario) -> str | None:
     means it flies that stretch below the requested clearance.  Names the takeoff altitude that
     avoids it (metres above home).
     """
-    xy, z, takeoff = mission_route(mission, scenario)
+    xy, _, takeoff = mission_route(mission, scenario)
     if not math.isfinite(takeoff):
         return None
     ground = float(np.asarray(scenario.terrain.height_m(xy[:, :1]), dtype=float).reshape(-1)[0])
@@ -330,3 +349,29 @@ def takeoff_note(mission: Mission, scenario: Scenario) -> str | None:
             f"{scenario.altitude.clearance_m:g} m clearance at the first waypoint ({needed:.1f} m above home): "
             f"the aircraft flies from the takeoff to it below the requested clearance; takeoff_alt_m >= "
             f"{needed:.1f} avoids it")
+
+
+def predicted_along_track(mission: Mission, scenario: Scenario, response: AltitudeResponse, speed_m_s: float,
+                          xy_m: NDArray[np.float64], target_seq: NDArray[np.int64]) -> NDArray[np.float64]:
+    """The predicted altitude (metres AMSL) at flown positions ``xy_m`` ``(2, n)`` flying to ``target_seq`` ``(n,)``.
+
+    Each sample is projected on the route leg it was flying (the one ending at ``target_seq``) and
+    given the prediction's altitude at that distance along the route; samples before the route
+    (the takeoff) or off it get NaN.
+    """
+    seqs, xy, z, takeoff = route_with_seqs(mission, scenario)
+    start = start_altitude_m(z, takeoff, scenario, response)
+    prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
+    seg = np.hypot(*np.diff(xy, axis=1))
+    ends = np.concatenate(([0.0], np.cumsum(seg)))
+    index = {s: k for k, s in enumerate(seqs)}
+    out = np.full(xy_m.shape[1], np.nan)
+    for j in range(xy_m.shape[1]):
+        k = index.get(int(target_seq[j]), 0)
+        if k < 1:
+            continue
+        a, d = xy[:, k - 1], xy[:, k] - xy[:, k - 1]
+        length = float(seg[k - 1])
+        u = 0.0 if length == 0.0 else min(max(float((xy_m[:, j] - a) @ d) / length, 0.0), length)
+        out[j] = float(prediction.flown_at(ends[k - 1] + u))
+    return out

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..altitude_response import AltitudeResponse
 from ..errors import (
     InputError,
     LinkTimeoutError,
@@ -47,6 +48,7 @@ from ..errors import (
     RehearsalError,
     RehearsalTimeoutError,
 )
+from ..flown_clearance import predicted_along_track
 from ..mission.items import MavCmd, MavFrame, Mission, canonical_frame
 from ..scenario import Autopilot, Scenario
 from .figures import (
@@ -150,6 +152,9 @@ class RehearsalResult:
     ``flight_time_s``: simulated time from arming to the end; ``wall_time_s``: real time of
     the whole run (SITL start to stop); ``speedup``: the SITL speed-up asked for;
     ``command``: the SITL command line; ``notes``: remarks (samples off the terrain, ...).
+    ``predicted_amsl_m`` ``(n,)``: the altitude the model of the autopilot
+    (:mod:`gcsplan.altitude_response`, ``response``) predicts there (NaN before the first
+    waypoint or without a model); ``from_prediction_m`` the flown altitude minus it.
     """
 
     waypoints: tuple[int, ...]
@@ -173,11 +178,23 @@ class RehearsalResult:
     speedup: float
     command: tuple[str, ...] = ()
     notes: tuple[str, ...] = field(default=())
+    predicted_amsl_m: NDArray[np.float64] | None = None
+    response: AltitudeResponse | None = None
 
     def __post_init__(self) -> None:
+        if self.predicted_amsl_m is None:
+            object.__setattr__(self, "predicted_amsl_m", np.full(len(self.track), np.nan))
         for name in ("xy_m", "distance_m", "terrain_m", "clearance_m", "past_first_waypoint", "horizontal_m",
-                     "vertical_m", "planned_amsl_m"):
+                     "vertical_m", "planned_amsl_m", "predicted_amsl_m"):
             object.__setattr__(self, name, _readonly(getattr(self, name)))
+
+    @property
+    def from_prediction_m(self) -> NDArray[np.float64]:
+        """Flown altitude minus the predicted one, metres ``(n,)`` (NaN where there is no prediction)."""
+        assert self.predicted_amsl_m is not None
+        out = self.track.amsl_m - self.predicted_amsl_m
+        out[~self.past_first_waypoint] = np.nan
+        return out
 
     @property
     def minimum_lat_lon_deg(self) -> tuple[float, float] | None:
@@ -219,12 +236,26 @@ class RehearsalResult:
             "vertical_deviation_m": {**stats(np.abs(vertical)),
                                      "most_below_plan": num(vertical.min()) if vertical.size else None,
                                      "most_above_plan": num(vertical.max()) if vertical.size else None},
+            "from_prediction_m": self._prediction_summary(num, stats),
             "flight_time_s": num(self.flight_time_s),
             "wall_time_s": num(self.wall_time_s),
             "speedup": self.speedup,
             "samples": len(self.track),
             "notes": list(self.notes),
         }
+
+    def _prediction_summary(self, num: Callable[[float], float | None],
+                            stats: Callable[[NDArray[np.float64]], dict[str, float | None]]) -> dict[str, Any] | None:
+        d = self.from_prediction_m
+        d = d[np.isfinite(d)]
+        if d.size == 0 or self.response is None:
+            return None
+        r = self.response
+        return {**stats(np.abs(d)), "most_below": num(d.min()), "most_above": num(d.max()),
+                "model": {"climb_max_m_s": r.climb_max_m_s, "sink_max_m_s": r.sink_max_m_s,
+                          "demand_time_constant_s": r.demand_time_constant_s,
+                          "glide_slope_min_m": r.glide_slope_min_m, "waypoint_radius_m": r.waypoint_radius_m,
+                          "tracking_lag_s": r.tracking_lag_s}}
 
     def below_requested_stretches(self) -> list[tuple[float, float, float]]:
         """Stretches past the first waypoint flown below the requested clearance: ``(from_m, to_m, lowest_m)``.
@@ -497,7 +528,8 @@ def _connect(process: Any, deadline: _Deadline) -> Any:
 def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.PathLike[str],
                      defaults: str | os.PathLike[str] | None = None, speedup: float = 10.0,
                      time_limit_s: float | None = None, position_rate_hz: float = 5.0,
-                     workdir: str | os.PathLike[str] | None = None, progress: Progress | None = None) -> RehearsalResult:
+                     workdir: str | os.PathLike[str] | None = None, progress: Progress | None = None,
+                     predict: bool = True) -> RehearsalResult:
     """Fly ``mission`` in the ArduPilot SITL executable ``sitl`` over ``scenario``'s terrain and measure it.
 
     ``defaults``: a SITL parameter file (``--defaults``, e.g. ArduPilot's ``plane.parm``);
@@ -505,7 +537,10 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
     whole run (default :func:`default_time_limit_s`); ``position_rate_hz``: the
     ``GLOBAL_POSITION_INT`` rate asked for, per simulated second; ``workdir``: where SITL
     runs (default a temporary directory, removed afterwards); ``progress(stage)`` is called
-    as each stage starts.  See the module docstring for the steps.
+    as each stage starts.  See the module docstring for the steps.  ``predict``: read the
+    autopilot's altitude-control parameters from the simulator once it answers
+    (:func:`~gcsplan.autopilot_limits.fetch_autopilot_limits`) and compare the flight with what
+    the model of :mod:`gcsplan.altitude_response` predicts for them (``result.from_prediction_m``).
 
     Raises :class:`InputError` (before anything starts) for a mission without a home or
     waypoints, a missing SITL binary or bad numbers; :class:`RehearsalTimeoutError` when the
@@ -513,6 +548,8 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
     when SITL dies or disarms mid-mission; :class:`LinkError` from the link.  SITL is always
     stopped before this returns or raises.
     """
+    from ..altitude_response import arduplane_response
+    from ..autopilot_limits import fetch_autopilot_limits
     from ..link import LinkOptions, upload_mission
     from ..link.sitl import SitlHome, SitlProcess, check_sitl_binary
 
@@ -541,6 +578,10 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
                 if link.target_autopilot != _MAV_AUTOPILOT_ARDUPILOTMEGA:
                     raise RehearsalError(f"rehearse: sitl: the simulator's heartbeat says MAV_AUTOPILOT "
                                          f"{link.target_autopilot}, not ArduPilot (3)")
+                response = None
+                if predict:
+                    say("read the autopilot's parameters")
+                    response = arduplane_response(fetch_autopilot_limits(link))
                 say("wait for home")
                 _wait_home(link, recorder, process, deadline)
                 say("upload")
@@ -574,7 +615,7 @@ def rehearse_mission(mission: Mission, scenario: Scenario, *, sitl: str | os.Pat
             command = tuple(process.command())
     return analyse(mission, scenario, recorder_track(recorder), reached=tuple(recorder.reached),
                    reached_times_s=tuple(recorder.reached_t), planned=(seqs, planned_xyz),
-                   wall_time_s=deadline.elapsed(), speedup=float(speedup), command=command)
+                   wall_time_s=deadline.elapsed(), speedup=float(speedup), command=command, response=response)
 
 
 def recorder_track(recorder: _Recorder) -> FlownTrack:
@@ -585,11 +626,13 @@ def recorder_track(recorder: _Recorder) -> FlownTrack:
 
 def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached: tuple[int, ...],
             reached_times_s: tuple[float, ...], planned: tuple[tuple[int, ...], NDArray[np.float64]] | None = None,
-            wall_time_s: float = math.nan, speedup: float = math.nan, command: tuple[str, ...] = ()) -> RehearsalResult:
+            wall_time_s: float = math.nan, speedup: float = math.nan, command: tuple[str, ...] = (),
+            response: AltitudeResponse | None = None) -> RehearsalResult:
     """The figures of a flown ``track`` of ``mission`` over ``scenario`` (no I/O: usable on a synthetic track).
 
     ``reached``/``reached_times_s``: the ``MISSION_ITEM_REACHED`` seqs in order and their
-    simulated times (seconds, the track's clock).
+    simulated times (seconds, the track's clock).  ``response``: the model of the autopilot whose
+    prediction the flight is compared with (none without).
     """
     waypoints = tuple(it.seq for it in mission.items[1:] if it.command == MavCmd.NAV_WAYPOINT)
     seqs, planned_xyz = planned if planned is not None else planned_positions(mission, scenario)
@@ -617,9 +660,17 @@ def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached:
     it = iter(reached)
     in_order = all(any(r == w for r in it) for w in waypoints)
     flight_time = float(track.time_s[-1] - track.time_s[0]) if len(track) else 0.0
+    predicted = np.full(len(track), np.nan)
+    if response is not None and len(track):
+        try:
+            predicted = predicted_along_track(mission, scenario, response, _speed_m_s(mission), xy, track.target_seq)
+        except ValueError as exc:  # a route the model cannot fly (fewer than two waypoints)
+            notes.append(f"no prediction of the flown altitude: {exc}")
+        predicted[~past] = np.nan
     return RehearsalResult(waypoints=waypoints, reached=reached, reached_times_s=reached_times_s, all_reached=in_order,
                            track=track, xy_m=xy, distance_m=distance, terrain_m=terrain, clearance_m=clearance,
                            past_first_waypoint=past, requested_clearance_m=scenario.altitude.clearance_m,
                            minimum=minimum, fraction_below=fraction, horizontal_m=horizontal, vertical_m=vertical,
                            planned_amsl_m=planned_amsl, flight_time_s=flight_time, wall_time_s=wall_time_s,
-                           speedup=speedup, command=command, notes=tuple(notes))
+                           speedup=speedup, command=command, notes=tuple(notes), predicted_amsl_m=predicted,
+                           response=response)
