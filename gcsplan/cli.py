@@ -131,7 +131,7 @@ def _output_dir(text: str, flag: str) -> Path:
         try:
             os.lstat(probe)
             break
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # missing, or under a file: look further up
             if probe.parent == probe:
                 break
             probe = probe.parent
