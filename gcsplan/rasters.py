@@ -162,7 +162,10 @@ def source_paths(path: Path) -> tuple[Path, ...]:
     """
     if not path.is_dir():
         return (path,)
-    found = tuple(sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in RASTER_SUFFIXES))
+    try:
+        found = tuple(sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in RASTER_SUFFIXES))
+    except OSError as exc:
+        raise _error(str(path), "directory", f"cannot list it: {exc.strerror or exc}") from None
     if not found:
         raise _error(str(path), "directory", f"holds no raster file ({', '.join(RASTER_SUFFIXES)})")
     return found

@@ -499,3 +499,16 @@ def test_the_largest_mission_mavlink_can_number_is_within_the_size_limit():
                       cruise_speed_m_s=18.5)
     size = len(qgc_plan.dumps(mission).encode())  # the larger format: 38 MB; .waypoints 4.5 MB
     assert size < 0.7 * MAX_MISSION_BYTES, size
+
+
+def test_a_directory_that_cannot_be_listed_is_one_line(tmp_path, monkeypatch):
+    from gcsplan.errors import TerrainDataError
+    from gcsplan.rasters import source_paths
+
+    def refuse(self):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "iterdir", refuse)  # chmod 000 does not stop root, who runs CI here
+    with pytest.raises(TerrainDataError) as info:
+        source_paths(tmp_path)
+    assert one_line(info.value) == f"{tmp_path}: directory: cannot list it: Permission denied"
