@@ -174,7 +174,8 @@ def limit_changes(
     on the envelope: ``altitude.ceiling_m >=``, ``altitude.clearance_m <=`` (when a clearance
     of at least 0 suffices), ``vehicle.max_climb_m_s >=`` and ``vehicle.max_descent_m_s >=``
     (when a rate suffices), ``vehicle.speed_m_s[0] <=`` (when a slower speed suffices and
-    still meets the time and length limits).  Empty when the path is flyable already.
+    still meets the time and length limits), ``vehicle.flight_time_s[1] >=`` (when an admissible
+    slower speed suffices but takes longer than ``max_time_s``).  Empty when the path is flyable already.
     """
     here = limits.check(stations, speed_m_s)
     if here.ok:
@@ -201,8 +202,11 @@ def limit_changes(
         if slower.speed_m_s is not None:
             v = math.floor(slower.speed_m_s * 10.0 + 1e-9) / 10.0
             check = limits.check(stations, v) if v >= floor else None
-            if (check is not None and check.ok and v < min_speed_m_s
-                    and _TIME_MARGIN * check.length_3d_m / v <= max_time_s
-                    and _TIME_MARGIN * check.length_3d_m <= max_length_m):
-                out.append(LimitChange(key="vehicle.speed_m_s[0]", relation="<=", value=v))
+            if check is not None and check.ok and _TIME_MARGIN * check.length_3d_m <= max_length_m:
+                time_s = _TIME_MARGIN * check.length_3d_m / v
+                if v < min_speed_m_s and time_s <= max_time_s:
+                    out.append(LimitChange(key="vehicle.speed_m_s[0]", relation="<=", value=v))
+                elif v >= min_speed_m_s and time_s > max_time_s:
+                    # An admissible speed flies it, only slower than the longest flight time allows.
+                    out.append(LimitChange(key="vehicle.flight_time_s[1]", relation=">=", value=math.ceil(time_s * 10.0) / 10.0))
     return tuple(out)

@@ -343,8 +343,9 @@ class _Run:
                     plan = self.plan(problem, penalties)
                 except InfeasibleError as exc:
                     raise InfeasibleError(
-                        f"vehicle.flight_time_s: the path is flyable only at {cap:.4g} m/s or slower (the terrain),"
-                        f" and no path within the limits flies at that speed: {exc}") from None
+                        f"vehicle.flight_time_s: the path ({plan.path_length_m:.6g} m) is flyable only at {cap:.4g} m/s"
+                        f" or slower (the terrain), where it takes at least {plan.path_length_m / cap:.6g} s, and no"
+                        f" path within the limits flies at that speed: {exc}") from None
                 continue
             speed = float(found.speed_m_s)  # type: ignore[arg-type]
             flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
@@ -425,6 +426,7 @@ _CHANGE_FIELDS = {
     "vehicle.max_climb_m_s": ("vehicle", "max_climb_m_s"),
     "vehicle.max_descent_m_s": ("vehicle", "max_descent_m_s"),
     "vehicle.speed_m_s[0]": ("vehicle", "speed_min_m_s"),
+    "vehicle.flight_time_s[1]": ("vehicle", "flight_time_max_s"),
 }
 
 # Rounds of planning again with a suggested change, each taking the value the re-plan asks for.

@@ -97,6 +97,21 @@ def test_a_slower_speed_is_not_suggested_when_it_breaks_the_flight_time():
     assert "vehicle.speed_m_s[0]" not in {c.key for c in changes}
 
 
+def test_a_longer_flight_time_is_suggested_when_an_admissible_slower_speed_flies_it():
+    # V1 = 5 m/s is below v* (flyable), but v* takes longer than T2 = 500 s: only T2 has to change.
+    changes = {c.key: c for c in limit_changes(STATIONS, LIMITS, 20.0, min_speed_m_s=5.0, max_time_s=500.0,
+                                               max_length_m=math.inf)}
+    assert "vehicle.speed_m_s[0]" not in changes
+    change = changes["vehicle.flight_time_s[1]"]
+    v = fastest_flyable_speed(STATIONS, LIMITS, 0.1, 20.0).speed_m_s
+    length_3d = LIMITS.check(STATIONS, math.floor(v * 10.0 + 1e-9) / 10.0).length_3d_m
+    assert change.relation == ">=" and change.value > 500.0
+    # 1 % margin over L / v at v rounded down to 0.1 m/s; v is v* of the ramp's closed form.
+    assert change.value == pytest.approx(1.01 * length_3d / (math.floor(v * 10.0 + 1e-9) / 10.0), abs=0.1)
+    assert change.value == pytest.approx(1.01 * 10_000.0 / _v_star(), rel=0.02)  # L3 a little over 10 km
+    assert str(change) == f"vehicle.flight_time_s[1] >= {change.value:.1f}"
+
+
 def test_no_change_for_a_flyable_path_and_the_text_of_one():
     assert limit_changes(STATIONS, LIMITS, 10.0, min_speed_m_s=5.0, max_time_s=math.inf, max_length_m=math.inf) == ()
     assert str(LimitChange(key="altitude.ceiling_m", relation=">=", value=411.04)) == "altitude.ceiling_m >= 411.0"
