@@ -772,6 +772,22 @@ def _rally_points(top: _Table, frame: LocalFrame, unit_m: float) -> tuple[RallyP
     return tuple(points)
 
 
+def _item_resolution_m(frame: LocalFrame) -> float:
+    """Metres of 1e-7 degree of latitude at the frame's origin: the step of a MISSION_ITEM_INT position.
+
+    A mission tolerance below it cannot be kept once the items are uploaded (and a tolerance
+    of 1e-60 m made the legs' terrain checks sample without end).
+    """
+    _x, y = frame.geodetic_to_enu(frame.origin_lat_deg + 1e-7, frame.origin_lon_deg)
+    return abs(float(y))
+
+
+def _at_least(low: float, unit: str) -> Callable[[float], str | None]:
+    def check(v: float) -> str | None:
+        return None if math.isfinite(v) and v >= low else f"must be >= {low:.3g} {unit}"
+    return check
+
+
 _ITEMS_NEEDED = {
     Autopilot.ARDUPILOT: "home, takeoff, speed change, a waypoint at the start and at the goal, the end action",
     Autopilot.PX4: "takeoff, speed change, a waypoint at the start and at the goal, the end action",
@@ -895,7 +911,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
             raise mt.error("max_items", f"must be >= {fewest} for this mission ({_ITEMS_NEEDED[autopilot]}), got {max_items}")
         mission = MissionOptions(
             autopilot=autopilot,
-            tolerance_m=mt.number("tolerance_m", 10.0, check=_positive),
+            tolerance_m=mt.number("tolerance_m", 10.0, check=_at_least(_item_resolution_m(frame), "m, the position"
+                                  " resolution of a MISSION_ITEM_INT (1e-7 degree of latitude here)")),
             max_items=max_items,
             takeoff_alt_m=mt.number("takeoff_alt_m", 30.0, check=_positive),
             end=EndAction(mt.string("end", "rtl", choices=tuple(e.value for e in EndAction))),

@@ -208,7 +208,8 @@ BAD = [
     ("ceiling_m = 300.0", "ceiling_m = 40.0", "s.toml: altitude.ceiling_m: must be > clearance_m (50.0), got 40.0"),
     ('frame = "relative"', 'frame = "agl"', "s.toml: altitude.frame: must be one of 'amsl', 'relative', 'terrain', got 'agl'"),
     ('autopilot = "ardupilot"', 'autopilot = "inav"', "s.toml: mission.autopilot: must be one of 'ardupilot', 'px4', got 'inav'"),
-    ("tolerance_m = 10.0", "tolerance_m = 0.0", "s.toml: mission.tolerance_m: must be > 0, got 0.0"),
+    ("tolerance_m = 10.0", "tolerance_m = 0.0", ("s.toml: mission.tolerance_m: must be >= 0.0111 m, the position resolution of a MISSION_ITEM_INT"
+                                                 " (1e-7 degree of latitude here), got 0.0")),
     ("max_items = 700", "max_items = 7.5", "s.toml: mission.max_items: must be an integer, got 7.5"),
     ("max_items = 700", "max_items = 1", "s.toml: mission.max_items: must be >= 6 for this mission (home, takeoff, speed change, a waypoint at the start and at the goal, the end action), got 1"),
     ('end = "rtl"', 'end = "crash"', "s.toml: mission.end: must be one of 'land', 'rtl', 'loiter', got 'crash'"),

@@ -275,3 +275,15 @@ def test_a_longest_path_whose_square_overflows_names_the_key_that_sets_it(old, n
                    " the planner searches paths up to three times that, 6e+154 m, beyond 1.34e+154 m (its square must"
                    " be a double)")
     assert error_of(text) == message
+
+
+def test_a_tolerance_below_a_mission_items_resolution_is_refused():
+    from pyproj import Geod
+
+    # 1e-7 degree of latitude at the origin, by an independent geodesic: about 1.11 cm.
+    step_m = Geod(ellps="WGS84").inv(-84.25, 36.59, -84.25, 36.59 + 1e-7)[2]
+    assert step_m == pytest.approx(0.0111, abs=1e-4)
+    assert error_of(with_(SEED, "tolerance_m = 0.1", "tolerance_m = 1e-60")) == (
+        f"s.toml: mission.tolerance_m: must be >= {step_m:.3g} m, the position resolution of a MISSION_ITEM_INT"
+        " (1e-7 degree of latitude here), got 1e-60")
+    assert parse(with_(SEED, "tolerance_m = 0.1", "tolerance_m = 0.012")).mission.tolerance_m == 0.012
