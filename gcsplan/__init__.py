@@ -32,6 +32,17 @@ from .errors import (
 )
 
 if TYPE_CHECKING:  # what the lazy names below are, for type checkers
+    from .altitude_response import AltitudeResponse, PredictedAltitudes, arduplane_response, predict_altitudes
+    from .autopilot_limits import (
+        AutopilotLimits,
+        LimitMismatch,
+        capped_vehicle,
+        compare_with_scenario,
+        fetch_autopilot_limits,
+        limits_from_parm_file,
+        read_parm_file,
+    )
+    from .flown_clearance import FlownClearance, hold_flown_clearance, predict_flown_clearance
     from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
     from .geo import LocalFrame, geodesic_distance_m
     from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
@@ -141,6 +152,21 @@ _LAZY: dict[str, str] = {
     "MissionPlan": ".pipeline",
     "SpeedChoice": ".pipeline",
     "plan_mission": ".pipeline",
+    # the autopilot: its limits and its altitude control
+    "AutopilotLimits": ".autopilot_limits",
+    "LimitMismatch": ".autopilot_limits",
+    "capped_vehicle": ".autopilot_limits",
+    "compare_with_scenario": ".autopilot_limits",
+    "fetch_autopilot_limits": ".autopilot_limits",
+    "limits_from_parm_file": ".autopilot_limits",
+    "read_parm_file": ".autopilot_limits",
+    "AltitudeResponse": ".altitude_response",
+    "PredictedAltitudes": ".altitude_response",
+    "arduplane_response": ".altitude_response",
+    "predict_altitudes": ".altitude_response",
+    "FlownClearance": ".flown_clearance",
+    "hold_flown_clearance": ".flown_clearance",
+    "predict_flown_clearance": ".flown_clearance",
     # rehearsal (SITL)
     "ClearanceMinimum": ".rehearsal",
     "FlownTrack": ".rehearsal",
@@ -344,4 +370,19 @@ __all__ = [
     "RehearsalResult",
     "FlownTrack",
     "ClearanceMinimum",
+    # the autopilot: its limits and its altitude control
+    "AutopilotLimits",
+    "LimitMismatch",
+    "limits_from_parm_file",
+    "read_parm_file",
+    "fetch_autopilot_limits",
+    "compare_with_scenario",
+    "capped_vehicle",
+    "AltitudeResponse",
+    "PredictedAltitudes",
+    "arduplane_response",
+    "predict_altitudes",
+    "FlownClearance",
+    "predict_flown_clearance",
+    "hold_flown_clearance",
 ]

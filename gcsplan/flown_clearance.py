@@ -352,15 +352,18 @@ def takeoff_note(mission: Mission, scenario: Scenario) -> str | None:
 
 
 def predicted_along_track(mission: Mission, scenario: Scenario, response: AltitudeResponse, speed_m_s: float,
-                          xy_m: NDArray[np.float64], target_seq: NDArray[np.int64]) -> NDArray[np.float64]:
+                          xy_m: NDArray[np.float64], target_seq: NDArray[np.int64], *,
+                          start_amsl_m: float | None = None) -> NDArray[np.float64]:
     """The predicted altitude (metres AMSL) at flown positions ``xy_m`` ``(2, n)`` flying to ``target_seq`` ``(n,)``.
 
     Each sample is projected on the route leg it was flying (the one ending at ``target_seq``) and
     given the prediction's altitude at that distance along the route; samples before the route
-    (the takeoff) or off it get NaN.
+    (the takeoff) or off it get NaN.  ``start_amsl_m``: the altitude at the first waypoint the
+    prediction starts from (a flight's own, to compare a flight with the model; default the
+    planner's pessimistic start, :func:`start_altitude_m`).
     """
     seqs, xy, z, takeoff = route_with_seqs(mission, scenario)
-    start = start_altitude_m(z, takeoff, scenario, response)
+    start = start_altitude_m(z, takeoff, scenario, response) if start_amsl_m is None else float(start_amsl_m)
     prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
     seg = np.hypot(*np.diff(xy, axis=1))
     ends = np.concatenate(([0.0], np.cumsum(seg)))

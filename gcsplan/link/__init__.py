@@ -11,6 +11,7 @@ from .api import clear_mission, download_mission, upload_mission, verify_mission
 from .codec import MissionResult
 from .connection import Connection
 from .options import LinkOptions, read_signing_key
+from .params import read_parameters
 from .protocol import ClearResult, DownloadResult, UploadResult
 from .pymavlink_transport import PymavlinkConnection, open_connection
 from .verify import ItemMismatch, VerifyResult
@@ -31,4 +32,5 @@ __all__ = [
     "VerifyResult",
     "ItemMismatch",
     "MissionResult",
+    "read_parameters",
 ]

@@ -663,7 +663,10 @@ def analyse(mission: Mission, scenario: Scenario, track: FlownTrack, *, reached:
     predicted = np.full(len(track), np.nan)
     if response is not None and len(track):
         try:
-            predicted = predicted_along_track(mission, scenario, response, _speed_m_s(mission), xy, track.target_seq)
+            # From the altitude the vehicle had at the first waypoint: the model predicts the route, not the takeoff.
+            start = float(track.amsl_m[int(np.argmax(past))]) if past.any() else None
+            predicted = predicted_along_track(mission, scenario, response, _speed_m_s(mission), xy, track.target_seq,
+                                              start_amsl_m=start)
         except ValueError as exc:  # a route the model cannot fly (fewer than two waypoints)
             notes.append(f"no prediction of the flown altitude: {exc}")
         predicted[~past] = np.nan
