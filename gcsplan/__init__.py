@@ -42,8 +42,8 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         limits_from_parm_file,
         read_parm_file,
     )
-    from .flown_clearance import FlownClearance, hold_flown_clearance, predict_flown_clearance
     from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
+    from .flown_clearance import FlownClearance, hold_flown_clearance, predict_flown_clearance
     from .geo import LocalFrame, geodesic_distance_m
     from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
     from .link import (
