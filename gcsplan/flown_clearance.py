@@ -10,8 +10,7 @@ the requested clearance plus the model's measured error (:data:`PREDICTION_MARGI
 
 Only the part of the flight past the first waypoint after the takeoff is held to it (the takeoff
 climb and the turn onto the route are the takeoff check's business,
-:mod:`gcsplan.mission.takeoff`); the prediction starts there at the altitude a steady climb from
-the takeoff altitude would have reached (at most the waypoint's), a pessimistic start.
+:mod:`gcsplan.mission.takeoff`); the prediction starts there (:func:`start_altitude_m`).
 """
 
 from __future__ import annotations
@@ -135,14 +134,19 @@ def route_with_seqs(mission: Mission, scenario: Scenario
     return tuple(seqs), xy, z, float(takeoff)
 
 
-def start_altitude_m(z: NDArray[np.float64], takeoff_amsl_m: float, scenario: Scenario,
-                     response: AltitudeResponse) -> float:
-    """Where the prediction starts at the first waypoint (metres AMSL): its altitude, or when the takeoff
-    ends lower, what a steady climb from the takeoff would have reached within the ramp lag (pessimistic)."""
+def start_altitude_m(xy: NDArray[np.float64], z: NDArray[np.float64], takeoff_amsl_m: float,
+                     scenario: Scenario) -> float:
+    """Where the prediction starts at the first waypoint (metres AMSL).
+
+    Its altitude, when the takeoff ends at or above the clearance there (the turn onto the route
+    climbs towards it); else the takeoff's altitude: the aircraft may reach the first waypoint no
+    higher (:func:`takeoff_note` says so).
+    """
     start = float(z[0])
     if math.isfinite(takeoff_amsl_m) and takeoff_amsl_m < start:
-        climb = min(scenario.vehicle.max_climb_m_s, response.climb_max_m_s)
-        start = max(takeoff_amsl_m, start - climb * response.ramp_lag_s)
+        ground = float(np.asarray(scenario.terrain.height_m(xy[:, :1]), dtype=float).reshape(-1)[0])
+        if takeoff_amsl_m < ground + float(scenario.altitude.clearance_m) - _SLACK_M:
+            start = takeoff_amsl_m
     return start
 
 
@@ -154,7 +158,7 @@ def predict_flown_clearance(mission: Mission, scenario: Scenario, response: Alti
     ``scenario``'s terrain, against ``scenario.altitude.clearance_m``.
     """
     xy, z, takeoff = mission_route(mission, scenario)
-    start = start_altitude_m(z, takeoff, scenario, response)
+    start = start_altitude_m(xy, z, takeoff, scenario)
     prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
     seg = np.hypot(*np.diff(xy, axis=1))
     ends = np.concatenate(([0.0], np.cumsum(seg)))
@@ -363,7 +367,7 @@ def predicted_along_track(mission: Mission, scenario: Scenario, response: Altitu
     planner's pessimistic start, :func:`start_altitude_m`).
     """
     seqs, xy, z, takeoff = route_with_seqs(mission, scenario)
-    start = start_altitude_m(z, takeoff, scenario, response) if start_amsl_m is None else float(start_amsl_m)
+    start = start_altitude_m(xy, z, takeoff, scenario) if start_amsl_m is None else float(start_amsl_m)
     prediction = predict_altitudes(xy, z, speed_m_s, response, home_amsl_m=mission.home_amsl_m, start_amsl_m=start)
     seg = np.hypot(*np.diff(xy, axis=1))
     ends = np.concatenate(([0.0], np.cumsum(seg)))
