@@ -465,7 +465,25 @@ def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float, required
     x = _length_m(t, "x", unit_m, _finite)
     y = _length_m(t, "y", unit_m, _finite)
     t.finish()
+    if name in ("start", "goal"):
+        _check_mappable(parent, name, frame, x, y)
     return x, y
+
+
+def _check_mappable(parent: _Table, name: str, frame: LocalFrame, x: float, y: float) -> None:
+    """Refuse a start or goal ``(x, y)`` (metres) that the local frame cannot map to a mission position.
+
+    The mission needs its latitude and longitude: they must be finite, and the round trip back
+    to the frame must land within a MISSION_ITEM_INT's resolution (:func:`_item_resolution_m`);
+    the transverse Mercator frame breaks down some 10 000 km from its origin.
+    """
+    with np.errstate(all="ignore"):
+        lat, lon = (float(v) for v in frame.enu_to_geodetic(x, y))
+        back = frame.geodetic_to_enu(lat, lon) if math.isfinite(lat) and math.isfinite(lon) else (math.inf, math.inf)
+    miss = math.hypot(float(back[0]) - x, float(back[1]) - y)
+    if not miss <= _item_resolution_m(frame):
+        raise parent.error(name, f"({x:.6g}, {y:.6g}) m is too far from frame.origin for the local frame: it has no"
+                                 " latitude and longitude a mission item can hold")
 
 
 def _length_m(t: _Table, name: str, unit_m: float, check: Callable[[float], str | None],

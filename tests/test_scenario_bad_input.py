@@ -83,6 +83,9 @@ def test_threat_parameters_out_of_the_range_of_a_double(old, new, message):
     text = with_(SEED, old, new)
     if message is None:  # 1e-300 per unit squared is 1e-340 /m^2 with 1e20 m units: it underflows to 0
         text = with_(text, 'units = "m"', "units = 1e20")
+        # Ends in degrees: at 1e20 m per unit, x = -3 lies beyond the local frame.
+        text = with_(with_(text, "start = { x = -3.0, y = -4.0 }", "start = { lat = 36.58, lon = -84.26 }"),
+                     "goal = { x = 3.0, y = 3.0 }", "goal = { lat = 36.6, lon = -84.24 }")
         message = "s.toml: threats[0].c: must be > 0, got 0.0 (lengths in metres: frame.units is 1e+20 m)"
     assert error_of(text) == message
 
@@ -122,9 +125,10 @@ def test_every_length_is_checked_finite_after_conversion_to_metres(old, new, key
     assert error_of(text) == f"s.toml: {key}: {value} frame units (1000.0 m each) is beyond the range of a double in metres"
 
 
-def test_ends_whose_distance_overflows_name_route_goal():
+def test_ends_whose_distance_would_overflow_are_beyond_the_local_frame():
     text = with_(with_(SEED, "start = { x = -3.0", "start = { x = -1e308"), "goal = { x = 3.0", "goal = { x = 1e308")
-    assert error_of(text) == "s.toml: route.goal: its distance from route.start is beyond the range of a double in metres"
+    assert error_of(text) == ("s.toml: route.start: (-1e+308, -4) m is too far from frame.origin for the local frame:"
+                              " it has no latitude and longitude a mission item can hold")
 
 
 def test_an_integer_beyond_a_double_is_a_number_error():
@@ -263,17 +267,14 @@ def test_a_3d_trajectory_over_the_length_limit_names_route_max_length_not_the_ti
     ("speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [0.0, 1e300]",
      ("s.toml: vehicle.flight_time_s[1]: with vehicle.speed_m_s[1] = 4.0, makes the longest path 4e+300 m,"
       " beyond 1.34e+154 m (its square must be a double)")),
-    ("[vehicle]", "[vehicle]", None),
+    ("speed_m_s = [2.0, 4.0]", "speed_m_s = [2.0, 4.0]\nflight_time_s = [1e160, inf]",
+     ("s.toml: vehicle.flight_time_s[0]: with vehicle.speed_m_s[0] = 2.0, makes the longest path 6e+160 m,"
+      " beyond 1.34e+154 m (its square must be a double)")),
     ("max_length = 14.561", "max_length = 1e300", ("s.toml: route.max_length: makes the longest path 1e+300 m, beyond"
                                                    " 1.34e+154 m (its square must be a double)")),
 ])
 def test_a_longest_path_whose_square_overflows_names_the_key_that_sets_it(old, new, message):
     text = with_(SEED if "max_length" in old else with_(SEED, "max_length = 14.561", ""), old, new)
-    if message is None:  # no max_length, no flight time limit: three times |AB| bounds the search
-        text = with_(with_(text, "start = { x = -3.0", "start = { x = -1e154"), "goal = { x = 3.0", "goal = { x = 1e154")
-        message = ("s.toml: route.goal: is 2e+154 m from route.start: with no route.max_length or longest flight time"
-                   " the planner searches paths up to three times that, 6e+154 m, beyond 1.34e+154 m (its square must"
-                   " be a double)")
     assert error_of(text) == message
 
 
@@ -287,3 +288,12 @@ def test_a_tolerance_below_a_mission_items_resolution_is_refused():
         f"s.toml: mission.tolerance_m: must be >= {step_m:.3g} m, the position resolution of a MISSION_ITEM_INT"
         " (1e-7 degree of latitude here), got 1e-60")
     assert parse(with_(SEED, "tolerance_m = 0.1", "tolerance_m = 0.012")).mission.tolerance_m == 0.012
+
+
+def test_an_end_beyond_the_local_frames_reach_is_refused():
+    # 2e7 m (half the Earth's circumference) east: the transverse Mercator frame has no latitude for it.
+    text = with_(SEED, "goal = { x = 3.0", "goal = { x = 2e7")
+    assert error_of(text) == ("s.toml: route.goal: (2e+07, 3) m is too far from frame.origin for the local frame:"
+                              " it has no latitude and longitude a mission item can hold")
+    # 1000 km is far, but the frame maps it (round trip well below the 1.1 cm resolution).
+    assert parse(with_(with_(SEED, "goal = { x = 3.0", "goal = { x = 1e6"), "max_length = 14.561", "")).goal_xy_m[0] == 1e6
