@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from .trajectory import PathStations, Trajectory, TrajectoryOptions
 
 __all__ = [
+    "FLOWN_SLACK_M",
     "PREDICTION_MARGIN_M",
     "FlownClearance",
     "mission_route",
@@ -55,7 +56,8 @@ _SAMPLE_M = 10.0
 # A raise of the floor by d at a station raises the predicted flight there by less than d (the lag
 # averages over the climb before it): each round raises by this multiple of the deficit.
 _OVERSHOOT = 1.5
-_SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it  # terrain samples along the legs, metres apart at most
+_SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it
+FLOWN_SLACK_M = _SLACK_M  # terrain samples along the legs, metres apart at most
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

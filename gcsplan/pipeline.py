@@ -57,7 +57,7 @@ import numpy as np
 from .errors import GcsplanError, InfeasibleError, PlanningError
 from .altitude_response import AltitudeResponse
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
-from .flown_clearance import PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance, takeoff_note
+from .flown_clearance import FLOWN_SLACK_M, PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance, takeoff_note
 from .mission.build import BuiltMission, mission_from_scenario
 from .mission.takeoff import TakeoffCheck, check_takeoff
 from .planner import ActiveBound, PathPlan, PlannerOptions, PlanningProblem, plan_path, problem_from_scenario
@@ -87,7 +87,8 @@ class SpeedChoice:
     is flyable, ``(slowest admissible, fastest flyable)``; ``limited_by`` what holds the speed
     down: ``"max_speed"`` (the top of ``vehicle.speed_m_s``), ``"min_flight_time"`` (``Ṽ / T1``),
     or the terrain: ``"climb"`` / ``"descent"`` (the stretch just above the speed needs a
-    steeper climb or descent) or ``"band"`` (ceiling below clearance); ``limited_at_m`` the
+    steeper climb or descent) or ``"band"`` (ceiling below clearance); ``"autopilot"``: faster,
+    the autopilot's altitude lag takes it under the clearance (step 6); ``limited_at_m`` the
     horizontal distance along the path (m) of that stretch's worst point, None when it is not
     the terrain; ``evaluations`` the envelopes the search computed.
     """
@@ -307,6 +308,38 @@ class _Run:
             return traj
         return bare
 
+    def short_of_clearance(self, traj: Trajectory) -> Optional[FlownClearance]:
+        """The prediction of ``traj``'s flight when step 6 could not make it keep the clearance, else None."""
+        held = self.held.get(id(traj))
+        if held is None or held[0] is not traj:
+            return None
+        predicted = held[2]
+        return predicted if predicted.minimum_m < predicted.requested_m - FLOWN_SLACK_M else None
+
+    def slower_for_autopilot(self, stations: PathStations, speed_m_s: float, low_m_s: float,
+                             traj: Trajectory) -> Optional[tuple[float, Trajectory, float]]:
+        """A slower admissible speed whose placed trajectory keeps the clearance as flown, when ``traj``'s
+        does not: ``(speed, trajectory, where the faster one fell short)``, or None.  Slower, the climb
+        limits are steeper gradients and the autopilot's lag a shorter distance (steps of
+        :data:`_BUILD_STEPS`)."""
+        short = self.short_of_clearance(traj)
+        if short is None:
+            return None
+        for step in _BUILD_STEPS:
+            v = speed_m_s * (1.0 - step)
+            if v < low_m_s:
+                break
+            try:
+                again = self.lift(stations, v)
+            except (InfeasibleError, PlanningError):
+                continue
+            if self.short_of_clearance(again) is None:  # the 3D length is judged by the caller (step 3)
+                self.notes.append(f"flown at {v:.4g} m/s instead of {speed_m_s:.4g} m/s: at the faster speed the autopilot "
+                                  f"is predicted to fly as low as {short.minimum_m:.1f} m above the terrain "
+                                  f"({short.minimum_at_m:.0f} m along the route) and the climbs cannot start earlier")
+                return v, again, short.minimum_at_m
+        return None
+
     def mission(self, traj: Trajectory) -> BuiltMission:
         """The mission of ``traj``: the one step 6 built for it, else built here."""
         held = self.held.get(id(traj))
@@ -348,9 +381,13 @@ class _Run:
                         f" path within the limits flies at that speed: {exc}") from None
                 continue
             speed = float(found.speed_m_s)  # type: ignore[arg-type]
-            flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
             traj = self.lift(stations, speed)
             choice = _speed_choice(found, v2, problem.speed_range_m_s[1], held)
+            slower = self.slower_for_autopilot(stations, speed, low, traj)
+            if slower is not None:
+                speed, traj, at_m = slower
+                choice = replace(choice, speed_m_s=speed, limited_by="autopilot", limited_at_m=at_m)
+            flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
             limit = _length_limit_3d(sc, speed)
             if traj.length_3d_m <= limit * (1.0 + 1e-6) or attempt == self.max_replans:
                 return _Flight(plan=flown, problem=problem, stations=stations, trajectory=traj, speed=choice)
