@@ -90,7 +90,9 @@ def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]
     ``takeoff_min_height_m``); the terrain's vertical reference and the cells read from its
     files (``terrain_vertical_reference``, ``terrain_cells_read``, null for a function or a
     point set); the trajectory's figures; the mission's item count, deviation,
-    leg clearance and frame.
+    leg clearance and frame; the clearance the autopilot is predicted to keep flying it
+    (``predicted_min_clearance_m``, ``predicted_min_clearance_at_m`` along the route,
+    ``predicted_fraction_below_requested``; null when it was planned without a model).
     """
     from .trajectory import trajectory_summary
 
@@ -120,6 +122,10 @@ def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]
         "min_leg_clearance_m": simp.min_leg_clearance_m,
         "altitude_frame": str(built.altitude_frame),
         "autopilot": str(built.mission.autopilot),
+        # The clearance the autopilot is predicted to keep (pipeline step 6); null without a model.
+        "predicted_min_clearance_m": None if result.flown is None else round(result.flown.minimum_m, 3),
+        "predicted_min_clearance_at_m": None if result.flown is None else round(result.flown.minimum_at_m, 3),
+        "predicted_fraction_below_requested": None if result.flown is None else round(result.flown.fraction_below, 4),
         "notes": list(result.notes) + list(built.mission.notes),
         "timings_s": {name: round(t, 6) for name, t in _merge(result.timings_s)},
     })
@@ -146,7 +152,8 @@ def mission_human_summary(result: MissionPlan) -> str:
         (f"risk               {traj.risk_3d:.4g} (2D plan {plan.risk:.4g}), success probability"
          f" {math.exp(-traj.risk_3d):.3f}"),
         (f"clearance          {traj.min_clearance_m:.1f} .. {traj.max_clearance_m:.1f} m above terrain;"
-         f" along legs >= {built.simplification.min_leg_clearance_m:.1f} m"),
+         f" along legs >= {built.simplification.min_leg_clearance_m:.1f} m"
+         + ("" if result.flown is None else f"; as the autopilot flies >= {result.flown.minimum_m:.1f} m (predicted)")),
         (f"mission            {len(built.mission)} items ({built.mission.autopilot}, {built.altitude_frame} altitudes),"
          f" within {built.max_deviation_m:.2f} m of the trajectory"),
     ))
