@@ -10,6 +10,7 @@ length a terminal can show.
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 from .errors import InputError
@@ -51,13 +52,21 @@ def read_input_bytes(path: str | os.PathLike[str], *, what: str = "file",
 
     ``what`` names the kind of file in messages ("scenario", "mission file").  Raises ``error``
     (an :class:`~gcsplan.errors.InputError` subclass) with one line naming the file when it does
-    not exist, is a directory, cannot be read, or holds more than ``max_bytes`` bytes (read in
-    bounded chunks, so a device or pipe that never ends is refused too).
+    not exist, is a directory, a named pipe or a socket (opening a pipe with no writer would
+    block), cannot be read, or holds more than ``max_bytes`` bytes (one bounded read, so a device
+    that never ends, such as ``/dev/zero``, is refused too).
     """
     p = Path(path)
     name = os.fspath(path)
     if p.is_dir():
         raise error(f"{name}: is a directory, not a {what}")
+    try:
+        mode = p.stat().st_mode
+    except OSError:
+        mode = 0  # missing or unreadable: open() below says which
+    if stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode):
+        # Opening a FIFO with no writer blocks for ever; a socket cannot be opened.
+        raise error(f"{name}: is a {'named pipe' if stat.S_ISFIFO(mode) else 'socket'}, not a {what}")
     try:
         with open(p, "rb") as fh:
             data = fh.read(max_bytes + 1)
