@@ -28,10 +28,13 @@ needed): the same filesystem, so each move is one ``rename(2)``.  :meth:`OutputS
 The remaining window, honestly: the moves into an existing directory are N renames, not one
 atomic step, so a reader *during* the commit (microseconds to milliseconds) can see some new
 files next to old ones, and a SIGKILL or power cut in that window leaves such a mix and the
-staging directory (the old versions of the moved files inside it).  SIGINT and SIGTERM arriving
-while a temporary file or directory is made, during the commit or during the clean-up are held
-until that step has finished (when called from the main thread), then delivered.  File permissions are what a plain ``open(path, "w")`` gives
-(``0o666`` less the umask), a new directory's ``0o777`` less the umask.
+staging directory (the old versions of the moved files inside it); the staging name starts
+with :data:`STAGING_PREFIX`, so such a leftover is recognisable.  SIGINT and SIGTERM arriving
+while a temporary file or directory is made, during the moves or during the clean-up are held
+until that step has finished (when called from the main thread), then delivered: a signal
+never leaves a temporary file, and one that arrives during the moves finds the complete new
+set in place.  File permissions are what a plain ``open(path, "w")`` gives (``0o666`` less
+the umask), a new directory's ``0o777`` less the umask.
 """
 
 from __future__ import annotations
@@ -158,7 +161,7 @@ def _signals_held() -> Iterator[None]:
 class OutputSet:
     """The files one command writes into ``directory``, put in place all together or not at all.
 
-    ``directory``: the output directory (created by :meth:`commit` if it does not exist).  A
+    ``directory``: the output directory (made by :meth:`commit` if it does not exist).  A
     file is added with :meth:`write_bytes` / :meth:`write_text`, or written by another writer at
     :meth:`path` (the staged location of a name).  :meth:`commit` puts every added file in place
     and returns their final paths in the order they were added; leaving the ``with`` block
