@@ -377,7 +377,7 @@ class _Table:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {_fmt(value)}")
         if minimum is not None and value < minimum:
-            raise self.error(name, f"must be >= {minimum}, got {value}")
+            raise self.error(name, f"must be >= {minimum}, got {_fmt(value)}")
         return value
 
     def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
@@ -706,7 +706,8 @@ def _terrain_points(t: _Table, path: Path, frame: LocalFrame, unit_m: float) -> 
     except GcsplanError:
         raise
     except ValueError as exc:
-        raise t.error("source", f"{path.name}: {exc}") from None
+        name = path.name if path.name.isprintable() and len(path.name) <= 60 else quote_value(path.name)
+        raise t.error("source", f"{name}: {' '.join(str(exc).split())}") from None
 
 
 def _geo_position(t: _Table, frame: LocalFrame, unit_m: float) -> tuple[float, float]:
@@ -926,7 +927,7 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
         fewest = minimum_mission_items(autopilot)
         max_items = mt.integer("max_items", 700)
         if max_items < fewest:
-            raise mt.error("max_items", f"must be >= {fewest} for this mission ({_ITEMS_NEEDED[autopilot]}), got {max_items}")
+            raise mt.error("max_items", f"must be >= {fewest} for this mission ({_ITEMS_NEEDED[autopilot]}), got {_fmt(max_items)}")
         mission = MissionOptions(
             autopilot=autopilot,
             tolerance_m=mt.number("tolerance_m", 10.0, check=_at_least(_item_resolution_m(frame), "m, the position"

@@ -149,7 +149,7 @@ def copy(value: Any) -> Any:
 
 
 SPECIAL_NUMBERS = (
-    0, -1, 1, 2**63 - 1, -(2**63), 0.0, -0.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 1.7976931348623157e308,
+    0, -1, 1, 2**63 - 1, -(2**63), 10**30, -(10**400), 0.0, -0.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 1.7976931348623157e308,
     5e-324, -5e-324, 2.2250738585072014e-308, 1e300, 1e-300, 1e154, 1e-154, 1e16, -1e16, 0.5, 90.0, -90.0, 180.000001,
 )
 texts = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=40)
