@@ -79,14 +79,19 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: {message}")
 
 
+#: Most ``--sweep-points``: each is one BVP solve per homotopy class (100 points add 1.3 s on
+#: the seed example's two classes), so 1000 is a table of seconds to minutes; more is a typo.
+MAX_SWEEP_POINTS = 1000
+
+
 def _count(text: str) -> int:
-    """argparse type: an integer >= 0."""
+    """argparse type: an integer in [0, :data:`MAX_SWEEP_POINTS`]."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, {MAX_SWEEP_POINTS}], got {text!r}") from None
+    if not 0 <= value <= MAX_SWEEP_POINTS:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, {MAX_SWEEP_POINTS}], got {value}")
     return value
 
 
@@ -734,7 +739,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", action="store_true",
                    help="also compute the sweep over specified speeds (implied by --plot and --sweep-only)")
     p.add_argument("--sweep-points", metavar="N", type=_count, default=None,
-                   help="specified speeds in the sweep table (default 8 when the sweep is computed, else 0)")
+                   help="specified speeds in the sweep table, 0..1000 (default 8 when the sweep is computed, else 0)")
     _common(p)
     p.set_defaults(func=_cmd_plan)
 

@@ -168,11 +168,11 @@ def test_plan_sweep_points_sets_the_table_length(points, capsys):
     assert len(sweep) == 2 * len(speeds) and all(row["converged"] for row in sweep)
 
 
-@pytest.mark.parametrize("text", ["-1", "x"])
+@pytest.mark.parametrize("text", ["-1", "x", "1001", "1000000000"])
 def test_plan_sweep_points_must_be_a_count(text, tmp_path, capsys):
     assert main(["plan", str(EXAMPLES / "seed-example.toml"), "--sweep-points", text, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("gcsplan: error: gcsplan plan: argument --sweep-points: expected an integer >= 0, got ")
+    assert err.startswith("gcsplan: error: gcsplan plan: argument --sweep-points: expected an integer in [0, 1000], got ")
     assert err.count("\n") == 1 and not (tmp_path / "o").exists()
 
 
