@@ -844,6 +844,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GcsplanError as exc:
         print(f"gcsplan: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    except BrokenPipeError:  # the reader of stdout went away (gcsplan ... | head)
+        with contextlib.suppress(OSError, ValueError):  # no second error when Python flushes stdout at exit
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        print("gcsplan: error: stdout: Broken pipe (its reader closed it)", file=sys.stderr)
+        return EXIT_FAILURE
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"gcsplan: error: {where}{exc.strerror or exc}", file=sys.stderr)

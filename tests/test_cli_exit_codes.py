@@ -362,3 +362,17 @@ def test_sigterm_while_waiting_for_a_vehicle_exits_143_at_once(tmp_path):
             proc.wait()
     assert proc.returncode == 143 and err == "gcsplan: error: terminated (SIGTERM)\n"
     assert time.monotonic() - signalled < 2.0
+
+
+def test_a_closed_stdout_is_one_line_exit_1():
+    proc = subprocess.Popen([sys.executable, "-m", "gcsplan", "plan", str(SEED), "--sweep-only"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # as `gcsplan ... | head -0` does
+    try:
+        err = proc.stderr.read()
+        assert proc.wait(timeout=60) == 1
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert err == "gcsplan: error: stdout: Broken pipe (its reader closed it)\n"
