@@ -75,6 +75,45 @@ def _full_disk_after(monkeypatch, writes: int) -> None:
     monkeypatch.setattr(atomicio, "_write_all", write_all)
 
 
+# ---------------------------------------------------------------- the rule, class by class
+
+
+# Every class of gcsplan.errors and its exit status: bad input 2, runtime faults 1.
+ERROR_STATUS = {
+    "InputError": 2, "ScenarioError": 2, "TerrainDataError": 2, "OutOfTerrainError": 2, "MissionFormatError": 2,
+    "InfeasibleError": 2,
+    "PlanningError": 1, "LinkError": 1, "LinkTimeoutError": 1, "RehearsalError": 1, "RehearsalTimeoutError": 1,
+}
+
+
+@pytest.mark.parametrize(("error", "status"), sorted(ERROR_STATUS.items()))
+def test_each_error_class_has_its_exit_status_and_one_line(tmp_path, monkeypatch, capsys, error, status):
+    import gcsplan.errors as errors
+
+    def run_pipeline(path, args):
+        raise getattr(errors, error)(f"s.toml: key: {error} happened")
+
+    monkeypatch.setattr(cli, "_run_pipeline", run_pipeline)
+    assert main(["plan", str(SEED), "--out", str(tmp_path / "out")]) == status
+    assert capsys.readouterr().err == f"gcsplan: error: s.toml: key: {error} happened\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_error_class_has_its_status_decided():
+    import gcsplan.errors as errors
+
+    assert set(errors.__all__) - {"GcsplanError"} == set(ERROR_STATUS), "a new class needs its exit status"
+
+
+def test_an_os_error_reading_is_exit_1_naming_the_file(tmp_path, monkeypatch, capsys):
+    def run_pipeline(path, args):
+        raise OSError(errno.EIO, os.strerror(errno.EIO), "/dev/sdz")
+
+    monkeypatch.setattr(cli, "_run_pipeline", run_pipeline)
+    assert main(["plan", str(SEED), "--out", str(tmp_path / "out")]) == 1
+    assert capsys.readouterr().err == "gcsplan: error: /dev/sdz: Input/output error\n"
+
+
 # ---------------------------------------------------------------- a full disk: exit 1, naming the file
 
 
