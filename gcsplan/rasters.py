@@ -328,6 +328,7 @@ def open_dem(paths: tuple[Path, ...], *, crs: CRS | None = None) -> DemSource:
             raise _error(name, "size", f"expected at least 2 x 2 cells, got {info['width']} x {info['height']}")
         if info["scale"] != 1.0 or info["offset"] != 0.0:
             raise _error(name, "band 1", f"scaled values (scale {info['scale']!r}, offset {info['offset']!r}) are not supported")
+        file_crs: CRS | None
         if wkt is not None:
             try:
                 file_crs = CRS.from_wkt(wkt)
@@ -505,8 +506,8 @@ def read_window(dem: DemSource, window: tuple[float, float, float, float] | None
             values *= dem.scale
         empty = np.isnan(region)
         region[empty] = values[empty]
-    x = dem.x_origin + (np.arange(c_lo, c_hi) + 0.5) * dem.dx
-    y = dem.y_origin - (np.arange(r_lo, r_hi) + 0.5) * dem.dy
+    x = dem.x_origin + (np.arange(c_lo, c_hi, dtype=np.float64) + 0.5) * dem.dx
+    y = dem.y_origin - (np.arange(r_lo, r_hi, dtype=np.float64) + 0.5) * dem.dy
     return SourceGrid(dem=dem, x=x, y=y[::-1], heights_m=heights[::-1], row0=r_lo, col0=c_lo, cells_read=cells)
 
 
@@ -515,14 +516,14 @@ def read_window(dem: DemSource, window: tuple[float, float, float, float] | None
 
 def _geodetic_of(grid: SourceGrid, frame: LocalFrame, unit_m: float, u: float, v: float) -> tuple[float, float]:
     if grid.dem.crs is None:
-        lat, lon = frame.enu_to_geodetic(u * unit_m, v * unit_m)
-    elif is_wgs84_geographic(grid.dem.crs):
-        lat, lon = v, u
-    else:
-        try:
-            lon, lat = Transformer.from_crs(grid.dem.crs, _WGS84, always_xy=True).transform(u, v)
-        except ProjError as exc:
-            raise _error(grid.dem.name, "crs", f"pyproj cannot transform {_crs_label(grid.dem.crs)} to WGS84: {exc}") from None
+        lat_a, lon_a = frame.enu_to_geodetic(u * unit_m, v * unit_m)
+        return float(lat_a), float(lon_a)
+    if is_wgs84_geographic(grid.dem.crs):
+        return float(v), float(u)
+    try:
+        lon, lat = Transformer.from_crs(grid.dem.crs, _WGS84, always_xy=True).transform(u, v)
+    except ProjError as exc:
+        raise _error(grid.dem.name, "crs", f"pyproj cannot transform {_crs_label(grid.dem.crs)} to WGS84: {exc}") from None
     return float(lat), float(lon)
 
 
@@ -669,14 +670,20 @@ def grid_terrain(grid: SourceGrid, frame: LocalFrame, *, unit_m: float = 1.0,
     if np.isnan(grid.heights_m).all():
         raise _all_void(grid, frame, unit_m)
     name = Path(dem.tiles[0].path).name if len(dem.tiles) == 1 else f"{Path(dem.tiles[0].path).name} +{len(dem.tiles) - 1} tiles"
-    kw = {"heights_m": grid.heights_m, "method": method, "name": name,
-          "vertical_reference": dem.vertical_reference, "cells_read": grid.cells_read}
+    try:
+        interpolation = Interpolation(method)
+    except ValueError:
+        raise _error(dem.name, "grid", f"method: expected 'bilinear' or 'triangles', got {method!r}") from None
+    heights_m, vref, cells = grid.heights_m, dem.vertical_reference, grid.cells_read
     try:
         if dem.crs is None:
-            return GridTerrain(x_m=grid.x * unit_m, y_m=grid.y * unit_m, **kw)
+            return GridTerrain(x_m=grid.x * unit_m, y_m=grid.y * unit_m, heights_m=heights_m, method=interpolation,
+                               name=name, vertical_reference=vref, cells_read=cells)
         if is_wgs84_geographic(dem.crs):
-            return GeographicGridTerrain(lat_deg=grid.y, lon_deg=grid.x, frame=frame, **kw)
-        return ProjectedGridTerrain(x_src=grid.x, y_src=grid.y, crs=dem.crs, frame=frame, **kw)
+            return GeographicGridTerrain(lat_deg=grid.y, lon_deg=grid.x, frame=frame, heights_m=heights_m,
+                                         method=interpolation, name=name, vertical_reference=vref, cells_read=cells)
+        return ProjectedGridTerrain(x_src=grid.x, y_src=grid.y, crs=dem.crs, frame=frame, heights_m=heights_m,
+                                    method=interpolation, name=name, vertical_reference=vref, cells_read=cells)
     except ValueError as exc:
         # the terrain class's name ("GridTerrain: ") means nothing to the user
         raise _error(dem.name, "grid", re.sub(r"^[A-Za-z]+Terrain: ", "", str(exc))) from None

@@ -56,7 +56,7 @@ This module does no I/O; :mod:`gcsplan.rasters` (gridded files, through GDAL) an
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol, runtime_checkable
@@ -93,7 +93,10 @@ class Terrain(Protocol):
     See the module docstring for the shapes and the out-of-data policy.
     """
 
-    name: str
+    @property
+    def name(self) -> str:
+        """A short label for reports (read-only: the terrains are frozen)."""
+        ...
 
     @property
     def extent_m(self) -> Extent | None:
@@ -163,9 +166,14 @@ def _raise_bad(
     )
 
 
-def _check_extent(extent: object, where: str) -> Extent:
+def _check_extent(extent: Iterable[float], where: str) -> Extent:
+    """``extent`` as a finite ``(x_min, x_max, y_min, y_max)``, or ``ValueError`` naming ``where``.
+
+    The field's type is not enforced at run time: a non-iterable, a wrong length or a value
+    ``float`` refuses is reported too.
+    """
     try:
-        x0, x1, y0, y1 = (float(v) for v in extent)  # type: ignore[union-attr]
+        x0, x1, y0, y1 = (float(v) for v in extent)
     except (TypeError, ValueError):
         raise ValueError(f"{where}: extent_m: expected (x_min, x_max, y_min, y_max), got {extent!r}") from None
     if not all(math.isfinite(v) for v in (x0, x1, y0, y1)) or x0 > x1 or y0 > y1:
@@ -223,10 +231,12 @@ def _regular_axis(values: ArrayLike, where: str, name: str) -> tuple[NDArray[np.
 
 def _interpolation(value: object, where: str) -> Interpolation:
     """``value`` as an :class:`Interpolation`, or ``ValueError`` naming ``where`` and the value."""
-    try:
-        return Interpolation(value)
-    except ValueError:
-        raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {value!r}") from None
+    if isinstance(value, str):
+        try:
+            return Interpolation(value)
+        except ValueError:
+            pass
+    raise ValueError(f"{where}: method: expected 'bilinear' or 'triangles', got {value!r}")
 
 
 def _grid_heights(heights: ArrayLike, shape: tuple[int, int], where: str) -> NDArray[np.float64]:
@@ -506,8 +516,8 @@ class GridTerrain:
         method = _interpolation(self.method, where)
         for name, value in (("x_m", x), ("y_m", y), ("heights_m", h), ("method", method)):
             object.__setattr__(self, name, value)
-        for name, value in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
-            object.__setattr__(self, name, value)
+        for name, number in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
+            object.__setattr__(self, name, number)
 
     @property
     def extent_m(self) -> Extent:
@@ -600,8 +610,8 @@ class GeographicGridTerrain:
             raise ValueError(f"{where}: frame: expected a LocalFrame, got {type(self.frame).__name__}")
         for name, value in (("lat_deg", lat), ("lon_deg", lon), ("heights_m", h), ("method", method)):
             object.__setattr__(self, name, value)
-        for name, value in (("_lat0", lat0), ("_dlat", dlat), ("_lon0", lon0), ("_dlon", dlon)):
-            object.__setattr__(self, name, value)
+        for name, number in (("_lat0", lat0), ("_dlat", dlat), ("_lon0", lon0), ("_dlon", dlon)):
+            object.__setattr__(self, name, number)
         object.__setattr__(self, "_extent_m", self._inscribed_rectangle())
 
     def _inscribed_rectangle(self, samples: int = 4097) -> Extent:
@@ -748,8 +758,8 @@ class ProjectedGridTerrain:
             raise ValueError(f"{where}: crs: expected a 2D horizontal CRS, got {crs.name!r} with {len(crs.axis_info)} axes")
         for name, value in (("x_src", x), ("y_src", y), ("heights_m", h), ("method", method), ("crs", crs)):
             object.__setattr__(self, name, value)
-        for name, value in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
-            object.__setattr__(self, name, value)
+        for name, number in (("_x0", x0), ("_dx", dx), ("_y0", y0), ("_dy", dy)):
+            object.__setattr__(self, name, number)
         object.__setattr__(self, "_to_src", Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True))
         object.__setattr__(self, "_extent_m", self._inscribed_rectangle())
 
