@@ -57,7 +57,8 @@ _SAMPLE_M = 10.0
 # averages over the climb before it): each round raises by this multiple of the deficit.
 _OVERSHOOT = 1.5
 _SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it
-FLOWN_SLACK_M = _SLACK_M  # terrain samples along the legs, metres apart at most
+FLOWN_SLACK_M = _SLACK_M
+_CAUGHT_UP_M = 0.5  # the climb from a low takeoff ends when the flight is this close under its target  # terrain samples along the legs, metres apart at most
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -65,7 +66,8 @@ class FlownClearance:
     """The predicted flight of a mission over the terrain (arrays ``(n,)`` along the legs).
 
     ``distance_m`` from the first waypoint after the takeoff; ``terrain_m`` under the legs;
-    ``flown_m`` the predicted altitude, ``clearance_m`` their difference (metres);
+    ``flown_m`` the predicted altitude, ``clearance_m`` their difference (metres; +inf over the
+    climb from a takeoff that ends under the clearance, until the flight catches up with its target);
     ``requested_m`` the scenario's clearance; ``minimum_m`` and ``minimum_at_m`` the lowest
     predicted clearance and where; ``fraction_below`` the fraction of the distance predicted
     below ``requested_m``; ``prediction`` the model's full output.
@@ -172,6 +174,14 @@ def predict_flown_clearance(mission: Mission, scenario: Scenario, response: Alti
     flown = prediction.flown_at(s)
     clearance = flown - terrain
     requested = float(scenario.altitude.clearance_m)
+    if start < float(z[0]):
+        # Started at the takeoff's altitude, under the clearance: the climb from it to the clearance is
+        # the takeoff's (takeoff_note says so), not a shortfall a higher plan would mend.
+        # It ends where the flight has caught up with the autopilot's target.
+        target = np.interp(s, prediction.distance_m, prediction.target_m)
+        up = np.flatnonzero(flown >= target - _CAUGHT_UP_M)
+        clearance = clearance.copy()
+        clearance[: int(up[0]) if up.size else n] = np.inf
     i = int(np.argmin(clearance))
     below = clearance < requested
     fraction = float(below[1:].sum() + below[:-1].sum()) / (2.0 * (n - 1))

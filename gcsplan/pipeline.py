@@ -287,6 +287,8 @@ class _Run:
         sc, response = self.scenario, self.response
         assert response is not None
         for margin in (PREDICTION_MARGIN_M, 0.0):
+            if sc.altitude.clearance_m + margin >= sc.altitude.ceiling_m:
+                continue  # no band left between the raised clearance and the ceiling
             lifted = replace(sc, altitude=replace(sc.altitude, clearance_m=sc.altitude.clearance_m + margin))
             try:
                 first = self._lift(stations, speed_m_s, lifted) if margin else bare
