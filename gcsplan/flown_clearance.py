@@ -52,13 +52,13 @@ __all__ = [
 #: ArduPlane V4.7.0-dev SITL (``bench/bench_response.py`` measures it again), rounded up to 0.5 m.
 PREDICTION_MARGIN_M = 2.5
 
-_SAMPLE_M = 10.0
+_SAMPLE_M = 10.0  # terrain samples along the legs, metres apart at most
 # A raise of the floor by d at a station raises the predicted flight there by less than d (the lag
 # averages over the climb before it): each round raises by this multiple of the deficit.
 _OVERSHOOT = 1.5
 _SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it
 FLOWN_SLACK_M = _SLACK_M
-_CAUGHT_UP_M = 0.5  # the climb from a low takeoff ends when the flight is this close under its target  # terrain samples along the legs, metres apart at most
+_CAUGHT_UP_M = 0.5  # the climb from a low takeoff ends when the flight is this close under its target
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)

@@ -730,7 +730,7 @@ def smooth_profile(
     deficit = rel - fit
     raised = fit
     if deficit.max() > 0.0:
-        w = max(1, int(round(0.25 * ell / (length / (s.size - 1)))))
+        w = max(1, round(float(0.25 * ell / (length / (s.size - 1)))))  # float: numpy 1.x rounds a float64 to a float64
         raised = fit + _cover(np.maximum(deficit, 0.0), w)
     low = {"max_climb_gradient": c, "max_descent_gradient": d}
     z = lowest_profile(s, np.maximum(raised, rel), **low) + base

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcsplan.geo import LocalFrame
-from gcsplan.mission.items import MavCmd, MavFrame, Mission, MissionItem, home_item
+from gcsplan.mission.items import MavCmd, Mission, MissionItem, home_item
 from gcsplan.scenario import AltitudeFrame, AltitudePolicy, Autopilot, EndAction, MissionOptions, Scenario, Vehicle
 from gcsplan.terrain import GridTerrain
 from gcsplan.threats import ThreatField
@@ -91,7 +91,7 @@ def assert_same_mission(got: Mission, want: Mission, *, latlon_tol_deg: float = 
     assert got.autopilot is want.autopilot
     assert got.mission_type == want.mission_type
     assert len(got.items) == len(want.items), (len(got.items), len(want.items))
-    for g, w in zip(got.items, want.items):
+    for g, w in zip(got.items, want.items, strict=True):
         for name in ("seq", "frame", "command", "current", "autocontinue", "mission_type"):
             assert getattr(g, name) == getattr(w, name), (w.seq, name, getattr(g, name), getattr(w, name))
         for name in ("param1", "param2", "param3", "param4"):

@@ -551,7 +551,7 @@ def test_a_multirotor_is_refused():
 
 def test_limits_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
-        PLANE.roll_limit_deg = 30.0  # type: ignore[misc]
+        PLANE.roll_limit_deg = 30.0
     assert isinstance(PLANE, AutopilotLimits)
 
 

@@ -8,6 +8,7 @@ GDAL now reads them and must give the same heights, exactly.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -489,9 +490,9 @@ def test_csv_bad_input_messages(text, message):
 
 
 def test_scattered_heights_refuse_an_unknown_kind():
-    with pytest.raises(ValueError) as info:
+    message = "ScatteredHeights: kind: expected 'xy' or 'latlon', got 'utm'"
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         ScatteredHeights(a=[0.0], b=[0.0], heights_m=[0.0], kind="utm")
-    assert str(info.value) == "ScatteredHeights: kind: expected 'xy' or 'latlon', got 'utm'"
 
 
 def test_csv_row_of_empty_fields_is_an_error_not_a_blank_line():

@@ -24,8 +24,9 @@ from gcsplan.pipeline import plan_mission
 from gcsplan.planner import PlannerOptions
 from gcsplan.rehearsal import rehearse_mission
 from gcsplan.scenario import parse_scenario
-from rugged_terrain import scenario_text, write_dem
 from sitl_fixtures.ardupilot_sitl import sitl_binary
+
+from rugged_terrain import scenario_text, write_dem
 
 BINARY = sitl_binary()
 DEFAULTS = os.environ.get("GCSPLAN_SITL_DEFAULTS") or None
@@ -35,6 +36,8 @@ DEMO = Path(gcsplan.__file__).parent / "data" / "demo.toml"
 
 
 def _flight(scenario: gcsplan.Scenario):
+    if BINARY is None:
+        pytest.skip("GCSPLAN_SITL_BINARY is not set")
     limits = limits_from_parm_file(DEFAULTS) if DEFAULTS else None
     planned = plan_mission(scenario, planner_options=PlannerOptions(sweep_points=0),
                            altitude_response=arduplane_response(limits))

@@ -7,11 +7,12 @@ import json
 from pathlib import Path
 
 import pytest
-from mission_samples import small_mission
 
 from gcsplan.cli import main
 from gcsplan.geofence import GeoFence
 from gcsplan.mission.formats import qgc_plan, read_mission, waypoints
+
+from mission_samples import small_mission
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 

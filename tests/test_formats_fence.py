@@ -6,12 +6,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
-from mission_samples import assert_same_mission, px4_mission, small_mission, stripped
-from test_formats_qgc_plan import mavsdk_mission_raw
 
 from gcsplan.errors import MissionFormatError
 from gcsplan.geofence import (
@@ -23,6 +22,9 @@ from gcsplan.geofence import (
 )
 from gcsplan.mission.formats import geojson, qgc_plan, waypoints, write_mission
 from gcsplan.mission.items import MavType, Mission, MissionType, degrees_to_int
+
+from mission_samples import assert_same_mission, px4_mission, small_mission, stripped
+from test_formats_qgc_plan import mavsdk_mission_raw
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 
@@ -87,14 +89,14 @@ def test_fence_and_rally_round_trip_exactly(base):
 def test_arbitrary_fence_floats_round_trip_exactly():
     rng = np.random.default_rng(16)
     polygons = tuple(
-        FencePolygon(vertices_deg=tuple(zip(rng.uniform(-90, 90, n).tolist(), rng.uniform(-180, 180, n).tolist())),
+        FencePolygon(vertices_deg=tuple(zip(rng.uniform(-90, 90, n).tolist(), rng.uniform(-180, 180, n).tolist(), strict=True)),
                      inclusion=bool(k % 2))
         for k, n in enumerate((3, 7, 40))
     )
     circles = tuple(FenceCircle(lat_deg=float(a), lon_deg=float(b), radius_m=float(r), inclusion=bool(k % 2))
-                    for k, (a, b, r) in enumerate(zip(rng.uniform(-90, 90, 5), rng.uniform(-180, 180, 5), rng.uniform(1e-3, 1e6, 5))))
+                    for k, (a, b, r) in enumerate(zip(rng.uniform(-90, 90, 5), rng.uniform(-180, 180, 5), rng.uniform(1e-3, 1e6, 5), strict=True)))
     rally = tuple(RallyPoint(lat_deg=float(a), lon_deg=float(b), alt_m=float(z))
-                  for a, b, z in zip(rng.uniform(-90, 90, 9), rng.uniform(-180, 180, 9), rng.uniform(-50, 3000, 9)))
+                  for a, b, z in zip(rng.uniform(-90, 90, 9), rng.uniform(-180, 180, 9), rng.uniform(-50, 3000, 9), strict=True))
     mission = dataclasses.replace(small_mission(), geofence=GeoFence(polygons=polygons, circles=circles), rally_points=rally,
                                   vehicle_type=22)
     assert_same_extras(qgc_plan.loads(qgc_plan.dumps(mission)), mission)
@@ -151,17 +153,17 @@ _CIRC = ("geoFence", "circles")
         (_put(*_POLY, 0, "inclusion", _DELETE), "m.plan: geoFence.polygons[0].inclusion: missing"),
         (_put(*_POLY, 0, "inclusion", 1), "m.plan: geoFence.polygons[0].inclusion: expected true or false, got 1"),
         (_put(*_POLY, 0, "version", 2), "m.plan: geoFence.polygons[0].version: expected 1, got 2"),
-        (_put(*_POLY, 0, "altitude", 120), "m.plan: geoFence.polygons[0].altitude: unknown key; expected only version, inclusion, polygon"
-                                           " (gcsplan would not carry it)"),
+        (_put(*_POLY, 0, "altitude", 120), ("m.plan: geoFence.polygons[0].altitude: unknown key; expected only version, inclusion, polygon"
+                                            " (gcsplan would not carry it)")),
         (_put(*_POLY, {}), "m.plan: geoFence.polygons: expected an array, got an object"),
         (_put(*_CIRC, 0, "circle", "radius", 0), "m.plan: geoFence.circles[0].circle.radius: must be a number > 0 (metres), got 0"),
         (_put(*_CIRC, 1, "circle", "radius", _DELETE), "m.plan: geoFence.circles[1].circle.radius: missing"),
         (_put(*_CIRC, 0, "circle", "center", [36.6]), "m.plan: geoFence.circles[0].circle.center: expected [lat, lon], got 1 values"),
-        (_put(*_CIRC, 0, "circle", "center", 1, -181), "m.plan: geoFence.circles[0].circle.center[1]: must be within [-180, 180] degrees,"
-                                                        " got -181.0"),
+        (_put(*_CIRC, 0, "circle", "center", 1, -181), ("m.plan: geoFence.circles[0].circle.center[1]: must be within [-180, 180] degrees,"
+                                                         " got -181.0")),
         (_put("geoFence", "breachReturn", [36.6, -84.2]), "m.plan: geoFence.breachReturn: expected [lat, lon, alt], got 2 values"),
-        (_put("geoFence", "params", {}), "m.plan: geoFence.params: unknown key; expected only version, polygons, circles, breachReturn"
-                                         " (gcsplan would not carry it)"),
+        (_put("geoFence", "params", {}), ("m.plan: geoFence.params: unknown key; expected only version, polygons, circles, breachReturn"
+                                          " (gcsplan would not carry it)")),
         (_put("rallyPoints", "points", 1, [36.6, -84.2]), "m.plan: rallyPoints.points[1]: expected [lat, lon, alt], got 2 values"),
         (_put("rallyPoints", "points", 0, 2, "high"), 'm.plan: rallyPoints.points[0][2]: expected a number, got "high"'),
         (_put("rallyPoints", "points", "none"), "m.plan: rallyPoints.points: expected an array, got a string"),
@@ -181,8 +183,8 @@ def test_fence_and_rally_reader_errors_name_the_json_path(edit, message):
     "mission, message",
     [
         (dataclasses.replace(small_mission(), geofence=sample_fence()),
-         "out.waypoints: geofence: a .waypoints file holds mission items only; the fence (2 polygons, 2 circles and a return point)"
-         " would be lost"),
+         ("out.waypoints: geofence: a .waypoints file holds mission items only; the fence (2 polygons, 2 circles and a return point)"
+          " would be lost")),
         (dataclasses.replace(small_mission(), geofence=GeoFence(circles=sample_fence().circles[:1])),
          "out.waypoints: geofence: a .waypoints file holds mission items only; the fence (1 circle) would be lost"),
         (dataclasses.replace(small_mission(), rally_points=sample_rally()[:1]),
@@ -226,7 +228,7 @@ def test_geojson_carries_fence_and_rally_as_features():
         (lambda: FenceCircle(lat_deg=1.0, lon_deg=math.nan, radius_m=1.0),
          "fence circle: lon_deg: must be within [-180, 180] degrees, got nan"),
         (lambda: RallyPoint(lat_deg=1.0, lon_deg=2.0, alt_m=math.inf), "rally point: alt_m: must be a finite number of metres, got inf"),
-        (lambda: FencePolygon(vertices_deg=((1.0, 2.0), (1.0, 3.0), (2.0, 3.0)), inclusion=1),
+        (lambda: FencePolygon(vertices_deg=((1.0, 2.0), (1.0, 3.0), (2.0, 3.0)), inclusion=1),  # type: ignore[arg-type]  # an int on purpose: the check under test
          "fence polygon: inclusion: expected True or False, got 1"),
         (lambda: dataclasses.replace(small_mission(), vehicle_type=256),
          "mission: vehicle_type: expected a MAV_TYPE number 0..255 or None, got 256"),
@@ -234,9 +236,8 @@ def test_geojson_carries_fence_and_rally_as_features():
     ids=["vertices", "vertex-lat", "radius", "nan-lon", "rally-alt", "inclusion", "vehicle-type"],
 )
 def test_fence_values_are_checked_at_construction(make, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         make()
-    assert str(info.value) == message
 
 
 # --------------------------------------------------------------------------- MAVSDK
@@ -288,9 +289,9 @@ def test_write_mission_takes_a_fence_rally_points_and_vehicle_type(tmp_path):
 
 
 def test_a_scenarios_fence_reaches_the_plan(tmp_path):
-    from gcsplan.scenario import parse_scenario
-
     from test_scenario import BASE, FENCE
+
+    from gcsplan.scenario import parse_scenario
 
     scenario = parse_scenario(BASE + FENCE, source="s.toml")
     path = write_mission(small_mission(), tmp_path / "m.plan", vehicle_type=scenario.vehicle.kind.mav_type,

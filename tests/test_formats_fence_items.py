@@ -7,9 +7,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from mission_samples import px4_mission
-from test_formats_fence import fenced_mission, sample_fence, sample_rally
-from test_formats_qgc_plan import mavsdk_mission_raw
 
 import gcsplan
 from gcsplan.errors import MissionFormatError
@@ -24,6 +21,10 @@ from gcsplan.mission.fence_items import (
 )
 from gcsplan.mission.formats import write_mission
 from gcsplan.mission.items import MissionItem, degrees_to_int
+
+from mission_samples import px4_mission
+from test_formats_fence import fenced_mission, sample_fence, sample_rally
+from test_formats_qgc_plan import mavsdk_mission_raw
 
 
 def _rows(items):

@@ -130,8 +130,10 @@ _ITEMS = ("mission", "items")
         (_plan_with(_set(("version",), 2)), "m.plan: version: expected 1, got 2"),
         (_plan_with(_set(("mission", "version"), 1)), "m.plan: mission.version: expected 2, got 1"),
         (_plan_with(_set(("mission", "firmwareType"), 0)), "m.plan: mission.firmwareType: expected 3 (ArduPilot) or 12 (PX4), got 0"),
-        (_plan_with(_set(("mission", "plannedHomePosition"), [36.6, -84.2])), "m.plan: mission.plannedHomePosition: expected [lat, lon, alt], got 2 values"),
-        (_plan_with(_set(("mission", "plannedHomePosition", 2), None)), "m.plan: mission.plannedHomePosition[2]: ArduPilot's home item needs a number (alt), got null"),
+        (_plan_with(_set(("mission", "plannedHomePosition"), [36.6, -84.2])),
+         "m.plan: mission.plannedHomePosition: expected [lat, lon, alt], got 2 values"),
+        (_plan_with(_set(("mission", "plannedHomePosition", 2), None)),
+         "m.plan: mission.plannedHomePosition[2]: ArduPilot's home item needs a number (alt), got null"),
         (_plan_with(_set(("mission", "items"), {})), "m.plan: mission.items: expected an array, got an object"),
         (_plan_with(_set((*_ITEMS, 3, "frame"), "x")), 'm.plan: mission.items[3].frame: expected an integer, got "x"'),
         (_plan_with(_set((*_ITEMS, 2, "AltitudeMode"), 2)),
@@ -286,7 +288,7 @@ def mavsdk_mission_raw(autopilot: Autopilot, timeout_s: float = 5.0):
 def _assert_mavsdk_items_match(imported, mission: Mission) -> None:
     assert len(imported) == len(mission.items)
     f32 = np.float32
-    for got, want in zip(imported, mission.items):
+    for got, want in zip(imported, mission.items, strict=True):
         assert got.seq == want.seq
         assert (got.command, got.autocontinue, got.mission_type) == (want.command, want.autocontinue, want.mission_type)
         if want.seq == 0 and mission.has_home_item:
@@ -298,7 +300,7 @@ def _assert_mavsdk_items_match(imported, mission: Mission) -> None:
             # MAVSDK copies DO_JUMP's param1 verbatim: the target's doJumpId, which QGroundControl
             # maps back to a seq and MAVSDK does not; for PX4 (no home item) it is the seq + 1.
             want_params[0] += 1
-        for g, w in zip((got.param1, got.param2, got.param3, got.param4), want_params):
+        for g, w in zip((got.param1, got.param2, got.param3, got.param4), want_params, strict=True):
             assert (math.isnan(g) and math.isnan(w)) or g == f32(w)
         if want.has_position:
             assert (got.x, got.y) == (degrees_to_int(want.lat_deg), degrees_to_int(want.lon_deg))

@@ -19,7 +19,6 @@ from gcsplan.scenario import Autopilot
 
 from mission_samples import NAN, ardupilot_mission, assert_same_mission, px4_mission, small_mission, stripped
 
-
 GOLDEN = (
     "QGC WPL 110\n"
     "0\t1\t0\t16\t0.0\t0.0\t0.0\t0.0\t36.5912345000\t-84.2512345000\t412.25\t1\n"
@@ -68,7 +67,7 @@ def test_round_trip_of_arbitrary_floats_within_1e7_degree_and_1_mm():
     mission = Mission(items=tuple(items), home_lat_deg=float(lat[0]), home_lon_deg=float(lon[0]), home_amsl_m=float(z[0]))
     got = waypoints.loads(waypoints.dumps(mission))
     assert_same_mission(got, mission, latlon_tol_deg=1e-7, alt_tol_m=1e-3)
-    err = max(max(abs(g.lat_deg - w.lat_deg), abs(g.lon_deg - w.lon_deg)) for g, w in zip(got.items, mission.items))
+    err = max(max(abs(g.lat_deg - w.lat_deg), abs(g.lon_deg - w.lon_deg)) for g, w in zip(got.items, mission.items, strict=True))
     assert err <= 0.5e-10  # 10 decimals
     assert [(g.param1, g.param2, g.param3, g.param4, g.z_m) for g in got.items] == [
         (w.param1, w.param2, w.param3, w.param4, w.z_m) for w in mission.items
@@ -140,7 +139,8 @@ def test_reader_errors_name_file_line_field_and_reason(text, message):
 
 
 def test_reader_keeps_bad_values_for_validation_to_report():
-    text = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tnan\t-84.25\t400\t1\n1\t0\t99\t16\t0\t0\t0\t0\t91.5\t-84.25\t50\t1\n1\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n"
+    text = ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tnan\t-84.25\t400\t1\n"
+            "1\t0\t99\t16\t0\t0\t0\t0\t91.5\t-84.25\t50\t1\n1\t0\t3\t16\t0\t0\t0\t0\t1\t2\t3\t1\n")
     mission = waypoints.loads(text)
     assert math.isnan(mission.items[0].lat_deg)
     assert (mission.items[1].frame, mission.items[1].lat_deg) == (99, 91.5)
@@ -157,7 +157,8 @@ def test_reader_keeps_bad_values_for_validation_to_report():
         (lambda m: _item(m, 2, seq=7), "out.waypoints: item 2: seq: expected 2 (items must be in seq order), got 7"),
         (lambda m: _item(m, 3, frame=1), "out.waypoints: item 3: frame: a position command needs MAV_FRAME 0, 3 or 10 (or 5, 6, 11), got 1"),
         (lambda m: _item(m, 1, current=2), "out.waypoints: item 1: current: must be 0 or 1, got 2"),
-        (lambda m: dataclasses.replace(m, home_lat_deg=36.6), "out.waypoints: home_lat_deg: 36.6 differs from item 0's 36.5912345 (ArduPilot's home is item 0)"),
+        (lambda m: dataclasses.replace(m, home_lat_deg=36.6),
+         "out.waypoints: home_lat_deg: 36.6 differs from item 0's 36.5912345 (ArduPilot's home is item 0)"),
         (lambda m: dataclasses.replace(m, items=m.items[1:]), "out.waypoints: item 0: seq: expected 0 (items must be in seq order), got 1"),
     ],
     ids=["lat", "lon-nan", "alt-inf", "alt-nan", "seq", "frame", "current", "home", "no-home"],
@@ -217,15 +218,16 @@ def test_pymavlink_mavwploader_reads_the_same_items(tmp_path, make, mavlink20):
     env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
     if mavlink20:
         env["MAVLINK20"] = "1"
-    out = subprocess.run([sys.executable, "-c", _PYMAVLINK_DUMP, str(path)], capture_output=True, text=True, env=env, timeout=60)
+    out = subprocess.run([sys.executable, "-c", _PYMAVLINK_DUMP, str(path)], capture_output=True, text=True, env=env, timeout=60,
+                         check=False)
     assert out.returncode == 0, out.stderr
     loaded = json.loads(out.stdout)
     assert loaded["n"] == len(mission.items)
-    for got, want in zip(loaded["items"], mission.items):
+    for got, want in zip(loaded["items"], mission.items, strict=True):
         seq, frame, command, current, auto, p1, p2, p3, p4, x, y, z, kind = got
         assert kind == "MAVLink_mission_item_message"
         assert (seq, frame, command, current, auto) == (want.seq, want.frame, want.command, want.current, want.autocontinue)
-        for g, w in zip((p1, p2, p3, p4), (want.param1, want.param2, want.param3, want.param4)):
+        for g, w in zip((p1, p2, p3, p4), (want.param1, want.param2, want.param3, want.param4), strict=True):
             assert (g is None and math.isnan(w)) or g == w
         assert abs(x - want.lat_deg) <= 1e-7 and abs(y - want.lon_deg) <= 1e-7
         assert abs(z - want.z_m) <= 1e-3

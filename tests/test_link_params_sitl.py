@@ -45,6 +45,8 @@ HOME = SitlHome(lat_deg=-35.363261, lon_deg=149.165230, amsl_m=584.0, heading_de
 
 @pytest.fixture(scope="module")
 def sitls(tmp_path_factory) -> Iterator[tuple[SitlProcess, SitlProcess]]:
+    if BINARY is None:
+        pytest.skip("GCSPLAN_SITL_BINARY is not set")
     with SitlProcess(BINARY, tmp_path_factory.mktemp("sitl-parm"), home=HOME, defaults=PLANE_PARM) as tuned, \
             SitlProcess(BINARY, tmp_path_factory.mktemp("sitl-bare"), home=HOME) as bare:
         yield tuned, bare

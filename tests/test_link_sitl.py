@@ -23,6 +23,7 @@ from gcsplan.cli import main
 from gcsplan.link.home import read_home
 from gcsplan.mission.formats import read_mission, write_mission
 from gcsplan.mission.items import Mission, MissionItem
+from gcsplan.scenario import Autopilot
 from sitl_fixtures.ardupilot_sitl import ArduPilotSitl, sitl_binary
 
 BINARY = sitl_binary()
@@ -36,6 +37,8 @@ CAPACITY = 655  # ArduPlane SITL's mission capacity, home included (../shared/si
 
 @pytest.fixture(scope="module")
 def sitl(tmp_path_factory) -> Iterator[ArduPilotSitl]:
+    if BINARY is None:
+        pytest.skip("GCSPLAN_SITL_BINARY is not set")
     with ArduPilotSitl(BINARY, tmp_path_factory.mktemp("sitl")) as vehicle:
         yield vehicle
 
@@ -62,7 +65,7 @@ def _mission(n: int, *, frame: int = 3, seed: int = 0, decimals: tuple[int, ...]
                                  lon_deg=LON0 + rng.uniform(-0.01, 0.01),
                                  z_m=round(rng.uniform(20.0, 300.0), rng.choice(decimals))))
     items.append(MissionItem(seq=n - 1, frame=2, command=20))
-    return Mission(items=tuple(items), autopilot="ardupilot")
+    return Mission(items=tuple(items), autopilot=Autopilot.ARDUPILOT)
 
 
 def _upload_and_verify(link, mission: Mission) -> None:

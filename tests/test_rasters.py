@@ -286,7 +286,7 @@ def test_a_missing_tile_is_named(tile_dir):
 # --------------------------------------------------------------------------- voids
 
 
-@pytest.fixture()
+@pytest.fixture
 def void_tif(tmp_path):
     h = geo_plane((GEO_LAT_N - GEO_STEP * np.arange(GEO_N))[:, None], (GEO_LON_W + GEO_STEP * np.arange(GEO_N))[None, :])
     h[300, 300] = -9999.0  # the frame's origin, 36.5 N 84.5 W
@@ -349,7 +349,7 @@ def test_ellipsoidal_heights_are_refused_without_the_geoid_grid(tmp_path):
     )
 
 
-@pytest.fixture()
+@pytest.fixture
 def constant_geoid(tmp_path):
     """A stand-in for PROJ's EGM96 grid (its old name, egm96_15.gtx): the geoid 30 m above the ellipsoid everywhere."""
     import struct

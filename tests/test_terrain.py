@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.interpolate import LinearNDInterpolator
@@ -128,7 +130,7 @@ def test_grid_triangles_match_the_seed_barycentric_system(seed):
         a = np.array([[x[c] for _, c in verts], [y[r] for r, _ in verts], [1.0, 1.0, 1.0]])
         alpha = np.linalg.solve(a, [px, py, 1.0])
         assert np.all(alpha >= -1e-12) and abs(alpha.sum() - 1.0) < 1e-12
-        expected[n] = sum(al * h[r, c] for al, (r, c) in zip(alpha, verts))
+        expected[n] = sum(al * h[r, c] for al, (r, c) in zip(alpha, verts, strict=True))
     np.testing.assert_allclose(t.height_m(q), expected, rtol=1e-9)
 
 
@@ -189,9 +191,8 @@ def test_single_point_gives_a_0d_array(axes):
 )
 def test_misuse_raises_value_error(xy, message):
     for t in (FlatTerrain(), seed_terrain(1.0)):
-        with pytest.raises(ValueError) as info:
+        with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z") as info:
             t.height_m(xy)
-        assert str(info.value) == message
         assert not isinstance(info.value, InputError)
 
 
@@ -369,9 +370,8 @@ def test_geographic_void_raises():
     ],
 )
 def test_grid_validation_messages(kw, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         GridTerrain(**kw)
-    assert str(info.value) == message
 
 
 def test_delaunay_validation_messages():
@@ -389,7 +389,7 @@ def test_arrays_are_read_only_and_copied(axes):
     t = GridTerrain(x_m=x, y_m=y, heights_m=h)
     h[0, 0] = -1e9  # the caller's array is not shared
     assert t.height_m([x[0], y[0]]) == pytest.approx(plane(x[0], y[0]))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         t.heights_m[0, 0] = 0.0
     assert t.method is Interpolation.BILINEAR
     pts = np.random.default_rng(9).uniform(0.0, 1.0, (2, 5))
@@ -446,10 +446,10 @@ def test_projected_grid_refuses_points_outside_it():
 def test_projected_grid_needs_a_2d_crs():
     from pyproj import CRS
 
-    with pytest.raises(ValueError) as info:
+    message = "ProjectedGridTerrain: crs: expected a 2D horizontal CRS, got 'WGS 84' with 3 axes"
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         ProjectedGridTerrain(x_src=[0.0, 1.0], y_src=[0.0, 1.0], heights_m=np.zeros((2, 2)), crs=CRS.from_epsg(4979),
                              frame=LocalFrame(origin_lat_deg=0.0, origin_lon_deg=0.0))
-    assert str(info.value) == "ProjectedGridTerrain: crs: expected a 2D horizontal CRS, got 'WGS 84' with 3 axes"
 
 
 # --------------------------------------------------------------------------- the planning window
@@ -475,6 +475,6 @@ def test_planning_window_is_the_bounding_box_of_the_reachable_ellipse():
 def test_planning_window_is_cut_to_the_area_then_widened():
     box = planning_window_m((-3.0, 0.0), (3.0, 0.0), 10.0, area_m=(-4.0, 9.0, -1.0, 2.0), margin_m=0.5)
     assert box == pytest.approx((-4.5, 5.5, -1.5, 2.5), abs=1e-12)
-    with pytest.raises(ValueError) as info:
+    message = "planning_window_m: max_length_m: expected finite >= |AB| = 6.0, got 5.0"
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         planning_window_m((-3.0, 0.0), (3.0, 0.0), 5.0)
-    assert str(info.value) == "planning_window_m: max_length_m: expected finite >= |AB| = 6.0, got 5.0"

@@ -13,6 +13,7 @@ import json
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,7 +36,7 @@ EXTENT = (-8000.0, 8000.0, -8000.0, 8000.0)
 
 
 def _scenario(tmp_path: Path, terrain=None, **kw) -> Scenario:
-    args = dict(start=(-6.0, -1.0), goal=(6.0, 1.5), speed=(18.0, 25.0), climb=4.0, descent=3.0, clearance=60.0,
+    args: dict[str, Any] = dict(start=(-6.0, -1.0), goal=(6.0, 1.5), speed=(18.0, 25.0), climb=4.0, descent=3.0, clearance=60.0,
                 ceiling=400.0, time_max=1600.0, threats=((0.0, -2.0, 0.002),), max_length_km=16.0)
     args.update(kw)
     dem = tmp_path / "dem.asc"
@@ -159,12 +160,14 @@ def test_nothing_flies_names_changes_each_of_which_works(tmp_path):
         try:
             result = plan_mission(_applied(sc, key, value), planner_options=FAST)
         except PlanningError as exc:
-            # Known: the mission builder can refuse a trajectory whose profile hugs a ridge crest
-            # (its leg checks are stricter than the trajectory's own between-station bound).
-            assert str(exc).startswith("mission: no leg from station"), exc
-            builder.append(f"{key} {value}: {exc}")
+            refusal = str(exc)
+        else:
+            _independent_check(result)
             continue
-        _independent_check(result)
+        # Known: the mission builder can refuse a trajectory whose profile hugs a ridge crest
+        # (its leg checks are stricter than the trajectory's own between-station bound).
+        assert refusal.startswith("mission: no leg from station"), refusal
+        builder.append(f"{key} {value}: {refusal}")
     if builder:
         pytest.xfail("mission builder refuses a flyable trajectory: " + "; ".join(builder))
 
@@ -241,11 +244,14 @@ def _route_plans_or_its_fixes_work(tmp_path: Path, seed: int, angle: float, desc
             # The start on a steep flank: the climb rate it names clears the climb-out.
             assert climb is not None, message
             sc = _applied(sc, "vehicle.max_climb_m_s", float(climb.group(1)))
+            again: str | None = None
             try:
                 result = plan_mission(sc, planner_options=FAST)
-            except InfeasibleError as again:
-                assert not str(again).startswith("mission."), again
-                _each_fix_plans(sc, str(again))
+            except InfeasibleError as exc_again:
+                again = str(exc_again)
+            if again is not None:
+                assert not again.startswith("mission."), again
+                _each_fix_plans(sc, again)
                 return
         else:
             _each_fix_plans(sc, message)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -341,13 +342,12 @@ def test_a_ceiling_below_the_clearance_is_named_with_where_and_how_much():
     (lambda: lift_path(np.eye(2), FlatTerrain(), speed_m_s=-1.0, clearance_m=1.0, ceiling_m=2.0,
                        max_climb_m_s=1.0, max_descent_m_s=1.0, threats=NO_THREATS),
      "trajectory: speed_m_s: must be finite and > 0, got -1.0"),
-    (lambda: TrajectoryOptions(smoothing="cubic"),
+    (lambda: TrajectoryOptions(smoothing="cubic"),  # type: ignore[arg-type]  # not a ProfileSmoothing on purpose
      "TrajectoryOptions: smoothing: expected 'spline', 'polynomial' or 'none', got 'cubic'"),
 ])
 def test_misuse_is_a_value_error_naming_the_argument(call, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z") as info:
         call()
-    assert str(info.value) == message
     assert not isinstance(info.value, InfeasibleError)
 
 
@@ -369,7 +369,7 @@ def test_risk_on_a_sloped_plane_matches_an_independent_quadrature():
     length = float(np.hypot(*(b - a)))
     slope = (0.05 * 2000.0 + 0.02 * 1000.0) / length
     np.testing.assert_allclose(traj.xyz_m[2] - traj.terrain_m, 50.0, rtol=0, atol=1e-6)
-    integral, _ = quad(lambda u: float(field.value(((a + (b - a) * u / length)[:, None]))[0]), 0.0, length,
+    integral, _ = quad(lambda u: float(field.value((a + (b - a) * u / length)[:, None])[0]), 0.0, length,
                        epsabs=0, epsrel=1e-12, limit=200)
     expected = math.sqrt(1.0 + slope**2) * integral / 25.0
     assert traj.risk_3d == pytest.approx(expected, rel=1e-9)
@@ -446,7 +446,7 @@ def test_trajectory_arrays_are_read_only(seed):
     s, plan = seed
     traj = trajectory_from_plan(plan, s)
     for name in ("t_s", "xyz_m", "terrain_m", "distance_m", "horizontal_distance_m", "envelope_m", "curvature_per_m"):
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="read-only"):
             getattr(traj, name)[0] = 1.0
     with pytest.raises(AttributeError):
         traj.speed_m_s = 1.0
@@ -460,7 +460,7 @@ def test_csv_is_the_whole_expected_text():
                      options=TrajectoryOptions(min_samples=3))
     lat, lon = frame.enu_to_geodetic(np.array([0.0, 15.0, 30.0]), np.array([0.0, 20.0, 40.0]))
     rows = [f"{t:.6f},{x:.6f},{y:.6f},300.000000,{la:.9f},{lo:.9f},250.000000,10.000000"
-            for t, x, y, la, lo in zip((0.0, 2.5, 5.0), (0.0, 15.0, 30.0), (0.0, 20.0, 40.0), lat, lon)]
+            for t, x, y, la, lo in zip((0.0, 2.5, 5.0), (0.0, 15.0, 30.0), (0.0, 20.0, 40.0), lat, lon, strict=True)]
     text = trajectory_csv(traj, frame)
     assert text == "t_s,x_m,y_m,z_amsl_m,lat_deg,lon_deg,terrain_m,speed_m_s\n" + "\n".join(rows) + "\n"
     assert rows[0].startswith("0.000000,0.000000,0.000000,300.000000,36.590000000,-84.250000000,")

@@ -74,7 +74,7 @@ def _flown_path(path_lat_lon_alt: ArrayLike, source: str) -> list[list[float]]:
     if bad.any():
         k = int(np.argmax(bad))
         raise MissionFormatError(f"{source}: path_lat_lon_alt[:, {k}]: latitude/longitude out of range, got ({lat[k]}, {lon[k]})")
-    return [[float(lo), float(la), float(al)] for la, lo, al in zip(lat, lon, alt)]
+    return [[float(lo), float(la), float(al)] for la, lo, al in zip(lat, lon, alt, strict=True)]
 
 
 def _point_feature(kind: str, coordinates: list[float], **props: Any) -> dict[str, Any]:
@@ -122,7 +122,7 @@ def dumps(mission: Mission, path_lat_lon_alt: ArrayLike | None = None, *, source
 
     features: list[dict[str, Any]] = []
     if len(placed) >= 2:
-        coords = [[item.lon_deg, item.lat_deg, a if all_amsl else item.z_m] for item, a in zip(placed, amsl)]
+        coords = [[item.lon_deg, item.lat_deg, a if all_amsl else item.z_m] for item, a in zip(placed, amsl, strict=True)]
         features.append(
             {
                 "type": "Feature",
@@ -134,7 +134,7 @@ def dumps(mission: Mission, path_lat_lon_alt: ArrayLike | None = None, *, source
                 },
             }
         )
-    for item, a in zip(placed, amsl):
+    for item, a in zip(placed, amsl, strict=True):
         props: dict[str, Any] = {
             "kind": "item",
             "alt_reference": "amsl" if all_amsl else "item_frame",

@@ -174,7 +174,8 @@ def dumps(mission: Mission, *, vehicle_type: int | None = None, source: str = "m
     else:
         home_lat, home_lon = mission.home_lat_deg, mission.home_lon_deg
         if not (math.isfinite(home_lat) and math.isfinite(home_lon) and math.isfinite(home_amsl)):
-            raise _refuse(source, "mission.plannedHomePosition", "needs the mission's home position (home_lat_deg, home_lon_deg, home_amsl_m), which is unknown")
+            raise _refuse(source, "mission.plannedHomePosition",
+                          "needs the mission's home position (home_lat_deg, home_lon_deg, home_amsl_m), which is unknown")
         body = mission.items
 
     jump_id = {item.seq: k + 1 for k, item in enumerate(body)}
@@ -352,7 +353,8 @@ def _read_item(r: _Reader, raw: Any, path: str) -> tuple[dict[str, Any], int | N
         try:
             mode = AltitudeMode(mode_value)
         except ValueError:
-            raise r.error(f"{path}.AltitudeMode", f"expected 1 (relative), 2 (AMSL), 3 (calculated above terrain) or 4 (terrain frame), got {mode_value}") from None
+            raise r.error(f"{path}.AltitudeMode", "expected 1 (relative), 2 (AMSL), 3 (calculated above terrain)"
+                                                  f" or 4 (terrain frame), got {mode_value}") from None
         altitude = r.number(obj["Altitude"], f"{path}.Altitude")
         r.number(obj["AMSLAltAboveTerrain"], f"{path}.AMSLAltAboveTerrain")
         if _FRAME_OF_MODE[mode] != frame:
