@@ -197,7 +197,7 @@ def _rational_form(t: Threat) -> tuple[float, float, float, float, float]:
         a = math.inf
     if not (math.isfinite(a) and a > 0.0):
         raise ValueError(f"m: alpha v^m = {t.alpha!r} * {t.v!r}^{t.m!r} is out of the range of a double")
-    b = t.min_distance_m**2
+    b = t.min_distance_m * t.min_distance_m  # inf, not OverflowError, beyond a double
     if not (math.isfinite(b) and b > 0.0):
         raise ValueError(f"min_distance_m: its square {b!r} is out of the range of a double")
     return a, b, 1.0, 1.0, n / 2.0

@@ -94,6 +94,9 @@ def test_threat_parameters_out_of_the_range_of_a_double(old, new, message):
     # alpha v^m (the regularised rational's numerator) overflows a Python float power.
     ("m = 1.0", "m = 1e3\nv = 1e10", None),
     # alpha * 1000^n when km are converted to metres.
+    # rho_0^2 of the regularisation beyond a double (a Python float power raised OverflowError).
+    ("min_distance = 0.3", "min_distance = 1e160", ("s.toml: threats[3].min_distance: its square inf is out of the range"
+                                                   " of a double (lengths in metres: frame.units is 1000.0 m)")),
     ("n = 2\n", "n = 300\n", ("s.toml: threats[3].alpha: alpha * factor^n = 0.0005 * 1000.0^300.0 overflows a double"
                               " (lengths in metres: frame.units is 1000.0 m)")),
 ])
