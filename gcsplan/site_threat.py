@@ -1,0 +1,370 @@
+"""Threat sites with line of sight: a range law masked by the terrain's shadows (issue 15).
+
+A site (a radar, an observer, an air-defence post) at ``(x_m, y_m)`` has a sensor
+``sensor_height_m`` above the terrain and sees a vehicle flying ``target_height_m`` above the
+terrain (the height the 3D stage flies where it can, the scenario's clearance) only where the
+line of sight clears the terrain.  Its hazard rate (per second) is
+
+    ``f(x, y) = law(x - x_m, y - y_m) * v(x, y)``
+
+with ``law`` a range law (any radial model of :mod:`gcsplan.threats`, centred on the site, or
+the radar-like :class:`RadarLaw` ``a / (1 + (r / r0)^4)``) and ``v`` the softened viewshed.
+Built once, on a regular height grid:
+
+1. the boolean viewshed at ``target_height_m`` (:func:`gcsplan.viewshed.viewshed`, earth
+   curvature with ``earth_radius_m``), cut to the cells closer than ``max_range_m`` minus the
+   reach of the two smoothings below, so that ``f`` is exactly 0 beyond ``max_range_m``;
+2. softened by a Gaussian of standard deviation ``softening_m`` (default two grid steps)
+   into a 0..1 field (:func:`gcsplan.viewshed.soft_visibility`);
+3. multiplied by the law at the grid nodes, and
+4. represented by the uniform bicubic B-spline whose coefficients are these node values
+   (the Schoenberg quasi-interpolant, not the interpolating spline): a cubic B-spline is C2,
+   so ``f``, its gradient and Hessian are continuous everywhere; with non-negative
+   coefficients and basis functions summing to 1 it never undershoots 0 nor overshoots the
+   largest node value (an interpolating spline rings at the shadow edges), it is exactly 0
+   where the 4 x 4 nodes around a point are 0, and building it needs no linear solve.  It
+   smooths the node values by the kernel ``[1, 4, 1] / 6`` per axis (a further blur of
+   standard deviation ``step / sqrt(3)``), which is why the law's core should span several
+   grid steps (a peak of radius ``r`` is lowered by about ``step^2 / (3 r^2)`` of itself).
+
+The field is zero outside the grid (beyond two grid steps from its edge).
+
+:meth:`SiteThreat.visibility_at` judges visibility at an altitude actually flown (a straight
+line of sight from the sensor to each 3D point against the bilinear terrain), and
+:meth:`SiteThreat.rate_at` is the law there times that visibility, unsoftened: what the 3D
+risk of a trajectory should integrate.
+
+Lengths are metres, heights metres AMSL, rates per second; points ``(2, n)``, values ``(n,)``,
+gradients ``(2, n)``, Hessians ``(2, 2, n)``, as in :class:`gcsplan.threats.ThreatField`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import cast
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gcsplan.threats import (
+    GaussianThreat,
+    ModifiedRationalThreat,
+    RationalSmoothThreat,
+    RationalThreat,
+    ThreatField,
+)
+from gcsplan.viewshed import (
+    STANDARD_EFFECTIVE_EARTH_RADIUS_M,
+    bilinear,
+    check_grid,
+    line_of_sight,
+    soft_visibility,
+    softening_radius_m,
+    viewshed,
+)
+
+__all__ = ["RadarLaw", "RangeLaw", "SiteThreat", "range_law_value"]
+
+
+def _number(name: str, value: float, *, minimum: float | None = 0.0, strict: bool = True,
+            allow_inf: bool = False) -> float:
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not (allow_inf and v > 0)):
+        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+    if minimum is not None and not (v > minimum if strict else v >= minimum):
+        raise ValueError(f"{name}: must be {'>' if strict else '>='} {minimum:g}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RadarLaw:
+    """The radar-like range law ``a / (1 + (r / r0_m)^4)`` per second, ``r`` metres from the site.
+
+    ``a`` (> 0, per second) is the rate at the site and ``r0_m`` (> 0) the range at which it is
+    halved; beyond ``r0_m`` it falls as ``a r0^4 / r^4``, the radar equation's 1/r^4 of the
+    echo's power, regularised at the site as ``rational_smooth`` regularises 1/r^n.
+    """
+
+    a: float
+    r0_m: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "a", _number("a", self.a))
+        object.__setattr__(self, "r0_m", _number("r0_m", self.r0_m))
+
+    def scaled(self, factor: float) -> RadarLaw:
+        """The same law with lengths multiplied by ``factor``."""
+        return RadarLaw(a=self.a, r0_m=self.r0_m * _number("factor", factor))
+
+
+RangeLaw = GaussianThreat | RationalThreat | ModifiedRationalThreat | RationalSmoothThreat | RadarLaw
+
+
+def range_law_value(law: RangeLaw, x_m: float, y_m: float, px: NDArray[np.float64],
+                    py: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The law's rate (per second) at points ``px``, ``py`` (equal shapes, metres) of a site at ``(x_m, y_m)``.
+
+    A :mod:`gcsplan.threats` law is evaluated by :class:`~gcsplan.threats.ThreatField` itself
+    (its centre is the site's), so the formulas are the threat models' own.
+    """
+    if isinstance(law, RadarLaw):
+        q = np.hypot(px - x_m, py - y_m) / law.r0_m
+        q *= q
+        q *= q
+        return law.a / (1.0 + q)
+    flat = np.stack([np.ravel(px), np.ravel(py)])
+    return ThreatField((law,)).value(flat).reshape(np.shape(px))
+
+
+# Points per chunk of a spline evaluation: 16 gathered coefficients each, about 2 MiB.
+_CHUNK_POINTS = 1 << 14
+# Zero coefficients around the grid, so that every point's 4 x 4 neighbourhood exists.
+_PAD = 3
+
+
+def _bspline_weights(t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
+    """Uniform cubic B-spline weights ``(4, n)`` at ``t`` in [0, 1) and their first/second derivatives."""
+    s = 1.0 - t
+    t2 = t * t
+    out = [np.stack([s * s * s, (3.0 * t - 6.0) * t2 + 4.0, ((-3.0 * t + 3.0) * t + 3.0) * t + 1.0, t2 * t]) / 6.0]
+    if order >= 1:
+        out.append(np.stack([-0.5 * s * s, (1.5 * t - 2.0) * t, (-1.5 * t + 1.0) * t + 0.5, 0.5 * t2]))
+    if order >= 2:
+        out.append(np.stack([s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t]))
+    return out
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class SiteThreat:
+    """A sensor site whose hazard rate is a range law masked by the terrain (module docstring).
+
+    ``x_m``, ``y_m``: the site (metres, local frame, inside the grid).  ``law``: a
+    :data:`RangeLaw`; a :mod:`gcsplan.threats` law must be centred on the site.
+    ``sensor_height_m`` (>= 0) above the terrain at the site; ``target_height_m`` (>= 0) the
+    height above the terrain at which visibility is judged; ``max_range_m`` (> 0) the
+    horizontal range beyond which the site sees nothing.  ``grid_x_m`` ``(nx,)``,
+    ``grid_y_m`` ``(ny,)``, ``grid_heights_m`` ``(ny, nx)``: the regular height grid (metres,
+    AMSL, no voids) it is built on.  ``softening_m``: the standard deviation of the
+    visibility's blur (default ``2 max(dx, dy)``).  ``earth_radius_m``: the effective earth
+    radius (default 4/3 of the earth's, standard radio refraction; ``inf`` for a flat earth).
+    ``oversample``: ray samples per grid step of the viewshed.  The arrays are stored
+    read-only; misuse raises ``ValueError`` naming the field.
+    """
+
+    x_m: float
+    y_m: float
+    law: RangeLaw
+    sensor_height_m: float
+    target_height_m: float
+    max_range_m: float
+    grid_x_m: NDArray[np.float64]
+    grid_y_m: NDArray[np.float64]
+    grid_heights_m: NDArray[np.float64]
+    softening_m: float | None = None
+    earth_radius_m: float = STANDARD_EFFECTIVE_EARTH_RADIUS_M
+    oversample: int = 2
+    _visible: NDArray[np.bool_] = field(init=False, repr=False)
+    _visibility: NDArray[np.float64] = field(init=False, repr=False)
+    _coef: NDArray[np.float64] = field(init=False, repr=False)
+    _origin: tuple[float, float, float, float] = field(init=False, repr=False)
+    _sensor_z_m: float = field(init=False, repr=False)
+    _window: tuple[int, int, int, int] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        x, y, h, dx, dy = check_grid(self.grid_x_m, self.grid_y_m, self.grid_heights_m)
+        x, y, h = x.copy(), y.copy(), h.copy()
+        sx = _number("x_m", self.x_m, minimum=None)
+        sy = _number("y_m", self.y_m, minimum=None)
+        if not (x[0] <= sx <= x[-1] and y[0] <= sy <= y[-1]):
+            raise ValueError(f"x_m, y_m: the site ({sx:.6g}, {sy:.6g}) m is outside the grid x in [{x[0]:.6g}, {x[-1]:.6g}],"
+                             f" y in [{y[0]:.6g}, {y[-1]:.6g}] m")
+        law = self.law
+        if not isinstance(law, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat, RadarLaw)):
+            raise ValueError(f"law: expected a range law (a threats model or RadarLaw), got {type(law).__name__}")
+        if not isinstance(law, RadarLaw) and (law.x_m != sx or law.y_m != sy):
+            raise ValueError(f"law: must be centred on the site ({sx:.6g}, {sy:.6g}) m, got ({law.x_m:.6g}, {law.y_m:.6g}) m")
+        hs = _number("sensor_height_m", self.sensor_height_m, strict=False)
+        ht = _number("target_height_m", self.target_height_m, strict=False)
+        rng = _number("max_range_m", self.max_range_m)
+        cell = max(dx, dy)
+        soft = 2.0 * cell if self.softening_m is None else _number("softening_m", self.softening_m)
+        re = _number("earth_radius_m", self.earth_radius_m, allow_inf=True)
+        if isinstance(self.oversample, bool) or not isinstance(self.oversample, int) or not 1 <= self.oversample <= 8:
+            raise ValueError(f"oversample: must be an integer in 1 ... 8, got {self.oversample!r}")
+        # The blur reaches int(4 sigma / step + 0.5) nodes per axis, the spline 2 more.
+        blur_nodes = max(int(softening_radius_m(soft) / dx + 0.5), int(softening_radius_m(soft) / dy + 0.5))
+        margin = math.sqrt(2.0) * (blur_nodes + 2) * cell
+        if not rng > margin:
+            raise ValueError(f"max_range_m: must exceed the reach of the softening and the spline, {margin:.6g} m"
+                             f" (softening_m {soft:.6g} m, grid step {cell:.6g} m), got {rng!r}")
+        seen = viewshed(x, y, h, (sx, sy), sensor_height_m=hs, target_height_m=ht, max_range_m=rng,
+                        earth_radius_m=re, oversample=self.oversample)
+        # Only the nodes of the range's bounding box can be non-zero.
+        i0, i1 = max(0, math.floor((sx - rng - x[0]) / dx)), min(x.size - 1, math.ceil((sx + rng - x[0]) / dx))
+        j0, j1 = max(0, math.floor((sy - rng - y[0]) / dy)), min(y.size - 1, math.ceil((sy + rng - y[0]) / dy))
+        wx, wy = x[i0 : i1 + 1], y[j0 : j1 + 1]
+        gx, gy = np.meshgrid(wx, wy)
+        inner = seen[j0 : j1 + 1, i0 : i1 + 1] & (np.hypot(gx - sx, gy - sy) <= rng - margin)
+        vis = soft_visibility(inner, dx, dy, soft)
+        rate = range_law_value(law, sx, sy, gx, gy) * vis
+        coef = np.zeros((rate.shape[0] + 2 * _PAD, rate.shape[1] + 2 * _PAD))
+        coef[_PAD:-_PAD, _PAD:-_PAD] = rate
+        z0 = float(bilinear(h, float(x[0]), float(y[0]), dx, dy, np.array([sx]), np.array([sy]))[0]) + hs
+        for a in (x, y, h, seen, vis, coef):
+            a.setflags(write=False)
+        values: dict[str, object] = {
+            "x_m": sx, "y_m": sy, "sensor_height_m": hs, "target_height_m": ht, "max_range_m": rng,
+            "softening_m": soft, "earth_radius_m": re, "grid_x_m": x, "grid_y_m": y, "grid_heights_m": h,
+            "_visible": seen, "_visibility": vis, "_coef": coef, "_origin": (float(wx[0]), float(wy[0]), dx, dy),
+            "_sensor_z_m": z0, "_window": (i0, i1, j0, j1),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    # -- what the site sees ---------------------------------------------------------------------
+
+    @property
+    def visible(self) -> NDArray[np.bool_]:
+        """The boolean viewshed at ``target_height_m`` over the whole grid, ``(ny, nx)`` (to ``max_range_m``)."""
+        return self._visible
+
+    @property
+    def visibility(self) -> NDArray[np.float64]:
+        """The softened 0..1 visibility on :attr:`window_axes_m`, ``(nwy, nwx)``."""
+        return self._visibility
+
+    @property
+    def window_axes_m(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The node axes ``(x (nwx,), y (nwy,))`` metres of the range's bounding box on the grid."""
+        i0, i1, j0, j1 = self._window
+        return self.grid_x_m[i0 : i1 + 1], self.grid_y_m[j0 : j1 + 1]
+
+    @property
+    def sensor_altitude_m(self) -> float:
+        """The sensor's altitude, metres AMSL (terrain at the site plus ``sensor_height_m``)."""
+        return self._sensor_z_m
+
+    @property
+    def peak_rate_per_s(self) -> float:
+        """An upper bound of the rate (per second): the largest spline coefficient."""
+        return float(self._coef.max())
+
+    @property
+    def centre_m(self) -> tuple[float, float]:
+        """The site ``(x_m, y_m)``, metres."""
+        return (self.x_m, self.y_m)
+
+    def scaled(self, factor: float) -> SiteThreat:
+        """The same site with every length (heights too) multiplied by ``factor``: ``f'(factor p) = f(p)``.
+
+        The viewshed is unchanged by a uniform scaling, so nothing is recomputed.
+        """
+        k = _number("factor", factor)
+        out = object.__new__(SiteThreat)
+        lengths = {"x_m", "y_m", "sensor_height_m", "target_height_m", "max_range_m", "softening_m",
+                   "earth_radius_m", "_sensor_z_m"}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in lengths:
+                value = float(value) * k
+            elif f.name in ("grid_x_m", "grid_y_m", "grid_heights_m"):
+                value = value * k
+                value.setflags(write=False)
+            elif f.name == "law":
+                value = value.scaled(k)
+            elif f.name == "_origin":
+                value = (value[0] * k, value[1] * k, value[2] * k, value[3] * k)
+            object.__setattr__(out, f.name, value)
+        return out
+
+    # -- the planning field ---------------------------------------------------------------------
+
+    def value(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Hazard rate (per second) at ``xy_m`` ``(2, n)`` metres; returns ``(n,)``."""
+        return self.evaluate(xy_m, order=0)[0]
+
+    def gradient(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Gradient (per second per metre) at ``xy_m`` ``(2, n)``; returns ``(2, n)``."""
+        return cast(NDArray[np.float64], self.evaluate(xy_m, order=1)[1])
+
+    def hessian(self, xy_m: ArrayLike) -> NDArray[np.float64]:
+        """Hessian (per second per square metre) at ``xy_m`` ``(2, n)``; returns ``(2, 2, n)``."""
+        return cast(NDArray[np.float64], self.evaluate(xy_m, order=2)[2])
+
+    def evaluate(
+        self, xy_m: ArrayLike, order: int = 2
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """``(f (n,), grad (2, n) or None, Hessian (2, 2, n) or None)`` up to derivative ``order`` (0, 1, 2)."""
+        xy = np.asarray(xy_m, dtype=float)
+        if xy.ndim != 2 or xy.shape[0] != 2:
+            raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
+        if order not in (0, 1, 2):
+            raise ValueError(f"order: must be 0, 1 or 2, got {order!r}")
+        n = xy.shape[1]
+        f = np.zeros(n)
+        grad = np.zeros((2, n)) if order >= 1 else None
+        hess = np.zeros((2, 2, n)) if order >= 2 else None
+        x0, y0, dx, dy = self._origin
+        ny, nx = self._coef.shape
+        u = (xy[0] - x0) / dx + _PAD
+        v = (xy[1] - y0) / dy + _PAD
+        # Outside [1, n - 2) every coefficient a point touches is padding (and NaN is outside).
+        inside = np.flatnonzero((u >= 1.0) & (u < nx - 2.0) & (v >= 1.0) & (v < ny - 2.0))
+        offsets = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
+        flat = self._coef.reshape(-1)
+        for lo in range(0, inside.size, _CHUNK_POINTS):
+            idx = inside[lo : lo + _CHUNK_POINTS]
+            uu, vv = u[idx], v[idx]
+            i = uu.astype(np.intp)
+            j = vv.astype(np.intp)
+            c = flat[(j - 1) * nx + (i - 1) + offsets].reshape(4, 4, idx.size)
+            bx = _bspline_weights(uu - i, order)
+            by = _bspline_weights(vv - j, order)
+            rows = [np.einsum("bn,abn->an", b, c) for b in bx]
+            f[idx] = np.einsum("an,an->n", by[0], rows[0])
+            if grad is not None:
+                grad[0, idx] = np.einsum("an,an->n", by[0], rows[1]) / dx
+                grad[1, idx] = np.einsum("an,an->n", by[1], rows[0]) / dy
+            if hess is not None:
+                hxy = np.einsum("an,an->n", by[1], rows[1]) / (dx * dy)
+                hess[0, 0, idx] = np.einsum("an,an->n", by[0], rows[2]) / (dx * dx)
+                hess[0, 1, idx] = hxy
+                hess[1, 0, idx] = hxy
+                hess[1, 1, idx] = np.einsum("an,an->n", by[2], rows[0]) / (dy * dy)
+        return f, grad, hess
+
+    # -- at the altitude flown ------------------------------------------------------------------
+
+    def visibility_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.bool_]:
+        """Whether the sensor sees each 3D point, ``(n,)`` bool: in range and a clear line of sight.
+
+        ``xy_m`` ``(2, n)`` metres, ``z_amsl_m`` ``(n,)`` metres AMSL (the altitude flown).
+        The straight line from the sensor must clear the bilinear terrain at every sample (half a
+        grid step apart; :func:`gcsplan.viewshed.line_of_sight`, with the earth's curvature);
+        points beyond ``max_range_m`` or off the grid are not seen.
+        """
+        xy = np.asarray(xy_m, dtype=float)
+        z = np.asarray(z_amsl_m, dtype=float)
+        if xy.ndim != 2 or xy.shape[0] != 2:
+            raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
+        if z.shape != (xy.shape[1],):
+            raise ValueError(f"z_amsl_m: expected shape ({xy.shape[1]},), got {z.shape}")
+        if not (np.isfinite(xy).all() and np.isfinite(z).all()):
+            raise ValueError("xy_m, z_amsl_m: must be finite")
+        x, y = self.grid_x_m, self.grid_y_m
+        ok = ((np.hypot(xy[0] - self.x_m, xy[1] - self.y_m) <= self.max_range_m)
+              & (xy[0] >= x[0]) & (xy[0] <= x[-1]) & (xy[1] >= y[0]) & (xy[1] <= y[-1]))
+        out = np.zeros(xy.shape[1], dtype=bool)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            pts = np.stack([xy[0, idx], xy[1, idx], z[idx]])
+            out[idx] = line_of_sight(x, y, self.grid_heights_m, (self.x_m, self.y_m, self._sensor_z_m), pts,
+                                     earth_radius_m=self.earth_radius_m)
+        return out
+
+    def rate_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.float64]:
+        """The unsoftened rate (per second) at 3D points: the law times :meth:`visibility_at`, ``(n,)``."""
+        seen = self.visibility_at(xy_m, z_amsl_m)
+        xy = np.asarray(xy_m, dtype=float)
+        return np.where(seen, range_law_value(self.law, self.x_m, self.y_m, xy[0], xy[1]), 0.0)

@@ -1,0 +1,309 @@
+"""Viewsheds over a regular height grid: which cells a sensor sees, and a smooth 0..1 field of it.
+
+The method, a radial sweep vectorised in numpy (the idea of the R2 family of viewshed
+algorithms: lines of sight are not traced to every cell but read off rays):
+
+1. From the site, ``N = ceil(2 pi R / h)`` rays (``R`` the range, ``h`` the finer grid step:
+   neighbouring rays are at most one cell apart at the range) are sampled every
+   ``h / oversample`` metres.  The terrain under each sample is the bilinear interpolation of
+   the grid (samples outside the grid are clamped to its edge: a ray never re-enters a
+   rectangle it has left, so no cell lies behind them).
+2. Along each ray the elevation slope ``(h(s) - s^2 / (2 R_e) - z_0) / s`` of every sample is
+   formed (``z_0`` the sensor's altitude AMSL, ``R_e`` the effective earth radius, infinite
+   for a flat earth) and its running maximum, the horizon, by ``np.maximum.accumulate``.
+3. A cell at distance ``d`` and bearing ``phi`` is visible when the slope to its target (the
+   cell's own height plus ``target_height_m``) is at least the horizon of the samples closer
+   than ``d - h / 2``, interpolated linearly in bearing between the two rays either side.
+
+The horizon is exact for the bilinear terrain along the rays; a cell's line of sight differs
+from its rays by at most half a cell sideways, and the last half cell before the target is not
+tested, so the viewshed is the true one (bilinear terrain, straight lines of sight) to the
+grid's resolution: a cell is misjudged only when its line of sight clears or meets the terrain
+by less than about one cell times the local slope (``tests/test_viewshed.py`` checks this
+against an independent brute-force line of sight).
+
+:func:`soft_visibility` turns a boolean viewshed into a smooth 0..1 field by a Gaussian blur
+whose standard deviation is ``width_m`` metres (truncated at 4 standard deviations, so the
+field is exactly 0 beyond that distance from every visible cell); the blur is what gives a
+site's threat field its gradient and Hessian across the shadow edges.
+
+:func:`line_of_sight` tests straight segments from the sensor to 3D points (an altitude
+actually flown) against the same bilinear terrain, sampling each segment.
+
+Grids: ``x_m`` ``(nx,)`` and ``y_m`` ``(ny,)`` strictly increasing, evenly spaced node
+coordinates (metres, local frame), ``heights_m`` ``(ny, nx)`` metres AMSL with
+``heights_m[j, i]`` at ``(x_m[i], y_m[j])``.  Points are component-major ``(2, n)``.  Pure
+functions: no I/O, no state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import gaussian_filter
+
+__all__ = [
+    "STANDARD_EFFECTIVE_EARTH_RADIUS_M",
+    "check_grid",
+    "bilinear",
+    "viewshed",
+    "soft_visibility",
+    "softening_radius_m",
+    "line_of_sight",
+]
+
+#: The effective earth radius of the standard atmosphere's refraction for radio waves, 4/3 of
+#: 6 371 km (metres): a line of sight bends down with the earth's curvature times 1 - 1/(4/3).
+STANDARD_EFFECTIVE_EARTH_RADIUS_M = 4.0 / 3.0 * 6_371_000.0
+
+# Points per chunk of the ray sweep and of the segment tests: the temporaries stay a few MiB.
+_CHUNK_SAMPLES = 1 << 18
+# A Gaussian blur's kernel reaches this many standard deviations (scipy's default truncate).
+_TRUNCATE = 4.0
+
+
+def _axis(values: ArrayLike, name: str) -> tuple[NDArray[np.float64], float]:
+    a = np.asarray(values, dtype=float)
+    if a.ndim != 1 or a.size < 2:
+        raise ValueError(f"{name}: expected a 1-D axis of at least 2 nodes, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name}: must be finite")
+    step = (a[-1] - a[0]) / (a.size - 1)
+    if not step > 0.0:
+        raise ValueError(f"{name}: must be strictly increasing, got {a[0]!r} ... {a[-1]!r}")
+    if np.max(np.abs(np.diff(a) - step)) > 1e-6 * step:
+        raise ValueError(f"{name}: must be evenly spaced (step {step!r} m)")
+    return a, float(step)
+
+
+def check_grid(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, float]:
+    """``(x, y, heights, dx, dy)`` as float arrays and steps (metres), or ``ValueError``.
+
+    ``x_m`` ``(nx,)``, ``y_m`` ``(ny,)``: regular, strictly increasing, at least 2 nodes;
+    ``heights_m`` ``(ny, nx)``, finite (voids must be filled before a viewshed).
+    """
+    x, dx = _axis(x_m, "x_m")
+    y, dy = _axis(y_m, "y_m")
+    h = np.asarray(heights_m, dtype=float)
+    if h.shape != (y.size, x.size):
+        raise ValueError(f"heights_m: expected shape (ny, nx) = {(y.size, x.size)}, got {h.shape}")
+    bad = ~np.isfinite(h)
+    if bad.any():
+        raise ValueError(f"heights_m: {int(bad.sum())} of {h.size} heights are not finite (fill voids first)")
+    return x, y, h, dx, dy
+
+
+def bilinear(
+    heights_m: NDArray[np.float64], x0_m: float, y0_m: float, dx_m: float, dy_m: float,
+    x: NDArray[np.float64], y: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Bilinear heights (metres) of the grid at points ``x``, ``y`` (any equal shapes, metres).
+
+    ``heights_m`` ``(ny, nx)`` has node ``(0, 0)`` at ``(x0_m, y0_m)`` and steps ``dx_m``,
+    ``dy_m``.  Points outside the grid are clamped onto its edge.
+    """
+    ny, nx = heights_m.shape
+    u = np.clip((x - x0_m) / dx_m, 0.0, nx - 1.0)
+    v = np.clip((y - y0_m) / dy_m, 0.0, ny - 1.0)
+    i = np.minimum(u.astype(np.intp), nx - 2)
+    j = np.minimum(v.astype(np.intp), ny - 2)
+    u -= i
+    v -= j
+    flat = heights_m.reshape(-1)
+    k = j * nx + i
+    h00 = flat[k]
+    h10 = flat[k + 1]
+    h01 = flat[k + nx]
+    h11 = flat[k + nx + 1]
+    south = h00 + u * (h10 - h00)
+    north = h01 + u * (h11 - h01)
+    return south + v * (north - south)
+
+
+def _check_number(name: str, value: float, *, minimum: float = 0.0, strict: bool = True) -> float:
+    v = float(value)
+    ok = v > minimum if strict else v >= minimum
+    if not (math.isfinite(v) or (name == "earth_radius_m" and v == math.inf)) or not ok:
+        sign = ">" if strict else ">="
+        raise ValueError(f"{name}: must be a finite number {sign} {minimum:g}, got {value!r}")
+    return v
+
+
+def _site(site_xy_m: ArrayLike, x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[float, float]:
+    s = np.asarray(site_xy_m, dtype=float)
+    if s.shape != (2,) or not np.isfinite(s).all():
+        raise ValueError(f"site_xy_m: expected 2 finite coordinates (x, y) in metres, got {s.tolist()!r}")
+    sx, sy = float(s[0]), float(s[1])
+    if not (x[0] <= sx <= x[-1] and y[0] <= sy <= y[-1]):
+        raise ValueError(
+            f"site_xy_m: ({sx:.6g}, {sy:.6g}) m is outside the grid x in [{x[0]:.6g}, {x[-1]:.6g}],"
+            f" y in [{y[0]:.6g}, {y[-1]:.6g}] m"
+        )
+    return sx, sy
+
+
+def viewshed(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, site_xy_m: ArrayLike, *,
+    sensor_height_m: float, target_height_m: float, max_range_m: float,
+    earth_radius_m: float = math.inf, oversample: int = 2,
+) -> NDArray[np.bool_]:
+    """The cells a sensor sees: ``(ny, nx)`` bool, True where the line of sight clears the terrain.
+
+    The sensor is ``sensor_height_m`` (>= 0) above the terrain at ``site_xy_m`` ``(2,)``
+    (metres, inside the grid); a cell's target is ``target_height_m`` (>= 0) above the cell's
+    terrain.  Only cells within ``max_range_m`` (> 0, horizontal distance) can be True; the
+    site's own cell is True.  ``earth_radius_m`` is the effective earth radius for the
+    curvature drop ``s^2 / (2 R_e)`` (``inf``: a flat earth;
+    :data:`STANDARD_EFFECTIVE_EARTH_RADIUS_M` for radio with standard refraction).  Rays are
+    sampled every ``min(dx, dy) / oversample`` metres (``oversample`` 1 ... 8).  See the
+    module docstring for the method and its accuracy.
+    """
+    x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
+    sx, sy = _site(site_xy_m, x, y)
+    hs = _check_number("sensor_height_m", sensor_height_m, strict=False)
+    ht = _check_number("target_height_m", target_height_m, strict=False)
+    rng = _check_number("max_range_m", max_range_m)
+    re = _check_number("earth_radius_m", earth_radius_m)
+    if isinstance(oversample, bool) or not isinstance(oversample, int | np.integer) or not 1 <= oversample <= 8:
+        raise ValueError(f"oversample: must be an integer in 1 ... 8, got {oversample!r}")
+    x0, y0 = float(x[0]), float(y[0])
+    z0 = float(bilinear(h, x0, y0, dx, dy, np.array([sx]), np.array([sy]))[0]) + hs
+    cell = min(dx, dy)
+    # Rays need not reach beyond the farthest grid corner.
+    reach = min(rng, math.hypot(max(sx - x0, x[-1] - sx), max(sy - y0, y[-1] - sy)))
+    step = cell / oversample
+    k_samples = max(2, math.ceil(reach / step) + 1)
+    n_rays = max(8, math.ceil(2.0 * math.pi * max(reach, cell) / cell))
+    horizon = _horizons(h, x0, y0, dx, dy, sx, sy, z0, re, n_rays, k_samples, step)
+
+    # Cells in the bounding box of the range circle.
+    i0, i1 = (max(0, math.floor((c - x0) / dx)) for c in (sx - rng, sx + rng + dx))
+    j0, j1 = (max(0, math.floor((c - y0) / dy)) for c in (sy - rng, sy + rng + dy))
+    i1, j1 = min(i1, x.size - 1), min(j1, y.size - 1)
+    out = np.zeros(h.shape, dtype=bool)
+    ex = x[i0 : i1 + 1] - sx
+    for jlo in range(j0, j1 + 1, max(1, _CHUNK_SAMPLES // ex.size)):
+        jhi = min(j1 + 1, jlo + max(1, _CHUNK_SAMPLES // ex.size))
+        ey = (y[jlo:jhi] - sy)[:, None]
+        d = np.hypot(ex[None, :], ey)
+        within = d <= rng
+        dd = np.maximum(d, 1e-300)
+        target = (h[jlo:jhi, i0 : i1 + 1] + ht - z0 - d * d / (2.0 * re)) / dd
+        u = np.arctan2(ey, ex[None, :]) * (n_rays / (2.0 * math.pi)) % n_rays
+        r0 = u.astype(np.intp)
+        w = u - r0
+        r0 %= n_rays
+        r1 = (r0 + 1) % n_rays
+        # Samples strictly closer than d - cell/2 (index k is at (k + 1) step).
+        k = np.floor((d - 0.5 * cell) / step).astype(np.intp) - 1
+        near = k < 0
+        k = np.clip(k, 0, k_samples - 1)
+        blocking = (1.0 - w) * horizon[r0, k] + w * horizon[r1, k]
+        seen = within & (near | (target >= blocking))
+        out[jlo:jhi, i0 : i1 + 1] = seen
+    return out
+
+
+def _horizons(
+    h: NDArray[np.float64], x0: float, y0: float, dx: float, dy: float, sx: float, sy: float, z0: float,
+    re: float, n_rays: int, k_samples: int, step: float,
+) -> NDArray[np.float64]:
+    """Running maxima ``(n_rays, k_samples)`` of the elevation slope along each ray (sample ``k`` at ``(k+1) step``)."""
+    s = step * np.arange(1, k_samples + 1, dtype=float)
+    drop = s * s / (2.0 * re)
+    theta = (2.0 * math.pi / n_rays) * np.arange(n_rays)
+    out = np.empty((n_rays, k_samples))
+    per = max(1, _CHUNK_SAMPLES // k_samples)
+    for lo in range(0, n_rays, per):
+        th = theta[lo : lo + per, None]
+        px = sx + np.cos(th) * s[None, :]
+        py = sy + np.sin(th) * s[None, :]
+        z = bilinear(h, x0, y0, dx, dy, px, py)
+        z -= z0
+        z -= drop
+        z /= s
+        np.maximum.accumulate(z, axis=1, out=z)
+        out[lo : lo + per] = z
+    return out
+
+
+def softening_radius_m(width_m: float) -> float:
+    """The reach (metres) of :func:`soft_visibility`'s blur: ``4 width_m``, beyond which it adds nothing."""
+    return _TRUNCATE * float(width_m)
+
+
+def soft_visibility(visible: ArrayLike, dx_m: float, dy_m: float, width_m: float) -> NDArray[np.float64]:
+    """A smooth 0..1 field ``(ny, nx)`` of the boolean viewshed ``visible`` ``(ny, nx)``.
+
+    A Gaussian blur of standard deviation ``width_m`` metres (> 0; grid steps ``dx_m``,
+    ``dy_m`` metres), truncated at :func:`softening_radius_m`; cells off the grid count as
+    unseen.  A shadow edge becomes a ramp from about 0.02 to 0.98 over ``4 width_m``.
+    """
+    v = np.asarray(visible)
+    if v.ndim != 2:
+        raise ValueError(f"visible: expected a 2-D (ny, nx) array, got shape {v.shape}")
+    dx = _check_number("dx_m", dx_m)
+    dy = _check_number("dy_m", dy_m)
+    w = _check_number("width_m", width_m)
+    out = gaussian_filter(v.astype(float), sigma=(w / dy, w / dx), mode="constant", cval=0.0, truncate=_TRUNCATE)
+    np.clip(out, 0.0, 1.0, out=out)
+    return out
+
+
+def line_of_sight(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, sensor_xyz_m: ArrayLike, points_xyz_m: ArrayLike, *,
+    earth_radius_m: float = math.inf, step_m: float | None = None,
+) -> NDArray[np.bool_]:
+    """Whether each straight segment from the sensor to a point clears the terrain, ``(n,)`` bool.
+
+    ``sensor_xyz_m`` ``(3,)`` and ``points_xyz_m`` ``(3, n)`` are ``(x, y, z)`` with ``z``
+    metres AMSL (the sensor inside the grid).  The segment is sampled every ``step_m`` metres
+    (default half the finer grid step) strictly between its ends, against the bilinear terrain
+    lowered by the curvature drop ``s^2 / (2 earth_radius_m)``; it clears when every sample is
+    above the terrain.  Points off the grid are judged over the part of the segment inside it
+    (the grid's edge heights are used beyond it).  A point below its own terrain is hidden
+    unless it is within one sample of the sensor.
+    """
+    x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
+    s = np.asarray(sensor_xyz_m, dtype=float)
+    if s.shape != (3,) or not np.isfinite(s).all():
+        raise ValueError(f"sensor_xyz_m: expected 3 finite numbers (x, y, z) in metres, got {s.tolist()!r}")
+    _site(s[:2], x, y)
+    p = np.asarray(points_xyz_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 3:
+        raise ValueError(f"points_xyz_m: expected shape (3, n), got {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError("points_xyz_m: must be finite")
+    re = _check_number("earth_radius_m", earth_radius_m)
+    step = 0.5 * min(dx, dy) if step_m is None else _check_number("step_m", step_m)
+    n = p.shape[1]
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    d = np.hypot(p[0] - s[0], p[1] - s[1])
+    # The endpoint's own drop: z is compared after lowering both terrain and target.
+    order = np.argsort(d)
+    x0, y0 = float(x[0]), float(y[0])
+    lo = 0
+    while lo < n:
+        # A chunk of points of similar length shares one sampling of fractions.
+        m = max(2, math.ceil(float(d[order[min(n - 1, lo + 255)]]) / step) + 1)
+        size = max(1, min(256, _CHUNK_SAMPLES // m))
+        idx = order[lo : lo + size]
+        m = max(2, math.ceil(float(d[idx[-1]]) / step) + 1)
+        t = np.arange(1, m, dtype=float) / m
+        px = s[0] + (p[0, idx, None] - s[0]) * t[None, :]
+        py = s[1] + (p[1, idx, None] - s[1]) * t[None, :]
+        ss = d[idx, None] * t[None, :]
+        line = s[2] + (p[2, idx, None] - s[2]) * t[None, :]
+        # Lowering the terrain by s^2/(2 R_e) and the target by d^2/(2 R_e) (the line's end) is the
+        # same as keeping the straight line in a frame that follows the curved earth.
+        line -= (d[idx, None] * d[idx, None] * t[None, :]) / (2.0 * re)
+        terrain = bilinear(h, x0, y0, dx, dy, px, py) - ss * ss / (2.0 * re)
+        out[idx] = (line > terrain).all(axis=1)
+        lo += size
+    return out
