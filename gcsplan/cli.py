@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import errno
 import json
 import math
@@ -263,16 +264,88 @@ def _run_pipeline(scenario_path, args: argparse.Namespace):
     stages = _Stages(args.verbose)
     scenario = load_scenario(scenario_path)
     stages.log("load scenario" + (f" ({n} terrain cells read)" if (n := getattr(scenario.terrain, "cells_read", None)) is not None else ""))
+    scenario, response, notes = _autopilot_model(scenario, args)
+    if response is not None:
+        stages.log("autopilot model")
     progress = _Progress("sweep", not args.quiet)
     try:
-        result = plan_mission(scenario, planner_options=_planner_options(args), progress=progress)
+        result = plan_mission(scenario, planner_options=_planner_options(args), progress=progress,
+                              altitude_response=response)
     except InfeasibleError as exc:
         raise InfeasibleError(f"{scenario.source}: {exc}") from None
     finally:
         progress.close()
+    if notes:
+        result = dataclasses.replace(result, notes=tuple(notes) + result.notes)
     for name, seconds in result.timings_s:
         stages.log(name, seconds)
     return result
+
+
+def _autopilot_model(scenario, args: argparse.Namespace):
+    """``(scenario, response, notes)``: the model of the autopilot's altitude control the plan is placed for.
+
+    For an ArduPilot fixed wing, unless ``--straight-legs``: the limits from ``--autopilot-params
+    FILE`` or read over ``--autopilot URL``, else ArduPlane's defaults (said in a note).  Scenario
+    limits beyond the autopilot's (from a file or the vehicle) are a note each, or with
+    ``--autopilot-limits cap`` the vehicle is capped to them.
+    """
+    from .altitude_response import arduplane_response
+    from .autopilot_limits import (
+        ARDUPLANE_DEFAULTS,
+        capped_vehicle,
+        compare_with_scenario,
+        fetch_autopilot_limits,
+        limits_from_parameters,
+        limits_from_parm_file,
+    )
+    from .flown_clearance import flown_clearance_applies
+
+    params, url = getattr(args, "autopilot_params", None), getattr(args, "autopilot", None)
+    if getattr(args, "straight_legs", False):
+        return scenario, None, []
+    if not flown_clearance_applies(scenario):
+        if params is not None or url is not None:
+            raise InputError(f"{scenario.source}: mission.autopilot / vehicle.type: the autopilot's altitude model is "
+                             f"for ArduPilot fixed wings; this scenario is {scenario.mission.autopilot} "
+                             f"{scenario.vehicle.kind}")
+        return scenario, None, []
+    notes: list[str] = []
+    if params is not None:
+        limits = limits_from_parm_file(params)
+    elif url is not None:
+        from .link import LinkOptions
+
+        limits = fetch_autopilot_limits(url, options=LinkOptions())
+    else:
+        limits = limits_from_parameters(ARDUPLANE_DEFAULTS, "ArduPlane's defaults")
+        notes.append("altitudes placed for ArduPlane's default parameters (TECS_CLMB_MAX, TECS_HDEM_TCONST, "
+                     "ALT_SLOPE_MIN, WP_RADIUS, ...); --autopilot-params FILE or --autopilot URL gives the vehicle's own")
+        return scenario, arduplane_response(limits), notes
+    if limits.assumed:
+        notes.append(f"{limits.source}: not given, ArduPlane's defaults assumed: {', '.join(limits.assumed)}")
+    mismatches = compare_with_scenario(limits, scenario.vehicle)
+    if mismatches and getattr(args, "autopilot_limits", "warn") == "cap":
+        scenario = dataclasses.replace(scenario, vehicle=capped_vehicle(limits, scenario.vehicle))
+        notes.extend(f"planned with the autopilot's limit: {m.message}" for m in mismatches)
+    else:
+        notes.extend(f"the autopilot will not fly this: {m.message} (--autopilot-limits cap plans with it)"
+                     for m in mismatches)
+    return scenario, arduplane_response(limits), notes
+
+
+def _autopilot_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--autopilot-params", metavar="FILE",
+                   help="the autopilot's parameters (ArduPilot .parm / .param, QGC .params): the altitude model "
+                        "the climbs are placed for, and the limits the scenario is checked against")
+    g.add_argument("--autopilot", metavar="URL",
+                   help="read the autopilot's parameters from the vehicle over MAVLink (e.g. udpin:127.0.0.1:14550)")
+    g.add_argument("--straight-legs", action="store_true",
+                   help="no model of the autopilot: legs that keep the clearance, climbs where the terrain rises")
+    p.add_argument("--autopilot-limits", choices=("warn", "cap"), default="warn",
+                   help="a scenario limit beyond the autopilot's: a note (warn, the default) or planned with the "
+                        "autopilot's (cap)")
 
 
 def _report(result, written: list[Path], args: argparse.Namespace) -> None:
@@ -740,12 +813,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also compute the sweep over specified speeds (implied by --plot and --sweep-only)")
     p.add_argument("--sweep-points", metavar="N", type=_count, default=None,
                    help="specified speeds in the sweep table, 0..1000 (default 8 when the sweep is computed, else 0)")
+    _autopilot_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser("demo", help="run the whole pipeline on the embedded default scenario")
     p.add_argument("--out", metavar="DIR", default="gcsplan-demo", help="output directory (default: gcsplan-demo)")
     p.add_argument("--no-plot", action="store_true", help="do not write the plots and report.html")
+    _autopilot_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_demo)
 
