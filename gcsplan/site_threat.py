@@ -148,7 +148,7 @@ class SiteThreat:
     AMSL, no voids) it is built on.  ``softening_m``: the standard deviation of the
     visibility's blur (default ``2 max(dx, dy)``).  ``earth_radius_m``: the effective earth
     radius (default 4/3 of the earth's, standard radio refraction; ``inf`` for a flat earth).
-    ``oversample``: ray samples per grid step of the viewshed.  The arrays are stored
+    ``rays_per_cell``: the viewshed's ray density (:func:`gcsplan.viewshed.viewshed`).  The arrays are stored
     read-only; misuse raises ``ValueError`` naming the field.
     """
 
@@ -163,7 +163,7 @@ class SiteThreat:
     grid_heights_m: NDArray[np.float64]
     softening_m: float | None = None
     earth_radius_m: float = STANDARD_EFFECTIVE_EARTH_RADIUS_M
-    oversample: int = 2
+    rays_per_cell: float = 1.0
     _visible: NDArray[np.bool_] = field(init=False, repr=False)
     _visibility: NDArray[np.float64] = field(init=False, repr=False)
     _coef: NDArray[np.float64] = field(init=False, repr=False)
@@ -190,8 +190,6 @@ class SiteThreat:
         cell = max(dx, dy)
         soft = 2.0 * cell if self.softening_m is None else _number("softening_m", self.softening_m)
         re = _number("earth_radius_m", self.earth_radius_m, allow_inf=True)
-        if isinstance(self.oversample, bool) or not isinstance(self.oversample, int) or not 1 <= self.oversample <= 8:
-            raise ValueError(f"oversample: must be an integer in 1 ... 8, got {self.oversample!r}")
         # The blur reaches int(4 sigma / step + 0.5) nodes per axis, the spline 2 more.
         blur_nodes = max(int(softening_radius_m(soft) / dx + 0.5), int(softening_radius_m(soft) / dy + 0.5))
         margin = math.sqrt(2.0) * (blur_nodes + 2) * cell
@@ -199,7 +197,7 @@ class SiteThreat:
             raise ValueError(f"max_range_m: must exceed the reach of the softening and the spline, {margin:.6g} m"
                              f" (softening_m {soft:.6g} m, grid step {cell:.6g} m), got {rng!r}")
         seen = viewshed(x, y, h, (sx, sy), sensor_height_m=hs, target_height_m=ht, max_range_m=rng,
-                        earth_radius_m=re, oversample=self.oversample)
+                        earth_radius_m=re, rays_per_cell=self.rays_per_cell)
         # Only the nodes of the range's bounding box can be non-zero.
         i0, i1 = max(0, math.floor((sx - rng - x[0]) / dx)), min(x.size - 1, math.ceil((sx + rng - x[0]) / dx))
         j0, j1 = max(0, math.floor((sy - rng - y[0]) / dy)), min(y.size - 1, math.ceil((sy + rng - y[0]) / dy))

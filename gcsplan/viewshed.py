@@ -4,23 +4,29 @@ The method, a radial sweep vectorised in numpy (the idea of the R2 family of vie
 algorithms: lines of sight are not traced to every cell but read off rays):
 
 1. From the site, ``N = ceil(2 pi R / h)`` rays (``R`` the range, ``h`` the finer grid step:
-   neighbouring rays are at most one cell apart at the range) are sampled every
-   ``h / oversample`` metres.  The terrain under each sample is the bilinear interpolation of
-   the grid (samples outside the grid are clamped to its edge: a ray never re-enters a
-   rectangle it has left, so no cell lies behind them).
-2. Along each ray the elevation slope ``(h(s) - s^2 / (2 R_e) - z_0) / s`` of every sample is
-   formed (``z_0`` the sensor's altitude AMSL, ``R_e`` the effective earth radius, infinite
-   for a flat earth) and its running maximum, the horizon, by ``np.maximum.accumulate``.
+   neighbouring rays are at most one cell apart at the range) are cut with every grid line
+   they cross (the R3/GDAL habit of reading the terrain on cell edges).  On a grid line the
+   bilinear terrain is the linear interpolation of the line's two nearest nodes, so the
+   height at each crossing is exact, and a crest on a grid line is never missed.
+2. At each crossing the elevation slope ``(h(s) - s^2 / (2 R_e) - z_0) / s`` is formed
+   (``s`` the distance from the site, ``z_0`` the sensor's altitude AMSL, ``R_e`` the
+   effective earth radius, infinite for a flat earth) and its running maximum, the horizon,
+   by ``np.maximum.accumulate``, separately for the crossings of the vertical and of the
+   horizontal lines (a maximum needs no merge of the two sequences).
 3. A cell at distance ``d`` and bearing ``phi`` is visible when the slope to its target (the
-   cell's own height plus ``target_height_m``) is at least the horizon of the samples closer
-   than ``d - h / 2``, interpolated linearly in bearing between the two rays either side.
+   cell's own height plus ``target_height_m``) is at least the horizon of the crossings
+   closer than ``d - h / 2``, interpolated linearly in bearing between the two rays either
+   side.
 
-The horizon is exact for the bilinear terrain along the rays; a cell's line of sight differs
-from its rays by at most half a cell sideways, and the last half cell before the target is not
-tested, so the viewshed is the true one (bilinear terrain, straight lines of sight) to the
-grid's resolution: a cell is misjudged only when its line of sight clears or meets the terrain
-by less than about one cell times the local slope (``tests/test_viewshed.py`` checks this
-against an independent brute-force line of sight).
+The horizon is exact for the bilinear terrain at the crossings (between them, inside one cell,
+a bilinear surface along a line can bulge above its ends only by a quarter of the cell's
+twist ``|h00 - h10 - h01 + h11|``); a cell's line of sight differs from its rays by at most half
+a cell sideways, and the last half cell before the target is not tested, so the viewshed is
+the true one (bilinear terrain, straight lines of sight) to the grid's resolution: a cell is
+misjudged only when its line of sight clears or meets the terrain by less than about one cell
+times the local slope (``tests/test_viewshed.py`` checks this against an independent
+brute-force line of sight).  Cost: about ``2 pi R^2 / h^2`` crossings and one look-up per
+cell, no Python loop over rays or cells.
 
 :func:`soft_visibility` turns a boolean viewshed into a smooth 0..1 field by a Gaussian blur
 whose standard deviation is ``width_m`` metres (truncated at 4 standard deviations, so the
@@ -39,6 +45,7 @@ functions: no I/O, no state.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,9 +79,9 @@ def _axis(values: ArrayLike, name: str) -> tuple[NDArray[np.float64], float]:
         raise ValueError(f"{name}: must be finite")
     step = (a[-1] - a[0]) / (a.size - 1)
     if not step > 0.0:
-        raise ValueError(f"{name}: must be strictly increasing, got {a[0]!r} ... {a[-1]!r}")
+        raise ValueError(f"{name}: must be strictly increasing, got {float(a[0])!r} ... {float(a[-1])!r}")
     if np.max(np.abs(np.diff(a) - step)) > 1e-6 * step:
-        raise ValueError(f"{name}: must be evenly spaced (step {step!r} m)")
+        raise ValueError(f"{name}: must be evenly spaced (step {float(step)!r} m)")
     return a, float(step)
 
 
@@ -149,7 +156,7 @@ def _site(site_xy_m: ArrayLike, x: NDArray[np.float64], y: NDArray[np.float64]) 
 def viewshed(
     x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, site_xy_m: ArrayLike, *,
     sensor_height_m: float, target_height_m: float, max_range_m: float,
-    earth_radius_m: float = math.inf, oversample: int = 2,
+    earth_radius_m: float = math.inf, rays_per_cell: float = 1.0,
 ) -> NDArray[np.bool_]:
     """The cells a sensor sees: ``(ny, nx)`` bool, True where the line of sight clears the terrain.
 
@@ -158,9 +165,10 @@ def viewshed(
     terrain.  Only cells within ``max_range_m`` (> 0, horizontal distance) can be True; the
     site's own cell is True.  ``earth_radius_m`` is the effective earth radius for the
     curvature drop ``s^2 / (2 R_e)`` (``inf``: a flat earth;
-    :data:`STANDARD_EFFECTIVE_EARTH_RADIUS_M` for radio with standard refraction).  Rays are
-    sampled every ``min(dx, dy) / oversample`` metres (``oversample`` 1 ... 8).  See the
-    module docstring for the method and its accuracy.
+    :data:`STANDARD_EFFECTIVE_EARTH_RADIUS_M` for radio with standard refraction).
+    ``rays_per_cell`` (0.25 ... 8) scales the number of rays, ``2 pi R / h`` by default
+    (neighbouring rays one cell ``h`` apart at the range ``R``).  See the module docstring for
+    the method and its accuracy.
     """
     x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
     sx, sy = _site(site_xy_m, x, y)
@@ -168,66 +176,125 @@ def viewshed(
     ht = _check_number("target_height_m", target_height_m, strict=False)
     rng = _check_number("max_range_m", max_range_m)
     re = _check_number("earth_radius_m", earth_radius_m)
-    if isinstance(oversample, bool) or not isinstance(oversample, int | np.integer) or not 1 <= oversample <= 8:
-        raise ValueError(f"oversample: must be an integer in 1 ... 8, got {oversample!r}")
+    density = _check_number("rays_per_cell", rays_per_cell)
+    if not 0.25 <= density <= 8.0:
+        raise ValueError(f"rays_per_cell: must be in 0.25 ... 8, got {rays_per_cell!r}")
     x0, y0 = float(x[0]), float(y[0])
     z0 = float(bilinear(h, x0, y0, dx, dy, np.array([sx]), np.array([sy]))[0]) + hs
     cell = min(dx, dy)
     # Rays need not reach beyond the farthest grid corner.
     reach = min(rng, math.hypot(max(sx - x0, x[-1] - sx), max(sy - y0, y[-1] - sy)))
-    step = cell / oversample
-    k_samples = max(2, math.ceil(reach / step) + 1)
-    n_rays = max(8, math.ceil(2.0 * math.pi * max(reach, cell) / cell))
-    horizon = _horizons(h, x0, y0, dx, dy, sx, sy, z0, re, n_rays, k_samples, step)
+    n_rays = max(8, math.ceil(density * 2.0 * math.pi * max(reach, cell) / cell))
+    theta = (2.0 * math.pi / n_rays) * np.arange(n_rays)
+    cos, sin = np.cos(theta), np.sin(theta)
+    # Crossings of the vertical grid lines x = x_i, and of the horizontal ones (the grid transposed).
+    vertical = _line_horizons(h, x0, dx, y0, dy, sx, sy, cos, sin, reach, z0, re)
+    horizontal = _line_horizons(h.T, y0, dy, x0, dx, sy, sx, sin, cos, reach, z0, re)
 
     # Cells in the bounding box of the range circle.
-    i0, i1 = (max(0, math.floor((c - x0) / dx)) for c in (sx - rng, sx + rng + dx))
-    j0, j1 = (max(0, math.floor((c - y0) / dy)) for c in (sy - rng, sy + rng + dy))
-    i1, j1 = min(i1, x.size - 1), min(j1, y.size - 1)
+    i0, i1 = max(0, math.floor((sx - rng - x0) / dx)), min(x.size - 1, math.ceil((sx + rng - x0) / dx))
+    j0, j1 = max(0, math.floor((sy - rng - y0) / dy)), min(y.size - 1, math.ceil((sy + rng - y0) / dy))
     out = np.zeros(h.shape, dtype=bool)
+    if i0 > i1 or j0 > j1:
+        return out
     ex = x[i0 : i1 + 1] - sx
-    for jlo in range(j0, j1 + 1, max(1, _CHUNK_SAMPLES // ex.size)):
-        jhi = min(j1 + 1, jlo + max(1, _CHUNK_SAMPLES // ex.size))
+    rows = max(1, _CHUNK_SAMPLES // ex.size)
+    for jlo in range(j0, j1 + 1, rows):
+        jhi = min(j1 + 1, jlo + rows)
         ey = (y[jlo:jhi] - sy)[:, None]
         d = np.hypot(ex[None, :], ey)
-        within = d <= rng
-        dd = np.maximum(d, 1e-300)
-        target = (h[jlo:jhi, i0 : i1 + 1] + ht - z0 - d * d / (2.0 * re)) / dd
+        target = (h[jlo:jhi, i0 : i1 + 1] + (ht - z0) - d * d / (2.0 * re)) / np.maximum(d, 1e-300)
         u = np.arctan2(ey, ex[None, :]) * (n_rays / (2.0 * math.pi)) % n_rays
         r0 = u.astype(np.intp)
         w = u - r0
         r0 %= n_rays
         r1 = (r0 + 1) % n_rays
-        # Samples strictly closer than d - cell/2 (index k is at (k + 1) step).
-        k = np.floor((d - 0.5 * cell) / step).astype(np.intp) - 1
-        near = k < 0
-        k = np.clip(k, 0, k_samples - 1)
-        blocking = (1.0 - w) * horizon[r0, k] + w * horizon[r1, k]
-        seen = within & (near | (target >= blocking))
-        out[jlo:jhi, i0 : i1 + 1] = seen
+        # Only the terrain closer than half a cell before the target can hide it.
+        near = d - 0.5 * cell
+        b0 = np.maximum(_lookup(vertical, r0, near), _lookup(horizontal, r0, near))
+        b1 = np.maximum(_lookup(vertical, r1, near), _lookup(horizontal, r1, near))
+        with np.errstate(invalid="ignore"):
+            blocking = np.where(np.isfinite(b0) & np.isfinite(b1), (1.0 - w) * b0 + w * b1, np.maximum(b0, b1))
+        out[jlo:jhi, i0 : i1 + 1] = (d <= rng) & (target >= blocking)
     return out
 
 
-def _horizons(
-    h: NDArray[np.float64], x0: float, y0: float, dx: float, dy: float, sx: float, sy: float, z0: float,
-    re: float, n_rays: int, k_samples: int, step: float,
-) -> NDArray[np.float64]:
-    """Running maxima ``(n_rays, k_samples)`` of the elevation slope along each ray (sample ``k`` at ``(k+1) step``)."""
-    s = step * np.arange(1, k_samples + 1, dtype=float)
-    drop = s * s / (2.0 * re)
-    theta = (2.0 * math.pi / n_rays) * np.arange(n_rays)
-    out = np.empty((n_rays, k_samples))
-    per = max(1, _CHUNK_SAMPLES // k_samples)
-    for lo in range(0, n_rays, per):
-        th = theta[lo : lo + per, None]
-        px = sx + np.cos(th) * s[None, :]
-        py = sy + np.sin(th) * s[None, :]
-        z = bilinear(h, x0, y0, dx, dy, px, py)
+@dataclass(frozen=True, slots=True, eq=False)
+class _Horizons:
+    """Running maxima of the elevation slope at one family of grid-line crossings, ragged per ray.
+
+    Ray ``r`` crosses its lines at ``s_k = (offset[r] + k step) / rate[r]`` metres, ``k <
+    count[r]``; ``flat[start[r] + k]`` is the largest slope of crossings ``0 ... k``.
+    """
+
+    flat: NDArray[np.float64]
+    start: NDArray[np.intp]
+    count: NDArray[np.intp]
+    offset: NDArray[np.float64]
+    rate: NDArray[np.float64]
+    step: float
+
+
+def _line_horizons(
+    h: NDArray[np.float64], x0: float, dx: float, y0: float, dy: float, sx: float, sy: float,
+    cos: NDArray[np.float64], sin: NDArray[np.float64], reach: float, z0: float, re: float,
+) -> _Horizons:
+    """Horizons at the crossings of rays ``(cos, sin)`` ``(N,)`` with the grid lines ``x = x0 + i dx``.
+
+    ``h`` ``(ny, nx)``.  On such a line the bilinear terrain is the linear interpolation of the
+    line's nodes, so each crossing's height is exact.  Crossings closer than a millionth of a
+    step to the site are skipped (the slope there is 0/0).
+    """
+    ny, nx = h.shape
+    rate = np.abs(cos)
+    u = (sx - x0) / dx
+    ahead = cos > 0.0
+    first = np.where(ahead, math.floor(u) + 1, math.ceil(u) - 1).astype(np.intp)
+    offset = np.abs(x0 + first * dx - sx)
+    tiny = offset < 1e-6 * dx
+    first = np.where(tiny, first + np.where(ahead, 1, -1), first)
+    offset = np.where(tiny, offset + dx, offset)
+    lines_left = np.where(ahead, nx - first, first + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        in_reach = np.floor((reach * rate - offset) / dx).astype(np.intp) + 1
+    count = np.clip(np.minimum(lines_left, in_reach), 0, None)
+    count[rate < 1e-12] = 0
+    start = np.zeros(count.size, dtype=np.intp)
+    np.cumsum(count[:-1], out=start[1:])
+    flat = np.empty(int(count.sum()))
+    sign = np.where(ahead, 1, -1)
+    kmax = int(count.max()) if count.size else 0
+    per = max(1, _CHUNK_SAMPLES // max(1, kmax))
+    for lo in range(0, count.size, per):
+        sl = slice(lo, lo + per)
+        k_len = int(count[sl].max())
+        if k_len == 0:
+            continue
+        k = np.arange(k_len)
+        valid = k[None, :] < count[sl, None]
+        s = (offset[sl, None] + k[None, :] * dx) / np.where(rate[sl] > 0.0, rate[sl], 1.0)[:, None]
+        i = np.clip(first[sl, None] + sign[sl, None] * k[None, :], 0, nx - 1)
+        v = np.clip((sy + s * sin[sl, None] - y0) / dy, 0.0, ny - 1.0)
+        j = np.minimum(v.astype(np.intp), ny - 2)
+        v -= j
+        south = h[j, i]
+        z = south + v * (h[j + 1, i] - south)
         z -= z0
-        z -= drop
+        z -= s * s / (2.0 * re)
         z /= s
+        z[~valid] = -np.inf
         np.maximum.accumulate(z, axis=1, out=z)
-        out[lo : lo + per] = z
+        flat[start[lo] : start[lo] + int(count[sl].sum())] = z[valid]
+    return _Horizons(flat=flat, start=start, count=count, offset=offset, rate=rate, step=dx)
+
+
+def _lookup(hz: _Horizons, ray: NDArray[np.intp], before_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The horizon of ``ray`` over its crossings closer than ``before_m`` metres (``-inf`` if none); same shapes."""
+    n = np.ceil((before_m * hz.rate[ray] - hz.offset[ray]) / hz.step)
+    n = np.minimum(n, hz.count[ray]).astype(np.intp)
+    got = n > 0
+    out = np.full(ray.shape, -np.inf)
+    out[got] = hz.flat[hz.start[ray[got]] + n[got] - 1]
     return out
 
 
