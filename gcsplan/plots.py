@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from io import BytesIO
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -55,7 +56,7 @@ _MARGIN = 0.15       # of the view's larger side, around start, goal and candida
 _DPI = 110
 
 
-def _length_unit(result: "MissionPlan") -> tuple[float, str]:
+def _length_unit(result: MissionPlan) -> tuple[float, str]:
     """``(metres per plotted unit, unit name)``: km for scenarios written in km, else m."""
     return (1000.0, "km") if result.scenario.unit_m >= 1000.0 else (1.0, "m")
 
@@ -66,7 +67,7 @@ def _new_figure(width_in: float = 7.5, height_in: float = 6.0) -> Figure:
     return fig
 
 
-def _view_box_m(result: "MissionPlan") -> tuple[float, float, float, float]:
+def _view_box_m(result: MissionPlan) -> tuple[float, float, float, float]:
     """``(x_min, x_max, y_min, y_max)`` metres around start, goal and every candidate path."""
     plan = result.plan
     pts = [np.asarray(plan.problem.start_m, float)[:, None], np.asarray(plan.problem.goal_m, float)[:, None],
@@ -82,7 +83,7 @@ def _view_box_m(result: "MissionPlan") -> tuple[float, float, float, float]:
     return (box[0], box[1], box[2], box[3])
 
 
-def _clip_to_terrain(result: "MissionPlan", box: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+def _clip_to_terrain(result: MissionPlan, box: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
     extent = result.scenario.terrain.extent_m
     if extent is None:
         return box
@@ -94,7 +95,7 @@ def _grid(box: tuple[float, float, float, float], n: int) -> tuple[NDArray[np.fl
     return np.meshgrid(np.linspace(box[0], box[1], n), np.linspace(box[2], box[3], n))
 
 
-def _threat_grid(result: "MissionPlan", box: tuple[float, float, float, float], n: int = _GRID):
+def _threat_grid(result: MissionPlan, box: tuple[float, float, float, float], n: int = _GRID):
     X, Y = _grid(box, n)
     F = result.scenario.threats.value(np.vstack((X.ravel(), Y.ravel()))).reshape(X.shape)
     return X, Y, F
@@ -107,7 +108,7 @@ def _class_label(signature: tuple[int, ...]) -> str:
 # --------------------------------------------------------------------------- Fig. 1
 
 
-def threat_field_figure(result: "MissionPlan") -> Figure:
+def threat_field_figure(result: MissionPlan) -> Figure:
     """Filled contours of the hazard rate f with the candidate family and the chosen path (Fig. 1).
 
     The chosen path is the line with gid ``"chosen-path"``; its data are ``plan.path_m``
@@ -121,7 +122,7 @@ def threat_field_figure(result: "MissionPlan") -> Figure:
     fig = _new_figure()
     ax = fig.add_subplot()
     filled = ax.contourf(X / scale, Y / scale, F, levels=24, cmap="magma_r")
-    ax.contour(X / scale, Y / scale, F, levels=filled.levels[::3], colors="k", linewidths=0.3, alpha=0.4)
+    ax.contour(X / scale, Y / scale, F, levels=np.asarray(filled.levels)[::3], colors="k", linewidths=0.3, alpha=0.4)
     fig.colorbar(filled, ax=ax, label="hazard rate f (1/s)")
     others = ("tab:cyan", "tab:green", "white", "tab:olive", "tab:pink", "tab:gray", "tab:orange", "tab:red")
     for k, c in enumerate(c for c in plan.candidates if c.index != plan.chosen):
@@ -151,7 +152,7 @@ def threat_field_figure(result: "MissionPlan") -> Figure:
 # --------------------------------------------------------------------------- Fig. 2
 
 
-def sweep_figure(result: "MissionPlan") -> Figure:
+def sweep_figure(result: MissionPlan) -> Figure:
     """``Ṽ J_aux`` (the line integral, hazard·m) against ``Ṽ`` per homotopy class (Fig. 2).
 
     Converged solves are filled markers joined per class; failed ones hollow markers; the
@@ -196,7 +197,7 @@ def sweep_figure(result: "MissionPlan") -> Figure:
 # --------------------------------------------------------------------------- Fig. 4
 
 
-def profile_figure(result: "MissionPlan") -> Figure:
+def profile_figure(result: MissionPlan) -> Figure:
     """Terrain along the path, the flown altitude, clearance and ceiling (metres AMSL) (Fig. 4).
 
     Over the horizontal distance along the path; the mission's waypoints are marked.
@@ -232,7 +233,7 @@ def profile_figure(result: "MissionPlan") -> Figure:
 # --------------------------------------------------------------------------- Fig. 5
 
 
-def trajectory_3d_figure(result: "MissionPlan") -> Figure:
+def trajectory_3d_figure(result: MissionPlan) -> Figure:
     """The 3D trajectory above the terrain surface, coloured by the hazard rate f (Fig. 5)."""
     import matplotlib
     from matplotlib import cm, colors
@@ -278,7 +279,7 @@ def _frame_name(frame: int) -> str:
         return f"frame {frame}"
 
 
-def mission_map_figure(result: "MissionPlan") -> Figure:
+def mission_map_figure(result: MissionPlan) -> Figure:
     """The mission's positioned items in longitude/latitude over the threat field.
 
     Items are coloured by MAV_FRAME and labelled with their seq (items at one position share
@@ -334,7 +335,7 @@ def mission_map_figure(result: "MissionPlan") -> Figure:
 # --------------------------------------------------------------------------- files
 
 
-PLOT_FILES: tuple[tuple[str, Callable[["MissionPlan"], Figure]], ...] = (
+PLOT_FILES: tuple[tuple[str, Callable[[MissionPlan], Figure]], ...] = (
     ("threat_field.png", threat_field_figure),
     ("sweep.png", sweep_figure),
     ("profile.png", profile_figure),
@@ -350,12 +351,12 @@ def figure_png(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
-def render_plots(result: "MissionPlan") -> dict[str, bytes]:
+def render_plots(result: MissionPlan) -> dict[str, bytes]:
     """Every figure as PNG bytes, keyed by file name (``threat_field.png``, ... as :data:`PLOT_FILES`)."""
     return {name: figure_png(make(result)) for name, make in PLOT_FILES}
 
 
-def write_plots(result: "MissionPlan", out_dir: str | os.PathLike[str],
+def write_plots(result: MissionPlan, out_dir: str | os.PathLike[str],
                 images: dict[str, bytes] | None = None) -> list[Path]:
     """Write every figure as PNG into ``out_dir`` (created if needed); return the paths written.
 

@@ -16,8 +16,9 @@ import base64
 import html
 import math
 import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable, Sequence
+from typing import TYPE_CHECKING
 
 from .atomicio import write_text_atomic
 from .mission.items import MavCmd, MavFrame
@@ -73,7 +74,7 @@ def _table(header: Sequence[str], rows: Iterable[Sequence[str]], *, text_columns
     return "\n".join(out)
 
 
-def summary_rows(result: "MissionPlan") -> tuple[tuple[str, str], ...]:
+def summary_rows(result: MissionPlan) -> tuple[tuple[str, str], ...]:
     """The summary table: ``(quantity, value with unit)`` pairs, figures as :func:`fmt` prints them."""
     plan, traj, built = result.plan, result.trajectory, result.built
     return (
@@ -109,7 +110,7 @@ def _frame_name(frame: int) -> str:
         return str(frame)
 
 
-def _sweep_section(result: "MissionPlan") -> str:
+def _sweep_section(result: MissionPlan) -> str:
     plan = result.plan
     converged = [k for k, s in enumerate(plan.sweep) if s.converged and math.isfinite(s.product)]
     best = min(converged, key=lambda k: plan.sweep[k].product, default=None)
@@ -130,7 +131,7 @@ def _sweep_section(result: "MissionPlan") -> str:
             f"{_e(fmt(plan.length_range_m[1]))} m.</p>\n{table}")
 
 
-def _speed_section(result: "MissionPlan") -> str:
+def _speed_section(result: MissionPlan) -> str:
     plan = result.plan
     rows = [(fmt(r.speed_m_s), fmt(r.flight_time_s), fmt(r.risk), fmt(r.success_probability))
             for r in plan.speed_risks]
@@ -141,7 +142,7 @@ def _speed_section(result: "MissionPlan") -> str:
             f"V = 2 / V = 4 comparison); the fastest, {_e(fmt(plan.speed_m_s))} m/s, is flown.</p>\n{table}")
 
 
-def _validation_section(violations: Sequence["Violation"]) -> str:
+def _validation_section(violations: Sequence[Violation]) -> str:
     if not violations:
         return '<h2>Validation</h2>\n<p class="ok">The mission passes every check (no violations).</p>'
     items = "\n".join(f"<li>{_e(v)}</li>" for v in violations)
@@ -149,11 +150,11 @@ def _validation_section(violations: Sequence["Violation"]) -> str:
             f":</p>\n<ul>\n{items}\n</ul>")
 
 
-def _mission_section(result: "MissionPlan") -> str:
+def _mission_section(result: MissionPlan) -> str:
     mission = result.built.mission
     times = mission.planned_time_s or (math.nan,) * len(mission)
     rows = []
-    for item, t in zip(mission.items, times):
+    for item, t in zip(mission.items, times, strict=True):
         pos = item.has_position
         rows.append((str(item.seq), _command_name(item.command), _frame_name(item.frame),
                      f"{item.lat_deg:.7f}" if pos else "-", f"{item.lon_deg:.7f}" if pos else "-",
@@ -173,8 +174,8 @@ def _plots_section(images: dict[str, bytes]) -> str:
     return "\n".join(out)
 
 
-def report_html(result: "MissionPlan", images: dict[str, bytes] | None = None, *,
-                violations: Sequence["Violation"] | None = None, version: str = "") -> str:
+def report_html(result: MissionPlan, images: dict[str, bytes] | None = None, *,
+                violations: Sequence[Violation] | None = None, version: str = "") -> str:
     """The report page of ``result`` as HTML text (module docstring).
 
     ``images``: PNG bytes by file name (:func:`gcsplan.plots.render_plots`), inlined in order;
@@ -209,8 +210,8 @@ def report_html(result: "MissionPlan", images: dict[str, bytes] | None = None, *
     return "\n".join(p for p in parts if p)
 
 
-def write_report(result: "MissionPlan", out_dir: str | os.PathLike[str], images: dict[str, bytes] | None = None, *,
-                 violations: Sequence["Violation"] | None = None, version: str = "") -> Path:
+def write_report(result: MissionPlan, out_dir: str | os.PathLike[str], images: dict[str, bytes] | None = None, *,
+                 violations: Sequence[Violation] | None = None, version: str = "") -> Path:
     """Write :func:`report_html` to ``out_dir/report.html`` atomically; return its path."""
     return write_text_atomic(Path(out_dir) / "report.html",
                              report_html(result, images, violations=violations, version=version))

@@ -307,15 +307,17 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
-def _wait_for_line(proc: subprocess.Popen, timeout_s: float) -> str:
+def _wait_for_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
     import selectors
 
+    stdout = proc.stdout
+    assert stdout is not None, "the child is started with stdout=subprocess.PIPE"
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        sel.register(stdout, selectors.EVENT_READ)
         if not sel.select(timeout_s):
             proc.kill()
             pytest.fail(f"the child did not reach its write within {timeout_s} s")
-    return proc.stdout.readline().strip()
+    return stdout.readline().strip()
 
 
 @pytest.mark.parametrize(("signum", "status", "line"), [
