@@ -1,0 +1,136 @@
+"""Benchmark of line-of-sight threat sites (issue 15): the viewshed, the field's build and its evaluation.
+
+On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering the range):
+
+* :func:`gcsplan.viewshed.viewshed` for a site with a range of 10, 20 and 40 km (about
+  670^2, 1330^2 and 2670^2 cells), best of ``--repeats`` wall-clock seconds and the fraction
+  of the range seen.  Issue 15's target: 20 km at 30 m in under 1 s.
+* the build of a :class:`gcsplan.site_threat.SiteThreat` (viewshed, softening, law, spline)
+  for 20 km, and, for comparison, fitting scipy's ``RectBivariateSpline`` (kx = ky = 3, the
+  interpolating bicubic spline) to the same node values: its build time and its undershoot
+  below 0 next to the shadows (the quasi-interpolant SiteThreat uses cannot undershoot).
+* evaluation cost per point (nanoseconds) of ``value`` and of value + gradient + Hessian on
+  10^5 random points in the range (and along a straight path), against a one-source ``rational_smooth`` ThreatField and against
+  RectBivariateSpline's six ``ev`` calls; and ``visibility_at`` (a ray test per 3D point).
+
+Run from the repository root: ``python bench/bench_viewshed.py`` (about half a minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import RectBivariateSpline
+
+from gcsplan.site_threat import RadarLaw, SiteThreat
+from gcsplan.threats import RationalSmoothThreat, ThreatField
+from gcsplan.viewshed import viewshed
+
+_T = TypeVar("_T")
+CELL_M = 30.0
+
+
+def relief(range_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """A rugged synthetic relief on a 30 m grid of half-width ``range_m`` + 1 km: ``(x (n,), y (n,), h (n, n))``."""
+    half = range_m + 1000.0
+    x = np.arange(-half, half + CELL_M / 2, CELL_M)
+    rng = np.random.default_rng(15)
+    gx, gy = np.meshgrid(x, x, sparse=True)
+    h = 200.0 + np.zeros((x.size, x.size))
+    for _ in range(int(40 * (half / 20_000.0) ** 2) + 10):
+        cx, cy = rng.uniform(-half, half, 2)
+        s = rng.uniform(400.0, 3000.0)
+        h += rng.uniform(50.0, 600.0) * np.exp(-((gx - cx) ** 2 + (gy - cy) ** 2) / (2 * s * s))
+    for _ in range(6):
+        ang, off, height = rng.uniform(0, math.pi), rng.uniform(-half, half), rng.uniform(100.0, 300.0)
+        across = gx * math.cos(ang) + gy * math.sin(ang) - off
+        h += height * np.exp(-(across / 250.0) ** 2)
+    return x, x.copy(), h
+
+
+def best(fn: Callable[[], _T], repeats: int) -> tuple[float, _T]:
+    """The best wall-clock time (seconds) of ``repeats`` calls of ``fn`` and its last result."""
+    times = []
+    out: _T
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    repeats = max(1, args.repeats)
+
+    print(f"viewshed, {CELL_M:g} m grid, sensor 10 m, target 30 m above the terrain, earth 4/3")
+    for range_m in (10_000.0, 20_000.0, 40_000.0):
+        x, y, h = relief(range_m)
+        t, seen = best(lambda x=x, y=y, h=h, r=range_m: viewshed(  # type: ignore[misc]
+            x, y, h, (0.0, 0.0), sensor_height_m=10.0, target_height_m=30.0, max_range_m=r,
+            earth_radius_m=4.0 / 3.0 * 6_371_000.0), repeats)
+        cells = int((np.hypot(*np.meshgrid(x, y, sparse=True)) <= range_m).sum())
+        print(f"  {range_m / 1000:4.0f} km: {x.size}^2 grid, {cells:9d} cells in range, {t:6.3f} s,"
+              f" {1e9 * t / cells:5.0f} ns/cell, {seen.sum() / cells:5.1%} seen")
+
+    x, y, h = relief(20_000.0)
+    law = RadarLaw(a=1e-3, r0_m=4000.0)
+
+    def build() -> SiteThreat:
+        return SiteThreat(x_m=0.0, y_m=0.0, law=law, sensor_height_m=10.0, target_height_m=30.0,
+                          max_range_m=20_000.0, grid_x_m=x, grid_y_m=y, grid_heights_m=h)
+
+    t_build, site = best(build, repeats)
+    print(f"SiteThreat build, 20 km: {t_build:.3f} s (viewshed, softening {site.softening_m:g} m, law, spline)")
+    wx, wy = site.window_axes_m
+    nodes = site.visibility * radar_law_nodes(law, wx, wy)
+    t_rbs, rbs = best(lambda: RectBivariateSpline(wy, wx, nodes, kx=3, ky=3, s=0), 1)
+    probe = np.linspace(-19_000.0, 19_000.0, 2001)
+    dense = rbs(probe, probe)
+    print(f"RectBivariateSpline fit to the same {nodes.shape[1]}x{nodes.shape[0]} nodes: {t_rbs:.3f} s;"
+          f" its undershoot min f = {dense.min():.3g} /s (peak {nodes.max():.3g}); SiteThreat's min is 0 by construction")
+
+    rng = np.random.default_rng(1)
+    n = 100_000
+    ang, r = rng.uniform(0, 2 * math.pi, n), 19_000.0 * np.sqrt(rng.uniform(0, 1, n))
+    p = np.stack([r * np.cos(ang), r * np.sin(ang)])
+    t_line = np.linspace(0.0, 1.0, n)
+    path = np.stack([-15_000.0 + 30_000.0 * t_line, -8_000.0 + 16_000.0 * t_line])  # neighbouring points, as a path
+    field = ThreatField((RationalSmoothThreat(x_m=0.0, y_m=0.0, a=1e-3, b=1.0, c=1e-8, d=1e-8, n=2.0),))
+    rows = [
+        ("SiteThreat value", lambda: site.value(p)),
+        ("SiteThreat value+gradient+Hessian", lambda: site.evaluate(p, order=2)),
+        ("SiteThreat value, points along a path", lambda: site.value(path)),
+        ("SiteThreat derivatives, points along a path", lambda: site.evaluate(path, order=2)),
+        ("rational_smooth ThreatField value", lambda: field.value(p)),
+        ("rational_smooth ThreatField derivatives", lambda: field.derivatives(p)),
+        ("RectBivariateSpline value", lambda: rbs.ev(p[1], p[0])),
+        ("RectBivariateSpline 6 ev (f, grad, Hessian)",
+         lambda: [rbs.ev(p[1], p[0], dx=a, dy=b) for a, b in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))]),
+    ]
+    print(f"evaluation, {n} points in range (ns/point, best of {repeats})")
+    for name, fn in rows:
+        t, _ = best(fn, repeats)
+        print(f"  {name:45s} {1e9 * t / n:7.0f}")
+    m = 5000
+    z = 600.0 + 400.0 * rng.uniform(0, 1, m)
+    t, seen3d = best(lambda: site.visibility_at(p[:, :m], z), repeats)
+    print(f"  {'SiteThreat visibility_at (3D ray test)':45s} {1e9 * t / m:7.0f}  ({seen3d.mean():.1%} seen, {m} points)")
+
+
+def radar_law_nodes(law: RadarLaw, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The radar law at the nodes ``(y.size, x.size)`` of axes ``x``, ``y`` around the origin."""
+    gx, gy = np.meshgrid(x, y)
+    return law.a / (1.0 + (np.hypot(gx, gy) / law.r0_m) ** 4)
+
+
+if __name__ == "__main__":
+    main()
