@@ -5,6 +5,9 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
 * :func:`gcsplan.viewshed.viewshed` for a site with a range of 10, 20 and 40 km (about
   670^2, 1330^2 and 2670^2 cells), best of ``--repeats`` wall-clock seconds and the fraction
   of the range seen.  Issue 15's target: 20 km at 30 m in under 1 s.
+* its accuracy: on 1500 random cells of the 20 km viewshed, how many differ from an
+  independent brute-force line of sight (scipy's bilinear terrain sampled every 3 m), and
+  by how much their lines of sight clear or meet the terrain.
 * the build of a :class:`gcsplan.site_threat.SiteThreat` (viewshed, softening, law, spline)
   for 20 km, and, for comparison, fitting scipy's ``RectBivariateSpline`` (kx = ky = 3, the
   interpolating bicubic spline) to the same node values: its build time and its undershoot
@@ -26,7 +29,7 @@ from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import RectBivariateSpline
+from scipy.interpolate import RectBivariateSpline, RegularGridInterpolator
 
 from gcsplan.site_threat import RadarLaw, SiteThreat
 from gcsplan.threats import RationalSmoothThreat, ThreatField
@@ -65,6 +68,31 @@ def best(fn: Callable[[], _T], repeats: int) -> tuple[float, _T]:
     return min(times), out
 
 
+def accuracy(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], seen: NDArray[np.bool_],
+             repeats: int) -> None:
+    """Print how often the 20 km viewshed disagrees with a brute-force line of sight (scipy's bilinear, 3 m steps)."""
+    del repeats
+    terrain = RegularGridInterpolator((y, x), h, method="linear")
+    z0 = float(terrain([[0.0, 0.0]])[0]) + 10.0
+    re = 4.0 / 3.0 * 6_371_000.0
+    rng = np.random.default_rng(2)
+    i, j = rng.integers(0, x.size, 4000), rng.integers(0, y.size, 4000)
+    keep = np.hypot(x[i], y[j]) <= 20_000.0
+    i, j = i[keep][:1500], j[keep][:1500]
+    margins = np.empty(i.size)
+    t0 = time.perf_counter()
+    for k in range(i.size):
+        d = math.hypot(x[i[k]], y[j[k]])
+        t = np.linspace(0.0, 1.0, max(3, int(d / 3.0)))[1:-1]
+        ground = terrain(np.stack([y[j[k]] * t, x[i[k]] * t], axis=-1)) - (d * t) ** 2 / (2 * re)
+        line = z0 + (h[j[k], i[k]] + 30.0 - d * d / (2 * re) - z0) * t
+        margins[k] = np.min(line - ground)
+    wrong = seen[j, i] != (margins > 0)
+    print(f"  accuracy, 20 km: {wrong.sum()} of {i.size} random cells differ from a brute-force line of sight"
+          f" ({time.perf_counter() - t0:.1f} s); their margins {np.round(np.sort(np.abs(margins[wrong])), 2).tolist()} m;"
+          f" {np.mean(np.abs(margins) < 1.0):.1%} of cells graze within 1 m")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -72,6 +100,7 @@ def main() -> None:
     repeats = max(1, args.repeats)
 
     print(f"viewshed, {CELL_M:g} m grid, sensor 10 m, target 30 m above the terrain, earth 4/3")
+    seen_20km = np.zeros((0, 0), dtype=bool)
     for range_m in (10_000.0, 20_000.0, 40_000.0):
         x, y, h = relief(range_m)
         t, seen = best(lambda x=x, y=y, h=h, r=range_m: viewshed(  # type: ignore[misc]
@@ -80,8 +109,11 @@ def main() -> None:
         cells = int((np.hypot(*np.meshgrid(x, y, sparse=True)) <= range_m).sum())
         print(f"  {range_m / 1000:4.0f} km: {x.size}^2 grid, {cells:9d} cells in range, {t:6.3f} s,"
               f" {1e9 * t / cells:5.0f} ns/cell, {seen.sum() / cells:5.1%} seen")
+        if range_m == 20_000.0:
+            seen_20km = seen
 
     x, y, h = relief(20_000.0)
+    accuracy(x, y, h, seen_20km, repeats)
     law = RadarLaw(a=1e-3, r0_m=4000.0)
 
     def build() -> SiteThreat:
