@@ -195,7 +195,7 @@ class SiteThreat:
         margin = math.sqrt(2.0) * (blur_nodes + 2) * cell
         if not rng > margin:
             raise ValueError(f"max_range_m: must exceed the reach of the softening and the spline, {margin:.6g} m"
-                             f" (softening_m {soft:.6g} m, grid step {cell:.6g} m), got {rng!r}")
+                             f" (softening {soft:.6g} m, grid step {cell:.6g} m), got {rng!r}")
         seen = viewshed(x, y, h, (sx, sy), sensor_height_m=hs, target_height_m=ht, max_range_m=rng,
                         earth_radius_m=re, rays_per_cell=self.rays_per_cell)
         # Only the nodes of the range's bounding box can be non-zero.

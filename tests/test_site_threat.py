@@ -196,7 +196,7 @@ def _site(**kw):
         (dict(target_height_m=math.inf), "target_height_m: must be a finite number, got inf"),
         (dict(max_range_m=-1.0), "max_range_m: must be > 0, got -1.0"),
         (dict(max_range_m=50.0), ("max_range_m: must exceed the reach of the softening and the spline, 141.421 m"
-                                  " (softening_m 20 m, grid step 10 m), got 50.0")),
+                                  " (softening 20 m, grid step 10 m), got 50.0")),
         (dict(softening_m=0.0), "softening_m: must be > 0, got 0.0"),
         (dict(earth_radius_m=0.0), "earth_radius_m: must be > 0, got 0.0"),
         (dict(x_m=600.0), "x_m, y_m: the site (600, 0) m is outside the grid x in [-500, 500], y in [-500, 500] m"),
