@@ -64,7 +64,7 @@ from gcsplan.viewshed import (
     viewshed,
 )
 
-__all__ = ["RadarLaw", "RangeLaw", "SiteThreat", "range_law_value"]
+__all__ = ["RadarLaw", "RangeLaw", "SiteThreat", "range_law_value", "polyline_pieces", "visible_time_s", "risk_3d_along"]
 
 
 def _number(name: str, value: float, *, minimum: float | None = 0.0, strict: bool = True,
@@ -228,6 +228,12 @@ class SiteThreat:
         return self._visible
 
     @property
+    def shadow(self) -> NDArray[np.bool_]:
+        """The masked cells, ``(ny, nx)`` over the whole grid: within ``max_range_m`` but hidden at ``target_height_m``."""
+        gx, gy = np.meshgrid(self.grid_x_m - self.x_m, self.grid_y_m - self.y_m, sparse=True)
+        return (np.hypot(gx, gy) <= self.max_range_m) & ~self._visible
+
+    @property
     def visibility(self) -> NDArray[np.float64]:
         """The softened 0..1 visibility on :attr:`window_axes_m`, ``(nwy, nwx)``."""
         return self._visibility
@@ -237,6 +243,11 @@ class SiteThreat:
         """The node axes ``(x (nwx,), y (nwy,))`` metres of the range's bounding box on the grid."""
         i0, i1, j0, j1 = self._window
         return self.grid_x_m[i0 : i1 + 1], self.grid_y_m[j0 : j1 + 1]
+
+    @property
+    def grid_steps_m(self) -> tuple[float, float]:
+        """The grid's steps ``(dx, dy)``, metres."""
+        return (self._origin[2], self._origin[3])
 
     @property
     def sensor_altitude_m(self) -> float:
@@ -338,9 +349,9 @@ class SiteThreat:
         """Whether the sensor sees each 3D point, ``(n,)`` bool: in range and a clear line of sight.
 
         ``xy_m`` ``(2, n)`` metres, ``z_amsl_m`` ``(n,)`` metres AMSL (the altitude flown).
-        The straight line from the sensor must clear the bilinear terrain at every sample (half a
-        grid step apart; :func:`gcsplan.viewshed.line_of_sight`, with the earth's curvature);
-        points beyond ``max_range_m`` or off the grid are not seen.
+        The straight line from the sensor must clear the bilinear terrain wherever it crosses a
+        grid line (:func:`gcsplan.viewshed.line_of_sight`, with the earth's curvature); points
+        beyond ``max_range_m`` or off the grid are not seen.
         """
         xy = np.asarray(xy_m, dtype=float)
         z = np.asarray(z_amsl_m, dtype=float)
@@ -366,3 +377,54 @@ class SiteThreat:
         seen = self.visibility_at(xy_m, z_amsl_m)
         xy = np.asarray(xy_m, dtype=float)
         return np.where(seen, range_law_value(self.law, self.x_m, self.y_m, xy[0], xy[1]), 0.0)
+
+
+def polyline_pieces(xyz_m: ArrayLike, t_s: ArrayLike, max_step_m: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A flown polyline cut into pieces no longer than ``max_step_m`` horizontally: ``(midpoints (3, m), durations (m,))``.
+
+    ``xyz_m`` ``(3, n)`` (x, y metres, z metres AMSL) and ``t_s`` ``(n,)`` non-decreasing times
+    (seconds) of its vertices; each segment is split into equal pieces, each piece timed
+    linearly.  Sums of ``durations * g(midpoints)`` are the midpoint rule for ``∫ g dt``, which a
+    visibility that switches on and off along the path needs (Simpson's rule assumes smoothness).
+    """
+    xyz = np.asarray(xyz_m, dtype=float)
+    t = np.asarray(t_s, dtype=float)
+    if xyz.ndim != 2 or xyz.shape[0] != 3 or xyz.shape[1] < 2:
+        raise ValueError(f"xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
+    if t.shape != (xyz.shape[1],):
+        raise ValueError(f"t_s: expected shape ({xyz.shape[1]},), got {t.shape}")
+    if not (np.isfinite(xyz).all() and np.isfinite(t).all()):
+        raise ValueError("xyz_m, t_s: must be finite")
+    if np.any(np.diff(t) < 0.0):
+        raise ValueError("t_s: must be non-decreasing")
+    step = _number("max_step_m", max_step_m)
+    d = np.diff(xyz, axis=1)
+    counts = np.maximum(1, np.ceil(np.hypot(d[0], d[1]) / step)).astype(np.intp)
+    seg = np.repeat(np.arange(counts.size), counts)
+    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    frac = (np.arange(seg.size) - first[seg] + 0.5) / counts[seg]
+    mid = xyz[:, seg] + d[:, seg] * frac
+    dur = np.diff(t)[seg] / counts[seg]
+    return mid, dur
+
+
+def visible_time_s(site: SiteThreat, xyz_m: ArrayLike, t_s: ArrayLike, max_step_m: float | None = None) -> float:
+    """How long (seconds) the site sees the vehicle flying ``xyz_m`` ``(3, n)`` at times ``t_s`` ``(n,)``.
+
+    Visibility at the altitude flown (:meth:`SiteThreat.visibility_at`) at the midpoints of
+    pieces of at most ``max_step_m`` (default: the site's grid step); see :func:`polyline_pieces`.
+    """
+    step = min(site.grid_steps_m) if max_step_m is None else max_step_m
+    mid, dur = polyline_pieces(xyz_m, t_s, step)
+    return float(np.dot(dur, site.visibility_at(mid[:2], mid[2])))
+
+
+def risk_3d_along(site: SiteThreat, xyz_m: ArrayLike, t_s: ArrayLike, max_step_m: float | None = None) -> float:
+    """The site's share of the risk ``∫ f dt`` (dimensionless) of the flight, visibility judged at the altitude flown.
+
+    ``f`` is :meth:`SiteThreat.rate_at` (the law where the sensor sees the vehicle, 0 where the
+    terrain hides it), integrated as in :func:`visible_time_s`.
+    """
+    step = min(site.grid_steps_m) if max_step_m is None else max_step_m
+    mid, dur = polyline_pieces(xyz_m, t_s, step)
+    return float(np.dot(dur, site.rate_at(mid[:2], mid[2])))

@@ -34,7 +34,7 @@ field is exactly 0 beyond that distance from every visible cell); the blur is wh
 site's threat field its gradient and Hessian across the shadow edges.
 
 :func:`line_of_sight` tests straight segments from the sensor to 3D points (an altitude
-actually flown) against the same bilinear terrain, sampling each segment.
+actually flown) against the same bilinear terrain, at the segment's crossings with the grid lines.
 
 Grids: ``x_m`` ``(nx,)`` and ``y_m`` ``(ny,)`` strictly increasing, evenly spaced node
 coordinates (metres, local frame), ``heights_m`` ``(ny, nx)`` metres AMSL with
@@ -323,17 +323,17 @@ def soft_visibility(visible: ArrayLike, dx_m: float, dy_m: float, width_m: float
 
 def line_of_sight(
     x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, sensor_xyz_m: ArrayLike, points_xyz_m: ArrayLike, *,
-    earth_radius_m: float = math.inf, step_m: float | None = None,
+    earth_radius_m: float = math.inf,
 ) -> NDArray[np.bool_]:
     """Whether each straight segment from the sensor to a point clears the terrain, ``(n,)`` bool.
 
     ``sensor_xyz_m`` ``(3,)`` and ``points_xyz_m`` ``(3, n)`` are ``(x, y, z)`` with ``z``
-    metres AMSL (the sensor inside the grid).  The segment is sampled every ``step_m`` metres
-    (default half the finer grid step) strictly between its ends, against the bilinear terrain
-    lowered by the curvature drop ``s^2 / (2 earth_radius_m)``; it clears when every sample is
-    above the terrain.  Points off the grid are judged over the part of the segment inside it
-    (the grid's edge heights are used beyond it).  A point below its own terrain is hidden
-    unless it is within one sample of the sensor.
+    metres AMSL (the sensor inside the grid).  The segment is tested where it crosses the grid
+    lines strictly between its ends (where the bilinear terrain is exact, as in
+    :func:`viewshed`), against the terrain lowered by the curvature drop
+    ``s^2 / (2 earth_radius_m)``: it clears when it is above the terrain at every crossing
+    and the point is not below its own terrain.  Only the grid's lines are tested, so a point
+    off the grid is judged over the part of the segment inside it.
     """
     x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
     s = np.asarray(sensor_xyz_m, dtype=float)
@@ -346,31 +346,41 @@ def line_of_sight(
     if not np.isfinite(p).all():
         raise ValueError("points_xyz_m: must be finite")
     re = _check_number("earth_radius_m", earth_radius_m)
-    step = 0.5 * min(dx, dy) if step_m is None else _check_number("step_m", step_m)
     n = p.shape[1]
-    out = np.zeros(n, dtype=bool)
-    if n == 0:
-        return out
-    d = np.hypot(p[0] - s[0], p[1] - s[1])
-    # The endpoint's own drop: z is compared after lowering both terrain and target.
-    order = np.argsort(d)
     x0, y0 = float(x[0]), float(y[0])
-    lo = 0
-    while lo < n:
-        # A chunk of points of similar length shares one sampling of fractions.
-        m = max(2, math.ceil(float(d[order[min(n - 1, lo + 255)]]) / step) + 1)
-        size = max(1, min(256, _CHUNK_SAMPLES // m))
-        idx = order[lo : lo + size]
-        m = max(2, math.ceil(float(d[idx[-1]]) / step) + 1)
-        t = np.arange(1, m, dtype=float) / m
-        px = s[0] + (p[0, idx, None] - s[0]) * t[None, :]
-        py = s[1] + (p[1, idx, None] - s[1]) * t[None, :]
-        ss = d[idx, None] * t[None, :]
-        line = s[2] + (p[2, idx, None] - s[2]) * t[None, :]
-        # Lowering the terrain by s^2/(2 R_e) and the target by d^2/(2 R_e) (the line's end) is the
-        # same as keeping the straight line in a frame that follows the curved earth.
-        line -= (d[idx, None] * d[idx, None] * t[None, :]) / (2.0 * re)
-        terrain = bilinear(h, x0, y0, dx, dy, px, py) - ss * ss / (2.0 * re)
-        out[idx] = (line > terrain).all(axis=1)
-        lo += size
-    return out
+    d2 = (p[0] - s[0]) ** 2 + (p[1] - s[1]) ** 2
+    # The line of sight in the frame of the curved earth: z(t) = z_s + t (z_p - d^2 / (2 R_e) - z_s).
+    rise = p[2] - d2 / (2.0 * re) - s[2]
+    own = bilinear(h, x0, y0, dx, dy, p[0], p[1])
+    clear = p[2] >= own
+    # Each family of grid lines, the horizontal ones as the vertical lines of the transposed grid.
+    for hh, a0, da, b0, db, sa, sb, pa, pb in (
+        (h, x0, dx, y0, dy, s[0], s[1], p[0], p[1]),
+        (h.T, y0, dy, x0, dx, s[1], s[0], p[1], p[0]),
+    ):
+        na = hh.shape[1]
+        lo = np.maximum(np.floor((np.minimum(sa, pa) - a0) / da) + 1, 0).astype(np.intp)
+        hi = np.minimum(np.ceil((np.maximum(sa, pa) - a0) / da) - 1, na - 1).astype(np.intp)
+        count = np.maximum(hi - lo + 1, 0)
+        per = max(1, _CHUNK_SAMPLES // max(1, int(count.max()) if n else 1))
+        for c0 in range(0, n, per):
+            sl = slice(c0, c0 + per)
+            cnt = count[sl]
+            total = int(cnt.sum())
+            if total == 0:
+                continue
+            owner = np.repeat(np.arange(cnt.size), cnt)
+            first = np.concatenate(([0], np.cumsum(cnt)[:-1]))
+            line_i = lo[sl][owner] + (np.arange(total) - first[owner])
+            t = (a0 + line_i * da - sa) / (pa[sl][owner] - sa)
+            b = sb + t * (pb[sl][owner] - sb)
+            v = np.clip((b - b0) / db, 0.0, hh.shape[0] - 1.0)
+            j = np.minimum(v.astype(np.intp), hh.shape[0] - 2)
+            v -= j
+            south = hh[j, line_i]
+            terrain = south + v * (hh[j + 1, line_i] - south) - t * t * d2[sl][owner] / (2.0 * re)
+            margin = s[2] + t * rise[sl][owner] - terrain
+            worst = np.full(cnt.size, np.inf)
+            np.minimum.at(worst, owner, margin)
+            clear[sl] &= worst > 0.0
+    return clear

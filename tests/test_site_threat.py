@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_viewshed import ridge_grid, smooth_hills
 
-from gcsplan.site_threat import RadarLaw, SiteThreat, range_law_value
+from gcsplan.site_threat import RadarLaw, SiteThreat, polyline_pieces, range_law_value, risk_3d_along, visible_time_s
 from gcsplan.threats import GaussianThreat, ModifiedRationalThreat, RationalSmoothThreat, ThreatField
 
 
@@ -224,3 +224,42 @@ def test_radar_law_and_evaluation_errors(hills_site):
         hills_site.visibility_at(np.zeros((2, 4)), np.zeros(3))
     with pytest.raises(ValueError, match=r"^order: must be 0, 1 or 2, got 3$"):
         hills_site.evaluate(np.zeros((2, 1)), order=3)
+
+
+def test_visible_time_across_a_ridge_shadow_is_the_closed_form():
+    # Flying north-east at the judging height (10 m over flat ground) across the ridge's shadow
+    # strip D < x < D (h_s - h_t) / (h_s - H): hidden exactly while inside it.
+    step, d, crest, hs, ht = 10.0, 1000.0, 60.0, 100.0, 10.0
+    x, y, h = ridge_grid(step, ridge_x_m=d, ridge_h_m=crest)
+    s = SiteThreat(x_m=0.0, y_m=0.0, law=RadarLaw(a=0.01, r0_m=1500.0), sensor_height_m=hs, target_height_m=ht,
+                   max_range_m=3900.0, grid_x_m=x, grid_y_m=y, grid_heights_m=h, earth_radius_m=math.inf)
+    x_end = d * (hs - ht) / (hs - crest)
+    xs = np.linspace(200.0, 3000.0, 8)
+    xyz = np.stack([xs, 0.5 * xs - 300.0, np.full(xs.size, ht)])
+    speed = 20.0
+    seg = np.hypot(np.diff(xyz[0]), np.diff(xyz[1]))
+    t = np.concatenate(([0.0], np.cumsum(seg))) / speed
+    # Flown at 10 m AMSL: inside the ridge where its front slope (20 m wide, 60 m high) passes 10 m,
+    # hidden behind it up to x_end.
+    per_x = math.hypot(1.0, 0.5) / speed  # seconds per metre of x
+    hidden_closed = (x_end - (d - 20.0 * (1.0 - ht / crest))) * per_x
+    seen = visible_time_s(s, xyz, t)
+    assert seen == pytest.approx(t[-1] - hidden_closed, abs=step * per_x)
+    # Flown 100 m higher the whole leg is seen; the risk is then the law's integral.
+    high = xyz + np.array([[0.0], [0.0], [100.0]])
+    assert visible_time_s(s, high, t) == pytest.approx(t[-1])
+    mid, dur = polyline_pieces(high, t, 1.0)
+    assert dur.sum() == pytest.approx(t[-1]) and mid.shape[1] == pytest.approx(seg.sum(), abs=seg.size)
+    law = range_law_value(s.law, 0.0, 0.0, mid[0], mid[1])
+    assert risk_3d_along(s, high, t, max_step_m=1.0) == pytest.approx(float(np.dot(dur, law)))
+    assert risk_3d_along(s, xyz, t) < 0.8 * risk_3d_along(s, high, t)
+    assert s.shadow[np.argmin(np.abs(y - 0.0)), np.argmin(np.abs(x - 1600.0))]
+
+
+def test_polyline_pieces_errors():
+    with pytest.raises(ValueError, match=r"^t_s: must be non-decreasing$"):
+        polyline_pieces(np.zeros((3, 3)), np.array([0.0, 2.0, 1.0]), 1.0)
+    with pytest.raises(ValueError, match=r"^xyz_m: expected shape \(3, n\) with n >= 2, got \(2, 3\)$"):
+        polyline_pieces(np.zeros((2, 3)), np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match=r"^max_step_m: must be > 0, got 0\.0$"):
+        polyline_pieces(np.zeros((3, 2)), np.zeros(2), 0.0)
