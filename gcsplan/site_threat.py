@@ -64,7 +64,17 @@ from gcsplan.viewshed import (
     viewshed,
 )
 
-__all__ = ["RadarLaw", "RangeLaw", "SiteThreat", "range_law_value", "polyline_pieces", "visible_time_s", "risk_3d_along"]
+__all__ = [
+    "RadarLaw",
+    "RangeLaw",
+    "SiteThreat",
+    "BicubicField",
+    "combine_splines",
+    "range_law_value",
+    "polyline_pieces",
+    "visible_time_s",
+    "risk_3d_along",
+]
 
 
 def _number(name: str, value: float, *, minimum: float | None = 0.0, strict: bool = True,
@@ -123,16 +133,127 @@ _CHUNK_POINTS = 1 << 14
 _PAD = 3
 
 
-def _bspline_weights(t: NDArray[np.float64], order: int) -> list[NDArray[np.float64]]:
-    """Uniform cubic B-spline weights ``(4, n)`` at ``t`` in [0, 1) and their first/second derivatives."""
-    s = 1.0 - t
-    t2 = t * t
-    out = [np.stack([s * s * s, (3.0 * t - 6.0) * t2 + 4.0, ((-3.0 * t + 3.0) * t + 3.0) * t + 1.0, t2 * t]) / 6.0]
-    if order >= 1:
-        out.append(np.stack([-0.5 * s * s, (1.5 * t - 2.0) * t, (-1.5 * t + 1.0) * t + 0.5, 0.5 * t2]))
-    if order >= 2:
-        out.append(np.stack([s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t]))
-    return out
+# The uniform cubic B-spline's four weights and their first and second derivatives as
+# polynomials in t in [0, 1): rows k = 0..3 (nodes i-1 .. i+2), columns the powers 1, t, t^2, t^3.
+_BSPLINE = np.array([
+    [[1, -3, 3, -1], [4, 0, -6, 3], [1, 3, 3, -3], [0, 0, 0, 1]],
+    [[-3, 6, -3, 0], [0, -12, 9, 0], [3, 6, -9, 0], [0, 0, 3, 0]],
+    [[6, -6, 0, 0], [-12, 18, 0, 0], [6, -18, 0, 0], [0, 6, 0, 0]],
+], dtype=float) / 6.0
+_BSPLINE.setflags(write=False)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BicubicField:
+    """A uniform bicubic B-spline ``f(x, y) = sum_ij c_ij B((x - x_i) / dx) B((y - y_j) / dy)``, zero off its support.
+
+    ``coef`` ``(ny + 6, nx + 6)``: the coefficients of nodes ``x_i = x0_m + i dx_m``,
+    ``y_j = y0_m + j dy_m`` (``i`` in 0 .. nx - 1, ``j`` in 0 .. ny - 1) with three rows and
+    columns of zeros around them, read-only; ``B`` the centred cubic B-spline (support
+    ``[-2, 2]``), so ``f`` is C2 and zero beyond two steps from the nodes.  Metres; ``f`` in
+    whatever unit the coefficients have (per second for a threat).
+    """
+
+    coef: NDArray[np.float64]
+    x0_m: float
+    y0_m: float
+    dx_m: float
+    dy_m: float
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.coef, dtype=float)
+        if c.ndim != 2 or min(c.shape) < 2 * _PAD + 1:
+            raise ValueError(f"coef: expected a 2-D array of at least {2 * _PAD + 1} x {2 * _PAD + 1}, got shape {c.shape}")
+        if c is self.coef and c.flags.writeable:
+            c = c.copy()
+        c.setflags(write=False)
+        object.__setattr__(self, "coef", c)
+        for name in ("x0_m", "y0_m"):
+            object.__setattr__(self, name, _number(name, getattr(self, name), minimum=None))
+        for name in ("dx_m", "dy_m"):
+            object.__setattr__(self, name, _number(name, getattr(self, name)))
+
+    def evaluate(
+        self, xy_m: NDArray[np.float64], order: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """``(f (n,), grad (2, n) or None, Hessian (2, 2, n) or None)`` at ``xy_m`` ``(2, n)`` up to ``order``."""
+        n = xy_m.shape[1]
+        f = np.zeros(n)
+        grad = np.zeros((2, n)) if order >= 1 else None
+        hess = np.zeros((2, 2, n)) if order >= 2 else None
+        ny, nx = self.coef.shape
+        u = (xy_m[0] - self.x0_m) / self.dx_m + _PAD
+        v = (xy_m[1] - self.y0_m) / self.dy_m + _PAD
+        # Outside [1, n - 2) every coefficient a point touches is padding (and NaN is outside).
+        inside = np.flatnonzero((u >= 1.0) & (u < nx - 2.0) & (v >= 1.0) & (v < ny - 2.0))
+        offsets = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
+        flat = self.coef.reshape(-1)
+        poly = _BSPLINE[: order + 1].reshape(-1, 4)
+        for lo in range(0, inside.size, _CHUNK_POINTS):
+            idx = inside[lo : lo + _CHUNK_POINTS]
+            uu, vv = u[idx], v[idx]
+            i = uu.astype(np.intp)
+            j = vv.astype(np.intp)
+            c = flat[(j - 1) * nx + (i - 1) + offsets].reshape(4, 4, idx.size)  # (row a in y, column b in x, n)
+            tu, tv = uu - i, vv - j
+            powers = np.stack([np.ones_like(tu), tu, tu * tu, tu * tu * tu, np.ones_like(tv), tv, tv * tv, tv * tv * tv])
+            w = np.matmul(poly, powers.reshape(2, 4, -1)).reshape(2, order + 1, 4, -1)  # (axis, derivative, node, n)
+            rows = (w[0][:, None, :, :] * c[None, :, :, :]).sum(axis=2)  # (d/dx order, a, n)
+            # out[e, d]: the e-th derivative in y of the d-th in x, per step^(e + d).
+            out = (w[1][:, None, :, :] * rows[None, :, :, :]).sum(axis=2)
+            f[idx] = out[0, 0]
+            if grad is not None:
+                grad[0, idx] = out[0, 1] / self.dx_m
+                grad[1, idx] = out[1, 0] / self.dy_m
+            if hess is not None:
+                hxy = out[1, 1] / (self.dx_m * self.dy_m)
+                hess[0, 0, idx] = out[0, 2] / (self.dx_m * self.dx_m)
+                hess[0, 1, idx] = hxy
+                hess[1, 0, idx] = hxy
+                hess[1, 1, idx] = out[2, 0] / (self.dy_m * self.dy_m)
+        return f, grad, hess
+
+    def scaled(self, factor: float) -> BicubicField:
+        """The same field with lengths multiplied by ``factor``: ``f'(factor p) = f(p)``."""
+        return BicubicField(self.coef, self.x0_m * factor, self.y0_m * factor, self.dx_m * factor, self.dy_m * factor)
+
+
+def combine_splines(splines: tuple[BicubicField, ...]) -> tuple[BicubicField, ...]:
+    """Sum the splines that share a lattice (equal steps, nodes offset by whole steps) into one each.
+
+    A sum of B-splines on one lattice is the B-spline of the summed coefficients, so a field
+    of several sites costs one evaluation per lattice.  The order of the others is kept.
+    """
+    groups: list[list[BicubicField]] = []
+    for s in splines:
+        for g in groups:
+            ref = g[0]
+            same = ref.dx_m == s.dx_m and ref.dy_m == s.dy_m
+            if same:
+                ox, oy = (s.x0_m - ref.x0_m) / s.dx_m, (s.y0_m - ref.y0_m) / s.dy_m
+                same = abs(ox - round(ox)) < 1e-9 and abs(oy - round(oy)) < 1e-9
+            if same:
+                g.append(s)
+                break
+        else:
+            groups.append([s])
+    out: list[BicubicField] = []
+    for g in groups:
+        if len(g) == 1:
+            out.append(g[0])
+            continue
+        ref = g[0]
+        offs = [(round((s.x0_m - ref.x0_m) / ref.dx_m), round((s.y0_m - ref.y0_m) / ref.dy_m)) for s in g]
+        i0 = min(o[0] for o in offs)
+        j0 = min(o[1] for o in offs)
+        i1 = max(o[0] + s.coef.shape[1] for o, s in zip(offs, g, strict=True))
+        j1 = max(o[1] + s.coef.shape[0] for o, s in zip(offs, g, strict=True))
+        coef = np.zeros((j1 - j0, i1 - i0))
+        for (oi, oj), s in zip(offs, g, strict=True):
+            coef[oj - j0 : oj - j0 + s.coef.shape[0], oi - i0 : oi - i0 + s.coef.shape[1]] += s.coef
+        coef.setflags(write=False)
+        out.append(BicubicField(coef, ref.x0_m + i0 * ref.dx_m, ref.y0_m + j0 * ref.dy_m, ref.dx_m, ref.dy_m))
+    return tuple(out)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -166,8 +287,7 @@ class SiteThreat:
     rays_per_cell: float = 1.0
     _visible: NDArray[np.bool_] = field(init=False, repr=False)
     _visibility: NDArray[np.float64] = field(init=False, repr=False)
-    _coef: NDArray[np.float64] = field(init=False, repr=False)
-    _origin: tuple[float, float, float, float] = field(init=False, repr=False)
+    _spline: BicubicField = field(init=False, repr=False)
     _sensor_z_m: float = field(init=False, repr=False)
     _window: tuple[int, int, int, int] = field(init=False, repr=False)
 
@@ -214,7 +334,7 @@ class SiteThreat:
         values: dict[str, object] = {
             "x_m": sx, "y_m": sy, "sensor_height_m": hs, "target_height_m": ht, "max_range_m": rng,
             "softening_m": soft, "earth_radius_m": re, "grid_x_m": x, "grid_y_m": y, "grid_heights_m": h,
-            "_visible": seen, "_visibility": vis, "_coef": coef, "_origin": (float(wx[0]), float(wy[0]), dx, dy),
+            "_visible": seen, "_visibility": vis, "_spline": BicubicField(coef, float(wx[0]), float(wy[0]), dx, dy),
             "_sensor_z_m": z0, "_window": (i0, i1, j0, j1),
         }
         for name, value in values.items():
@@ -247,7 +367,7 @@ class SiteThreat:
     @property
     def grid_steps_m(self) -> tuple[float, float]:
         """The grid's steps ``(dx, dy)``, metres."""
-        return (self._origin[2], self._origin[3])
+        return (self._spline.dx_m, self._spline.dy_m)
 
     @property
     def sensor_altitude_m(self) -> float:
@@ -255,9 +375,14 @@ class SiteThreat:
         return self._sensor_z_m
 
     @property
+    def spline(self) -> BicubicField:
+        """The field as its bicubic B-spline (:func:`combine_splines` sums those of sites on one lattice)."""
+        return self._spline
+
+    @property
     def peak_rate_per_s(self) -> float:
         """An upper bound of the rate (per second): the largest spline coefficient."""
-        return float(self._coef.max())
+        return float(self._spline.coef.max())
 
     @property
     def centre_m(self) -> tuple[float, float]:
@@ -280,10 +405,8 @@ class SiteThreat:
             elif f.name in ("grid_x_m", "grid_y_m", "grid_heights_m"):
                 value = value * k
                 value.setflags(write=False)
-            elif f.name == "law":
+            elif f.name in ("law", "_spline"):
                 value = value.scaled(k)
-            elif f.name == "_origin":
-                value = (value[0] * k, value[1] * k, value[2] * k, value[3] * k)
             object.__setattr__(out, f.name, value)
         return out
 
@@ -310,38 +433,7 @@ class SiteThreat:
             raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
         if order not in (0, 1, 2):
             raise ValueError(f"order: must be 0, 1 or 2, got {order!r}")
-        n = xy.shape[1]
-        f = np.zeros(n)
-        grad = np.zeros((2, n)) if order >= 1 else None
-        hess = np.zeros((2, 2, n)) if order >= 2 else None
-        x0, y0, dx, dy = self._origin
-        ny, nx = self._coef.shape
-        u = (xy[0] - x0) / dx + _PAD
-        v = (xy[1] - y0) / dy + _PAD
-        # Outside [1, n - 2) every coefficient a point touches is padding (and NaN is outside).
-        inside = np.flatnonzero((u >= 1.0) & (u < nx - 2.0) & (v >= 1.0) & (v < ny - 2.0))
-        offsets = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
-        flat = self._coef.reshape(-1)
-        for lo in range(0, inside.size, _CHUNK_POINTS):
-            idx = inside[lo : lo + _CHUNK_POINTS]
-            uu, vv = u[idx], v[idx]
-            i = uu.astype(np.intp)
-            j = vv.astype(np.intp)
-            c = flat[(j - 1) * nx + (i - 1) + offsets].reshape(4, 4, idx.size)
-            bx = _bspline_weights(uu - i, order)
-            by = _bspline_weights(vv - j, order)
-            rows = [np.einsum("bn,abn->an", b, c) for b in bx]
-            f[idx] = np.einsum("an,an->n", by[0], rows[0])
-            if grad is not None:
-                grad[0, idx] = np.einsum("an,an->n", by[0], rows[1]) / dx
-                grad[1, idx] = np.einsum("an,an->n", by[1], rows[0]) / dy
-            if hess is not None:
-                hxy = np.einsum("an,an->n", by[1], rows[1]) / (dx * dy)
-                hess[0, 0, idx] = np.einsum("an,an->n", by[0], rows[2]) / (dx * dx)
-                hess[0, 1, idx] = hxy
-                hess[1, 0, idx] = hxy
-                hess[1, 1, idx] = np.einsum("an,an->n", by[2], rows[0]) / (dy * dy)
-        return f, grad, hess
+        return self._spline.evaluate(xy, order)
 
     # -- at the altitude flown ------------------------------------------------------------------
 

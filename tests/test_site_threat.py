@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 from test_viewshed import ridge_grid, smooth_hills
 
-from gcsplan.site_threat import RadarLaw, SiteThreat, polyline_pieces, range_law_value, risk_3d_along, visible_time_s
+from gcsplan.site_threat import (
+    BicubicField,
+    RadarLaw,
+    SiteThreat,
+    combine_splines,
+    polyline_pieces,
+    range_law_value,
+    risk_3d_along,
+    visible_time_s,
+)
 from gcsplan.threats import GaussianThreat, ModifiedRationalThreat, RationalSmoothThreat, ThreatField
 
 
@@ -263,3 +272,24 @@ def test_polyline_pieces_errors():
         polyline_pieces(np.zeros((2, 3)), np.zeros(3), 1.0)
     with pytest.raises(ValueError, match=r"^max_step_m: must be > 0, got 0\.0$"):
         polyline_pieces(np.zeros((3, 2)), np.zeros(2), 0.0)
+
+
+def test_sites_on_one_lattice_combine_into_one_spline():
+    x = np.arange(-2000.0, 2001.0, 20.0)
+    _, _, h = smooth_hills(20.0, 2000.0, seed=12)
+    common = dict(sensor_height_m=5.0, target_height_m=20.0, max_range_m=1500.0, grid_x_m=x, grid_y_m=x, grid_heights_m=h)
+    a = SiteThreat(x_m=-300.0, y_m=200.0, law=RadarLaw(a=0.01, r0_m=500.0), **common)
+    b = SiteThreat(x_m=400.0, y_m=-100.0, law=RadarLaw(a=0.02, r0_m=700.0), **common)
+    off = SiteThreat(x_m=0.0, y_m=0.0, law=RadarLaw(a=0.02, r0_m=700.0), **{**common, "grid_x_m": x + 7.0})
+    combined = combine_splines((a.spline, b.spline, off.spline))
+    assert len(combined) == 2 and combined[1] is off.spline
+    p = random_points(2000, 2100.0, seed=13)
+    fa, ga, ha = a.evaluate(p)
+    fb, gb, hb = b.evaluate(p)
+    fc, gc, hc = combined[0].evaluate(p, 2)
+    np.testing.assert_allclose(fc, fa + fb, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(gc, ga + gb, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(hc, ha + hb, rtol=1e-12, atol=1e-18)
+    assert not combined[0].coef.flags.writeable
+    with pytest.raises(ValueError, match=r"^coef: expected a 2-D array of at least 7 x 7, got shape \(3, 3\)$"):
+        BicubicField(np.zeros((3, 3)), 0.0, 0.0, 1.0, 1.0)
