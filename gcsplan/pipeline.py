@@ -271,7 +271,12 @@ class _Run:
         traj = self._lift(stations, speed_m_s, self.scenario)
         if self.response is None:
             return traj
-        return self.timed("flown clearance", self._hold, stations, speed_m_s, traj)
+        # Its lifts and builds are timed as "trajectory" and "mission"; the rest (the predictions) as step 6's.
+        t0, before = time.perf_counter(), len(self.timings)
+        held = self._hold(stations, speed_m_s, traj)
+        inner = sum(t for _, t in self.timings[before:])
+        self.timings.append(("flown clearance", max(0.0, time.perf_counter() - t0 - inner)))
+        return held
 
     def _lift(self, stations: PathStations, speed_m_s: float, sc: Scenario) -> Trajectory:
         return self.timed(
@@ -292,12 +297,14 @@ class _Run:
             lifted = replace(sc, altitude=replace(sc.altitude, clearance_m=sc.altitude.clearance_m + margin))
             try:
                 first = self._lift(stations, speed_m_s, lifted) if margin else bare
-                built = mission_from_scenario(first, lifted, small_descent_m=response.glide_slope_min_m)
+                built = self.timed("mission", mission_from_scenario, first, lifted,
+                                   small_descent_m=response.glide_slope_min_m)
             except (InfeasibleError, PlanningError):
                 continue
             traj, built, predicted, notes = keep_flown_clearance(
                 stations, lambda st, sc_=lifted: self._lift(st, speed_m_s, sc_),
-                lambda t, sc_=lifted: mission_from_scenario(t, sc_, small_descent_m=response.glide_slope_min_m),
+                lambda t, sc_=lifted: self.timed("mission", mission_from_scenario, t, sc_,
+                                                 small_descent_m=response.glide_slope_min_m),
                 sc, response, speed_m_s,
                 first=(first, built), margin_m=margin)
             note = takeoff_note(built.mission, sc)
