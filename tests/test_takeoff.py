@@ -72,3 +72,13 @@ def test_a_vertical_takeoff_judges_the_home_only():
 def test_misuse_is_refused():
     with pytest.raises(ValueError, match=re.escape("takeoff: takeoff_alt_m: must be > 0, got 0.0")):
         check_takeoff(_slope(0.0), (0.0, 0.0), home_amsl_m=500.0, takeoff_alt_m=0.0, climb_gradient=0.1)
+
+
+def test_a_climb_gradient_near_zero_is_judged_within_the_terrain_not_beyond():
+    # 1e-154 m/s of climb: the cone's radius is astronomical; the rings stop where the data stop
+    # (they were built out to it: "Maximum allowed size exceeded"), and the message prints it.
+    terrain = _slope(0.1)
+    check = check_takeoff(terrain, (0.0, 0.0), home_amsl_m=500.0, takeoff_alt_m=40.0, climb_gradient=1e-156)
+    assert not check.climb_ok
+    assert check.radius_m == pytest.approx(4e157)
+    assert "4e+157 m from home in any direction" in check.climb_reason("(x)", 1e-156, 25.0)

@@ -43,6 +43,9 @@ HOME_TOLERANCE_M = 0.5
 
 # Spacing (m) of the terrain samples on the rings around home, along and across them.
 _RING_STEP_M = 15.0
+#: Farthest ring sampled around home over a terrain without bounds (a function), metres: a
+#: climb-out cone reaching farther (a climb gradient near zero) is judged out to here.
+MAX_UNBOUNDED_RADIUS_M = 20_000.0
 
 _Floats = NDArray[np.float64]  # the shape is in each docstring
 
@@ -102,7 +105,7 @@ class TakeoffCheck:
             fixes.append(f"vehicle.max_climb_m_s >= {rate:.1f}")
         fix = "; " + " or ".join(fixes) + " clears it" if fixes else ""
         return (f"the climb-out to {self.takeoff_alt_m:g} m above home (climb gradient {climb_gradient:.4g},"
-                f" {self.radius_m:.0f} m from home in any direction) meets terrain of {self.worst_terrain_m:.1f} m"
+                f" {self.radius_m:.6g} m from home in any direction) meets terrain of {self.worst_terrain_m:.1f} m"
                 f" AMSL {self.worst_distance_m:.0f} m from home {position}, {-self.min_height_m:.1f} m above the"
                 f" climb{fix}")
 
@@ -110,6 +113,18 @@ class TakeoffCheck:
     def min_height_m(self) -> float:
         """The least height (m) of the climb-out cone above the terrain (negative: it meets the terrain)."""
         return self.worst_cone_m - self.worst_terrain_m
+
+
+def _sampled_radius_m(terrain: Terrain, home: _Floats, radius_m: float) -> float:
+    """How far out the rings go: ``radius_m``, but no farther than the terrain's data reach from ``home``
+    (rings outside are not judged anyway), and :data:`MAX_UNBOUNDED_RADIUS_M` over a terrain without
+    bounds.  A climb gradient near zero makes the cone's radius astronomical (``1e-154 m/s`` of climb)."""
+    extent = terrain.extent_m
+    if extent is None:
+        return min(radius_m, MAX_UNBOUNDED_RADIUS_M)
+    x0, x1, y0, y1 = extent
+    far = math.hypot(max(abs(home[0] - x0), abs(home[0] - x1)), max(abs(home[1] - y0), abs(home[1] - y1)))
+    return min(radius_m, far)
 
 
 def _rings(home: _Floats, radius_m: float) -> tuple[_Floats, _Floats]:
@@ -165,7 +180,7 @@ def check_takeoff(
         return home_only(0.0)
     g = float(climb_gradient)
     radius = takeoff_alt_m / g
-    pts, dist = _rings(home, radius)
+    pts, dist = _rings(home, _sampled_radius_m(terrain, home, radius))
     inside = np.asarray(terrain.contains(pts), dtype=bool)
     pts, dist = pts[:, inside], dist[inside]
     if dist.size == 0:
@@ -196,7 +211,7 @@ def check_takeoff(
 
 def _climb_clear(terrain: Terrain, home: _Floats, home_amsl_m: float, g: float, takeoff_alt_m: float) -> bool:
     """True when the climb-out cone to ``takeoff_alt_m`` clears the terrain at its own samples."""
-    pts, dist = _rings(home, takeoff_alt_m / g)
+    pts, dist = _rings(home, _sampled_radius_m(terrain, home, takeoff_alt_m / g))
     inside = np.asarray(terrain.contains(pts), dtype=bool)
     h = np.asarray(terrain.height_m(pts[:, inside]), dtype=float)
     return bool((h <= _cone_m(dist[inside], home_amsl_m, g, takeoff_alt_m)).all())
