@@ -61,6 +61,7 @@ _SLACK_M = 1e-9
 
 # Terrain samples per check step along a leg.
 _REFINE = 4
+_MIN_CHECK_STEP_M = 0.25
 # Terrain under candidate legs, by the leg's ends and sample count, per terrain object: a leg between
 # two given stations is tested many times (different start altitudes, rebuilds of a trajectory whose
 # altitudes changed but whose stations did not).  Bounded: cleared when it holds this many legs.
@@ -247,7 +248,7 @@ def simplify_trajectory(
     """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
 
     ``tolerance_m`` bounds the horizontal deviation, ``vertical_tolerance_m`` (default the
-    same) the vertical one; ``check_step_m`` (default ``min(tolerance_m, 2 m)``, the
+    same) the vertical one; ``check_step_m`` (default ``min(tolerance_m, 2 m)`` but at least 0.25 m, the
     validator's step) is the spacing of the terrain checks along legs.  ``max_climb_gradient``
     and ``max_descent_gradient`` (dimensionless, ``max_climb_m_s / V``; None for no limit)
     bound each leg's slope ``Δz / L`` over its horizontal length ``L`` shortened by twice
@@ -269,7 +270,9 @@ def simplify_trajectory(
         raise ValueError(f"mission: xyz_m: expected shape (3, n) with n >= 2, got {xyz.shape}")
     tol_h = float(tolerance_m)
     tol_v = tol_h if vertical_tolerance_m is None else float(vertical_tolerance_m)
-    step = float(check_step_m) if check_step_m is not None else min(tol_h, 2.0)
+    # At most the validator's 2 m; no finer than _MIN_CHECK_STEP_M, however small the tolerance (the
+    # terrain is not resolved finer, and a 1.1 cm step sampled a 10 km leg 4e6 times).
+    step = float(check_step_m) if check_step_m is not None else max(min(tol_h, 2.0), _MIN_CHECK_STEP_M)
     for name, v in (("tolerance_m", tol_h), ("vertical_tolerance_m", tol_v), ("check_step_m", step)):
         if not (math.isfinite(v) and v > 0.0):
             raise ValueError(f"mission: {name}: must be > 0, got {v!r}")
