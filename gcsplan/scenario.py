@@ -587,7 +587,7 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     for s, path in zip(sources, paths):
         if not path.exists():
             raise t.error("source", f"no such file: {_fmt(s)}")
-    if len(paths) == 1 and paths[0].suffix.lower() == ".csv" and paths[0].is_file():
+    if len(paths) == 1 and paths[0].suffix.lower() == ".csv":  # the reader says what is wrong with it
         t.finish()
         return _terrain_points(t, paths[0], frame, unit_m)
     if any(p.suffix.lower() == ".csv" for p in paths):

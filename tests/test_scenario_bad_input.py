@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcsplan import ScenarioError, load_scenario, parse_scenario
+from gcsplan import ScenarioError, TerrainDataError, load_scenario, parse_scenario
 from gcsplan.threats import FINEST_SIMPSON_SAMPLES, max_field_rate_per_s
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -300,3 +300,14 @@ def test_an_end_beyond_the_local_frames_reach_is_refused():
                               " it has no latitude and longitude a mission item can hold")
     # 1000 km is far, but the frame maps it (round trip well below the 1.1 cm resolution).
     assert parse(with_(with_(SEED, "goal = { x = 3.0", "goal = { x = 1e6"), "max_length = 14.561", "")).goal_xy_m[0] == 1e6
+
+
+def test_a_csv_terrain_source_that_is_a_directory_is_named_by_the_reader(tmp_path):
+    # Was "CSV points cannot be mixed with gridded files": the reader's own line is the right one.
+    (tmp_path / "pts.csv").mkdir()
+    text = (Path(__file__).resolve().parent.parent / "gcsplan" / "data" / "demo.toml").read_text().replace('source = "demo-terrain.asc"', 'source = "pts.csv"')
+    text = "\n".join(line for line in text.splitlines() if not line.startswith(("crs = ", "method = ")))
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(TerrainDataError) as info:
+        load_scenario(tmp_path / "s.toml")
+    assert str(info.value) == f"{tmp_path / 'pts.csv'}: is a directory, not a CSV file"
