@@ -16,6 +16,11 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   10^5 random points in the range (and along a straight path), against a one-source ``rational_smooth`` ThreatField and against
   RectBivariateSpline's six ``ev`` calls; and ``visibility_at`` (a ray test per 3D point).
 
+* planning (issue 15's second target): three sites (a ``rational_smooth`` law each, 15 km
+  range) over the 42 km relief, a 38 km route, planned with the masked field and with the
+  same laws unmasked: wall-clock seconds of :func:`gcsplan.planner.plan_path` for each, their
+  risks, and both paths' risk under the masked field.  Target: masked within 2x of unmasked.
+
 Run from the repository root: ``python bench/bench_viewshed.py`` (about half a minute).
 """
 
@@ -31,6 +36,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import RectBivariateSpline, RegularGridInterpolator
 
+from gcsplan.errors import GcsplanError
+from gcsplan.planner import PlanningProblem, line_integral_of_polyline, plan_path
 from gcsplan.site_threat import RadarLaw, SiteThreat
 from gcsplan.threats import RationalSmoothThreat, ThreatField
 from gcsplan.viewshed import viewshed
@@ -156,6 +163,37 @@ def main() -> None:
     z = 600.0 + 400.0 * rng.uniform(0, 1, m)
     t, seen3d = best(lambda: site.visibility_at(p[:, :m], z), repeats)
     print(f"  {'SiteThreat visibility_at (3D ray test)':45s} {1e9 * t / m:7.0f}  ({seen3d.mean():.1%} seen, {m} points)")
+    planning(x, y, h)
+
+
+def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64]) -> None:
+    """Print the planning times and risks of three sites masked and unmasked (module docstring)."""
+    sites = [(-6000.0, -5000.0), (4000.0, 6000.0), (9000.0, -3000.0)]
+    laws = [RationalSmoothThreat(x_m=sx, y_m=sy, a=2e-3, b=1.0, c=1 / 3000.0**2, d=1 / 3000.0**2, n=2.0) for sx, sy in sites]
+    t0 = time.perf_counter()
+    masked = tuple(SiteThreat(x_m=sx, y_m=sy, law=law, sensor_height_m=10.0, target_height_m=50.0, max_range_m=15_000.0,
+                              grid_x_m=x, grid_y_m=y, grid_heights_m=h) for (sx, sy), law in zip(sites, laws, strict=True))
+    build = time.perf_counter() - t0
+    try:
+        truth = ThreatField(masked)  # type: ignore[arg-type]  # until ThreatField holds sites
+    except TypeError as exc:
+        print(f"planning: skipped, ThreatField does not hold sites yet ({exc})")
+        return
+    a, b = np.array([-15_000.0, -12_000.0]), np.array([15_000.0, 12_000.0])
+    print(f"planning, 3 sites (built in {build:.2f} s), route {float(np.hypot(*(b - a))) / 1000:.1f} km, T2 1920 s at 25 m/s")
+    for name, fld in (("unmasked", ThreatField(tuple(laws))), ("masked", truth)):
+        problem = PlanningProblem(threats=fld, start_m=a, goal_m=b, speed_range_m_s=(15.0, 25.0), time_range_s=(0.0, 1920.0),
+                                  area_m=(-20_000.0, 20_000.0, -20_000.0, 20_000.0))
+        t0 = time.perf_counter()
+        try:
+            plan = plan_path(problem)
+        except GcsplanError as exc:
+            print(f"  {name:9s} failed after {time.perf_counter() - t0:.2f} s: {exc}")
+            continue
+        seconds = time.perf_counter() - t0
+        true_risk = line_integral_of_polyline(truth, plan.path_m) / plan.speed_m_s
+        print(f"  {name:9s} {seconds:6.2f} s, length {plan.path_length_m / 1000:.2f} km, risk {plan.risk:.4g}"
+              f" (under the masked field {true_risk:.4g})")
 
 
 def radar_law_nodes(law: RadarLaw, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
