@@ -781,6 +781,10 @@ def _cmd_rehearse(args: argparse.Namespace) -> int:
         dev = summary["horizontal_deviation_m"], summary["vertical_deviation_m"]
         print(f"deviation from the legs: horizontal median {dev[0]['median']} m, max {dev[0]['max']} m; vertical "
               f"median {dev[1]['median']} m, max {dev[1]['max']} m (most below the plan {dev[1]['most_below_plan']} m)")
+        pred = summary["from_prediction_m"]
+        if pred is not None:
+            print(f"against the autopilot model's prediction: median {pred['median']} m, p95 {pred['p95']} m "
+                  f"(most below {pred['most_below']} m, most above {pred['most_above']} m)")
         for note in result.notes:
             print(f"note: {note}")
         if args.plot is not None:
