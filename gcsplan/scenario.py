@@ -15,10 +15,11 @@ import difflib
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Literal, overload
 
 import numpy as np
 from pyproj import CRS
@@ -346,7 +347,13 @@ class _Table:
         self.used.add(name)
         return self.data[name]
 
+    @overload
+    def table(self, name: str, required: Literal[True]) -> _Table: ...
+    @overload
+    def table(self, name: str, required: bool = False) -> _Table | None: ...
+
     def table(self, name: str, required: bool = False) -> _Table | None:
+        """The sub-table ``name``: ``None`` when it is absent, unless ``required`` (then "missing")."""
         if name not in self.data:
             if required:
                 raise self.error(name, "missing")
@@ -449,17 +456,15 @@ def _unit_length(v: float) -> str | None:
     return None if lo <= v <= hi else f"must be within [{lo:.3g}, {hi:.3g}] metres per unit (its square must be a double)"
 
 
-def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float, required: bool = True) -> tuple[float, float] | None:
-    """A point ``{x, y}`` in frame units or ``{lat, lon}`` in degrees, returned in metres."""
-    t = parent.table(name, required=required)
-    if t is None:
-        return None
+def _point(parent: _Table, name: str, frame: LocalFrame, unit_m: float) -> tuple[float, float]:
+    """The required point ``{x, y}`` in frame units or ``{lat, lon}`` in degrees, returned in metres."""
+    t = parent.table(name, required=True)
     if t.has("lat") or t.has("lon"):
         lat = t.number("lat", check=lambda v: None if -90.0 <= v <= 90.0 else "must be within [-90, 90] degrees")
         lon = t.number("lon", check=lambda v: None if -180.0 <= v <= 180.0 else "must be within [-180, 180] degrees")
         t.finish()
-        x, y = frame.geodetic_to_enu(lat, lon)
-        return float(x), float(y)
+        east, north = frame.geodetic_to_enu(lat, lon)
+        return float(east), float(north)
     if not (t.has("x") or t.has("y")):
         raise parent.error(name, "must be { x = ..., y = ... } or { lat = ..., lon = ... }")
     x = _length_m(t, "x", unit_m, _finite)
@@ -568,8 +573,9 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
         t.finish()
         return FlatTerrain(elevation_m=elevation)
     keyword = len(sources) == 1 and source == "seed"
-    paths = [] if keyword else [Path(s) if Path(s).is_absolute() else base_dir / s for s in sources]
-    for s, path in zip(sources, paths):
+    named = [] if keyword else [(s, Path(s) if Path(s).is_absolute() else base_dir / s) for s in sources]
+    paths = [path for _s, path in named]
+    for s, path in named:
         try:
             path.stat()
         except FileNotFoundError:
@@ -584,7 +590,7 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     if keyword:
         t.finish()
         return seed_terrain(unit_m)
-    for s, path in zip(sources, paths):
+    for s, path in named:
         if not path.exists():
             raise t.error("source", f"no such file: {_fmt(s)}")
     if len(paths) == 1 and paths[0].suffix.lower() == ".csv":  # the reader says what is wrong with it
@@ -895,7 +901,7 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
                        area_m=area, vehicle=vehicle)
     ends = np.array([[start[0], goal[0]], [start[1], goal[1]]])
     inside = terrain.contains(ends)
-    for label, (px, py), ok in zip(("start", "goal"), (start, goal), inside):
+    for label, (px, py), ok in zip(("start", "goal"), (start, goal), inside, strict=True):
         if not ok:
             raise rt.error(label, f"({px:.1f}, {py:.1f}) m lies outside the terrain data")
 

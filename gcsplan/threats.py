@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import ClassVar, Union
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -177,7 +177,7 @@ class RationalSmoothThreat:
         return RationalSmoothThreat(x_m=self.x_m * k, y_m=self.y_m * k, a=self.a, b=self.b, c=self.c / (k * k), d=self.d / (k * k), n=self.n)
 
 
-Threat = Union[GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat]
+Threat = GaussianThreat | RationalThreat | ModifiedRationalThreat | RationalSmoothThreat
 
 
 def _rational_form(t: Threat) -> tuple[float, float, float, float, float]:

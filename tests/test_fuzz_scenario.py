@@ -152,7 +152,7 @@ SPECIAL_NUMBERS = (
     0, -1, 1, 2**63 - 1, -(2**63), 10**30, -(10**400), 0.0, -0.0, math.nan, math.inf, -math.inf, 1e308, -1e308, 1.7976931348623157e308,
     5e-324, -5e-324, 2.2250738585072014e-308, 1e300, 1e-300, 1e154, 1e-154, 1e16, -1e16, 0.5, 90.0, -90.0, 180.000001,
 )
-texts = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=40)
+texts = st.text(alphabet=st.characters(exclude_categories=["Cs"]), max_size=40)
 scalars = st.one_of(
     st.sampled_from(SPECIAL_NUMBERS),
     st.integers(min_value=-(2**63), max_value=2**63 - 1),

@@ -201,7 +201,8 @@ BAD = [
     ("max_climb_m_s = 5.0", "max_climb_m_s = 0", "s.toml: vehicle.max_climb_m_s: must be > 0, got 0.0"),
     ("max_climb_m_s = 5.0", "max_climb = 5.0", "s.toml: vehicle.max_climb: unknown key; did you mean vehicle.max_climb_m_s?"),
     ("max_climb_m_s = 5.0", "max_climb_m_s = 5.0\nmax_bank_deg = 90", "s.toml: vehicle.max_bank_deg: must be > 0 and < 90 degrees, got 90.0"),
-    ('source = "flat"', 'source = "moon"', "s.toml: terrain.source: must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got 'moon'"),
+    ('source = "flat"', 'source = "moon"',
+     "s.toml: terrain.source: must be 'flat', 'seed', a file GDAL reads, a .csv file, a directory or a list of files, got 'moon'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "missing.hgt"', "s.toml: terrain.source: no such file: 'missing.hgt'"),
     ('source = "flat"', 'source = "seed"', "s.toml: terrain.elevation_m: only for source = 'flat', not 'seed'"),
     ('source = "flat"\nelevation_m = 0.0', 'source = "seed"\ncrs = "local"', "s.toml: terrain.crs: unknown key"),
@@ -363,7 +364,8 @@ def test_geofence_and_rally_points_parse_in_degrees():
     assert fence.polygons[0].vertices_deg[1] == (float(lat), float(lon))
     assert (fence.circles[0].lat_deg, fence.circles[0].lon_deg, fence.circles[0].radius_m) == (36.59, -84.25, 8.0)
     assert fence.return_point is not None and fence.return_point.alt_m == 40.0
-    assert [(p.lat_deg, p.lon_deg, p.alt_m) for p in s.rally_points][0] == (36.5901234, -84.2498765, 50.0)
+    first = s.rally_points[0]
+    assert (first.lat_deg, first.lon_deg, first.alt_m) == (36.5901234, -84.2498765, 50.0)
     assert s.rally_points[1].alt_m == 62.5
     assert parse(BASE).geofence.is_empty and parse(BASE).rally_points == ()
 
@@ -380,10 +382,12 @@ def test_fence_lengths_are_in_frame_units():
     [
         ("{ x = 0.5, y = -0.5 }]", "]", "s.toml: geofence.polygons[1].points: needs at least 3 vertices, got 2"),
         ("{ x = 0.5, y = -0.5 }", "{ x = 0.5 }", "s.toml: geofence.polygons[1].points[2].y: missing"),
-        ("{ x = 0.5, y = -0.5 }", "{ lat = 95.0, lon = 1.0 }", "s.toml: geofence.polygons[1].points[2].lat: must be within [-90, 90] degrees, got 95.0"),
+        ("{ x = 0.5, y = -0.5 }", "{ lat = 95.0, lon = 1.0 }",
+         "s.toml: geofence.polygons[1].points[2].lat: must be within [-90, 90] degrees, got 95.0"),
         ("{ x = 0.5, y = -0.5 }", "{ z = 1.0 }",
          "s.toml: geofence.polygons[1].points[2].z: unknown key; a point is { x = ..., y = ... } or { lat = ..., lon = ... }"),
-        ("inclusion = false\npoints", 'inclusion = "no"\npoints', "s.toml: geofence.polygons[1].inclusion: must be true (stay inside) or false (stay outside), got 'no'"),
+        ("inclusion = false\npoints", 'inclusion = "no"\npoints',
+         "s.toml: geofence.polygons[1].inclusion: must be true (stay inside) or false (stay outside), got 'no'"),
         ("radius = 0.5", "radius = 0.0", "s.toml: geofence.circles[1].radius: must be > 0, got 0.0"),
         ("radius = 8.0\n", "", "s.toml: geofence.circles[0].radius: missing"),
         ("center = { lat = 36.59, lon = -84.25 }\n", "", "s.toml: geofence.circles[0].center: missing"),

@@ -305,7 +305,8 @@ def test_an_end_beyond_the_local_frames_reach_is_refused():
 def test_a_csv_terrain_source_that_is_a_directory_is_named_by_the_reader(tmp_path):
     # Was "CSV points cannot be mixed with gridded files": the reader's own line is the right one.
     (tmp_path / "pts.csv").mkdir()
-    text = (Path(__file__).resolve().parent.parent / "gcsplan" / "data" / "demo.toml").read_text().replace('source = "demo-terrain.asc"', 'source = "pts.csv"')
+    demo = Path(__file__).resolve().parent.parent / "gcsplan" / "data" / "demo.toml"
+    text = demo.read_text().replace('source = "demo-terrain.asc"', 'source = "pts.csv"')
     text = "\n".join(line for line in text.splitlines() if not line.startswith(("crs = ", "method = ")))
     (tmp_path / "s.toml").write_text(text)
     with pytest.raises(TerrainDataError) as info:

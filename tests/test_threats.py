@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -140,9 +141,8 @@ def test_large_inputs_are_chunked_consistently():
     ],
 )
 def test_invalid_parameters_are_refused(make, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         make()
-    assert str(info.value) == message
 
 
 def test_points_must_be_component_major():
