@@ -22,8 +22,8 @@ Units: metres, seconds, m/s; gradients dimensionless.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable, Optional
 
 from .trajectory import AltitudeShortfall, PathStations, ProfileCheck, check_profile
 
@@ -60,9 +60,9 @@ class SpeedSearch:
     ``evaluations`` the envelopes computed.
     """
 
-    speed_m_s: Optional[float]
+    speed_m_s: float | None
     check: ProfileCheck
-    limiting: Optional[AltitudeShortfall]
+    limiting: AltitudeShortfall | None
     range_m_s: tuple[float, float]
     evaluations: int
 
@@ -131,7 +131,7 @@ def _down(value: float) -> float:
 
 
 def _verified(stations: PathStations, speed_m_s: float, step: float, value: float,
-              apply: Callable[[float], Optional[AltitudeLimits]], tries: int = 20) -> Optional[float]:
+              apply: Callable[[float], AltitudeLimits | None], tries: int = 20) -> float | None:
     """``value``, moved by ``step`` until the limits ``apply(value)`` make the path flyable (at most
     ``tries`` steps; ``apply`` returns None for a value out of range), or None."""
     for _ in range(tries):
@@ -144,7 +144,7 @@ def _verified(stations: PathStations, speed_m_s: float, step: float, value: floa
     return None
 
 
-def _rate_needed(stations: PathStations, limits: AltitudeLimits, speed_m_s: float, name: str) -> Optional[float]:
+def _rate_needed(stations: PathStations, limits: AltitudeLimits, speed_m_s: float, name: str) -> float | None:
     """The smallest ``max_climb_m_s`` or ``max_descent_m_s`` (``name``) flyable at ``speed_m_s``, or None."""
     current = getattr(limits, name)
     top = max(current, 1.0) * 64.0

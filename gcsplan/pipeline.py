@@ -49,13 +49,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Optional
+from typing import Any
 
 import numpy as np
 
-from .errors import GcsplanError, InfeasibleError, PlanningError
 from .altitude_response import AltitudeResponse
+from .errors import GcsplanError, InfeasibleError, PlanningError
 from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
 from .flown_clearance import FLOWN_SLACK_M, PREDICTION_MARGIN_M, FlownClearance, keep_flown_clearance, takeoff_note
 from .mission.build import BuiltMission, mission_from_scenario
@@ -96,7 +97,7 @@ class SpeedChoice:
     speed_m_s: float
     feasible_range_m_s: tuple[float, float]
     limited_by: str
-    limited_at_m: Optional[float]
+    limited_at_m: float | None
     evaluations: int
 
     @property
@@ -131,7 +132,7 @@ class MissionPlan:
     notes: tuple[str, ...]
     timings_s: tuple[tuple[str, float], ...]
     active_bound: str
-    flown: Optional[FlownClearance] = None
+    flown: FlownClearance | None = None
 
 
 def _length_limit_3d(scenario: Scenario, speed_m_s: float) -> float:
@@ -227,8 +228,8 @@ class _Run:
     """The state of one :func:`plan_mission` call: timings, notes, options."""
 
     def __init__(self, scenario: Scenario, planner_options: PlannerOptions, trajectory_options: TrajectoryOptions,
-                 progress: Optional[Callable[[int, int], None]], max_replans: int,
-                 response: Optional[AltitudeResponse] = None):
+                 progress: Callable[[int, int], None] | None, max_replans: int,
+                 response: AltitudeResponse | None = None):
         self.scenario = scenario
         self.response = response
         # Trajectories whose altitudes were placed for the autopilot (step 6), by id: the trajectory
@@ -250,7 +251,7 @@ class _Run:
         return out
 
     def plan(self, problem: PlanningProblem, penalties: tuple[GaussianThreat, ...] = (),
-             warm: Optional[PathPlan] = None) -> PathPlan:
+             warm: PathPlan | None = None) -> PathPlan:
         """The 2D plan of ``problem``, on its field plus ``penalties`` when there are any.
 
         ``warm``: the plan of ``problem`` with a looser length bound, continued to the new one
@@ -301,12 +302,15 @@ class _Run:
                                    small_descent_m=response.glide_slope_min_m)
             except (InfeasibleError, PlanningError):
                 continue
+
+            def lift(st: PathStations, sc_: Scenario = lifted) -> Trajectory:
+                return self._lift(st, speed_m_s, sc_)
+
+            def build(t: Trajectory, sc_: Scenario = lifted) -> BuiltMission:
+                return self.timed("mission", mission_from_scenario, t, sc_, small_descent_m=response.glide_slope_min_m)
+
             traj, built, predicted, notes = keep_flown_clearance(
-                stations, lambda st, sc_=lifted: self._lift(st, speed_m_s, sc_),
-                lambda t, sc_=lifted: self.timed("mission", mission_from_scenario, t, sc_,
-                                                 small_descent_m=response.glide_slope_min_m),
-                sc, response, speed_m_s,
-                first=(first, built), margin_m=margin)
+                stations, lift, build, sc, response, speed_m_s, first=(first, built), margin_m=margin)
             note = takeoff_note(built.mission, sc)
             if note is not None:
                 notes.append(note)
@@ -317,7 +321,7 @@ class _Run:
             return traj
         return bare
 
-    def short_of_clearance(self, traj: Trajectory) -> Optional[FlownClearance]:
+    def short_of_clearance(self, traj: Trajectory) -> FlownClearance | None:
         """The prediction of ``traj``'s flight when step 6 could not make it keep the clearance, else None."""
         held = self.held.get(id(traj))
         if held is None or held[0] is not traj:
@@ -326,7 +330,7 @@ class _Run:
         return predicted if predicted.minimum_m < predicted.requested_m - FLOWN_SLACK_M else None
 
     def slower_for_autopilot(self, stations: PathStations, speed_m_s: float, low_m_s: float,
-                             traj: Trajectory) -> Optional[tuple[float, Trajectory, float]]:
+                             traj: Trajectory) -> tuple[float, Trajectory, float] | None:
         """A slower admissible speed whose placed trajectory keeps the clearance as flown, when ``traj``'s
         does not: ``(speed, trajectory, where the faster one fell short)``, or None.  Slower, the climb
         limits are steeper gradients and the autopilot's lag a shorter distance (steps of
@@ -364,12 +368,12 @@ class _Run:
         sc = self.scenario
         v1, v2 = sc.vehicle.speed_min_m_s, sc.vehicle.speed_max_m_s
         problem = plan.problem
-        held: Optional[AltitudeShortfall] = None  # the stretch that capped the speed range of a re-plan
+        held: AltitudeShortfall | None = None  # the stretch that capped the speed range of a re-plan
         for attempt in range(self.max_replans + 1):
             stations = self.stations(plan)
             low = admissible_speed_range(problem, plan.path_length_m)[0]
             found = self.search(stations, low, plan.speed_m_s)
-            if not found.flyable:
+            if found.speed_m_s is None:  # not flyable
                 slower = self.search(stations, v1, low) if low > v1 * (1.0 + 1e-9) else None
                 if slower is None or slower.speed_m_s is None or attempt == self.max_replans:
                     return _Unflyable(plan=plan, stations=stations, search=found)
@@ -389,12 +393,12 @@ class _Run:
                         f" or slower (the terrain), where it takes at least {plan.path_length_m / cap:.6g} s, and no"
                         f" path within the limits flies at that speed: {exc}") from None
                 continue
-            speed = float(found.speed_m_s)  # type: ignore[arg-type]
+            speed = float(found.speed_m_s)
             traj = self.lift(stations, speed)
             choice = _speed_choice(found, v2, problem.speed_range_m_s[1], held)
-            slower = self.slower_for_autopilot(stations, speed, low, traj)
-            if slower is not None:
-                speed, traj, at_m = slower
+            for_autopilot = self.slower_for_autopilot(stations, speed, low, traj)
+            if for_autopilot is not None:
+                speed, traj, at_m = for_autopilot
                 choice = replace(choice, speed_m_s=speed, limited_by="autopilot", limited_at_m=at_m)
             flown = plan.at_speed(speed) if speed < plan.speed_m_s else plan
             limit = _length_limit_3d(sc, speed)
@@ -419,7 +423,7 @@ class _Run:
         raise AssertionError("unreachable")  # pragma: no cover - the loop returns on its last attempt
 
 
-def _speed_choice(found: SpeedSearch, v2: float, cap: float, held: Optional[AltitudeShortfall]) -> SpeedChoice:
+def _speed_choice(found: SpeedSearch, v2: float, cap: float, held: AltitudeShortfall | None) -> SpeedChoice:
     """What holds the speed found down: the stretch just above it, the speed range (``v2`` the
     scenario's top speed, ``cap`` the top of the range the path was planned for, lowered to
     ``held``'s speed by an earlier search), or the minimum flight time."""
@@ -479,7 +483,7 @@ _CHANGE_FIELDS = {
 _CHANGE_ROUNDS = 3
 
 
-def _with_change(scenario: Scenario, key: str, value: float) -> Optional[Scenario]:
+def _with_change(scenario: Scenario, key: str, value: float) -> Scenario | None:
     """``scenario`` with one limit changed, or None when the value is not a valid limit there."""
     part, name = _CHANGE_FIELDS[key]
     try:
@@ -587,8 +591,8 @@ def _build(run: _Run, flight: _Flight, penalties: tuple[GaussianThreat, ...] = (
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
-    progress: Optional[Callable[[int, int], None]] = None, max_replans: int = 3, max_detours: int = 3,
-    altitude_response: Optional[AltitudeResponse] = None,
+    progress: Callable[[int, int], None] | None = None, max_replans: int = 3, max_detours: int = 3,
+    altitude_response: AltitudeResponse | None = None,
     _suggest: bool = True,
 ) -> MissionPlan:
     """Plan ``scenario`` end to end (module docstring).  Raises what the stages raise.

@@ -150,7 +150,7 @@ def test_ardupilot_mission_layout_and_relative_altitudes():
     assert len(wps) == simp.indices.size
     assert all(it.frame == MavFrame.GLOBAL_RELATIVE_ALT for it in wps)
     assert np.allclose([it.z_m for it in wps], simp.xyz_m[2] - home, atol=1e-9)
-    lat, lon = FRAME.enu_to_geodetic(simp.xyz_m[0], simp.xyz_m[1])
+    lat, _lon = FRAME.enu_to_geodetic(simp.xyz_m[0], simp.xyz_m[1])
     assert np.allclose([it.lat_deg for it in wps], lat, atol=1e-12)
     assert items[-1].command == MavCmd.NAV_RETURN_TO_LAUNCH and items[-1].frame == MavFrame.MISSION
     # Planned time and distance of each waypoint come from the trajectory.

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -63,13 +65,13 @@ def test_speed_range_for_a_length_and_proposition_1_speed():
 
 @pytest.mark.parametrize("kw, message", [
     (dict(speeds=(1.0, 2.0), times=(0.0, 4.0)),
-     "vehicle.flight_time_s: the straight distance |AB| = 10 m exceeds V2*T2 = 2 m/s * 4 s = 8 m, the longest path"
-     " the top speed flies in the longest flight time"),
+     ("vehicle.flight_time_s: the straight distance |AB| = 10 m exceeds V2*T2 = 2 m/s * 4 s = 8 m, the longest path"
+      " the top speed flies in the longest flight time")),
     (dict(max_length_m=9.0),
      "route.max_length: the straight distance |AB| = 10 m exceeds the maximum length 9 m"),
     (dict(speeds=(3.0, 4.0), times=(10.0, 100.0), max_length_m=20.0),
-     "vehicle.flight_time_s: the shortest admissible length V1*T1 = 3 m/s * 10 s = 30 m exceeds the longest, 20 m"
-     " (route.max_length)"),
+     ("vehicle.flight_time_s: the shortest admissible length V1*T1 = 3 m/s * 10 s = 30 m exceeds the longest, 20 m"
+      " (route.max_length)")),
 ])
 def test_unreachable_limits_name_the_numbers(kw, message):
     with pytest.raises(InfeasibleError) as info:
@@ -84,9 +86,8 @@ def test_unreachable_limits_name_the_numbers(kw, message):
     (dict(area_m=(1.0, 20.0, -5.0, 5.0)), "planner: start_m: [0.0, 0.0] lies outside area_m (1.0, 20.0, -5.0, 5.0)"),
 ])
 def test_problem_misuse_raises_value_error(kw, message):
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=rf"\A{re.escape(message)}\Z"):
         problem(**kw)
-    assert str(info.value) == message
 
 
 # --------------------------------------------------------------------------- closed forms
@@ -175,7 +176,7 @@ def test_seed_sweep_shows_decreasing_products_and_several_local_optima(seed_plan
         conv = sorted((s.specified_speed_m, s.product) for s in sweep if s.converged and s.candidate == cls)
         products = [pr for _, pr in conv]
         # The best path of a fixed length gets cheaper as the length grows across the range.
-        assert all(b < a for a, b in zip(products, products[1:]))
+        assert all(b < a for a, b in pairwise(products))
     best = min((s for s in sweep if s.converged), key=lambda s: s.product)
     assert best.product == pytest.approx(seed_plan.line_integral, rel=1e-9)
     assert best.j_aux == pytest.approx(best.product / best.specified_speed_m)
@@ -267,7 +268,7 @@ def test_hundreds_of_threats():
     rng = np.random.default_rng(7)
     threats = [GaussianThreat(x_m=float(x), y_m=float(y), alpha=float(a), beta=float(w), gamma=float(w))
                for x, y, a, w in zip(rng.uniform(-2e3, 12e3, 300), rng.uniform(-5e3, 5e3, 300),
-                                     rng.uniform(0.5e-3, 2e-3, 300), rng.uniform(1e-6, 4e-6, 300))]
+                                     rng.uniform(0.5e-3, 2e-3, 300), rng.uniform(1e-6, 4e-6, 300), strict=True)]
     plan = plan_path(problem(threats, goal=(10e3, 0.0), speeds=(15.0, 25.0), times=(0.0, 600.0)),
                      PlannerOptions(sweep_points=0))
     assert plan.terminal_miss_m < 1e-3

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Protocol
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,12 +82,17 @@ class TrajectoryLike(Protocol):
 
     :func:`build_mission` also reads ``climb_gradient_limit`` and ``descent_gradient_limit``
     (dimensionless) when the trajectory has them, and bounds the legs' slopes by them.
+    Read-only members, so a frozen dataclass (a :class:`gcsplan.Trajectory`) matches.
     """
 
-    t_s: NDArray[np.float64]
-    xyz_m: NDArray[np.float64]
-    distance_m: NDArray[np.float64]
-    speed_m_s: float
+    @property
+    def t_s(self) -> NDArray[np.float64]: ...
+    @property
+    def xyz_m(self) -> NDArray[np.float64]: ...
+    @property
+    def distance_m(self) -> NDArray[np.float64]: ...
+    @property
+    def speed_m_s(self) -> float: ...
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -129,14 +134,14 @@ class _Limits:
     """What every leg must meet (see :func:`simplify_trajectory`); gradients None for no limit."""
 
     clearance_m: float
-    ceiling_m: Optional[float]
+    ceiling_m: float | None
     tol_h: float
     tol_v: float
     step_m: float
-    climb: Optional[float]
-    descent: Optional[float]
+    climb: float | None
+    descent: float | None
     shrink_m: float
-    small_descent_m: Optional[float] = None
+    small_descent_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,7 +217,7 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
             return _Leg(ok=False)
     # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
     # and _REFINE - 1 more between each two (the terrain can kink between them).
-    n = max(2, int(math.ceil(length / lim.step_m)) + 1)
+    n = max(2, math.ceil(length / lim.step_m) + 1)
     t = np.linspace(0.0, 1.0, _REFINE * (n - 1) + 1)[1:]
     ground = _ground(terrain, a, b, t)
     if ground is None:
@@ -240,10 +245,10 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
 
 def simplify_trajectory(
     xyz_m: NDArray[np.float64], terrain: Terrain, *, clearance_m: float, tolerance_m: float,
-    vertical_tolerance_m: Optional[float] = None, check_step_m: Optional[float] = None,
-    max_climb_gradient: Optional[float] = None, max_descent_gradient: Optional[float] = None,
-    ceiling_m: Optional[float] = None, position_error_m: float = POSITION_ERROR_M, lookahead: bool = True,
-    small_descent_m: Optional[float] = None,
+    vertical_tolerance_m: float | None = None, check_step_m: float | None = None,
+    max_climb_gradient: float | None = None, max_descent_gradient: float | None = None,
+    ceiling_m: float | None = None, position_error_m: float = POSITION_ERROR_M, lookahead: bool = True,
+    small_descent_m: float | None = None,
 ) -> Simplification:
     """Fewest-waypoint legs through the stations of ``xyz_m`` ``(3, n)`` (module docstring).
 
@@ -410,7 +415,7 @@ def simplify_trajectory(
             for j in sorted({best_j - span // 8, best_j - span // 4} - {best_j, i}, reverse=True):
                 options.append(test(i, j, z_i))
                 ends.append(j)
-            score = [reach(j, r.z_end)[0] if r.ok else -1 for j, r in zip(ends, options)]
+            score = [reach(j, r.z_end)[0] if r.ok else -1 for j, r in zip(ends, options, strict=True)]
             k = int(np.argmax(score))
             best_j, best = ends[k], options[k]
         chosen.append(best_j)
@@ -419,7 +424,7 @@ def simplify_trajectory(
         i = best_j
     h_dev = max((leg.horizontal for leg in legs), default=0.0)
     v_dev = max((leg.vertical for leg in legs), default=0.0)
-    item_clear = [float(z - terrain.height_m(pts[:2, c])) for c, z in zip(chosen[:-1], zs[:-1])]
+    item_clear = [float(z - terrain.height_m(pts[:2, c])) for c, z in zip(chosen[:-1], zs[:-1], strict=True)]
     min_clear = min([leg.clearance for leg in legs] + item_clear, default=math.inf)
     idx = station[np.array(chosen)]
     out = np.vstack((pts[:2, chosen], np.array(zs)))
@@ -438,7 +443,7 @@ def _item(seq: int, frame: int, command: int, *, lat: float = 0.0, lon: float = 
 
 def build_mission(
     trajectory: TrajectoryLike, terrain: Terrain, frame: LocalFrame, *, altitude: AltitudePolicy,
-    options: MissionOptions, clearance_m: Optional[float] = None, small_descent_m: Optional[float] = None,
+    options: MissionOptions, clearance_m: float | None = None, small_descent_m: float | None = None,
 ) -> BuiltMission:
     """The mission for ``trajectory``: home, takeoff, DO_CHANGE_SPEED, waypoints, end action.
 
@@ -553,7 +558,7 @@ def build_mission(
 
 
 def mission_from_scenario(trajectory: TrajectoryLike, scenario, *,
-                          small_descent_m: Optional[float] = None) -> BuiltMission:
+                          small_descent_m: float | None = None) -> BuiltMission:
     """:func:`build_mission` with the scenario's terrain, frame, altitude policy and mission options."""
     return build_mission(trajectory, scenario.terrain, scenario.frame, altitude=scenario.altitude,
                          options=scenario.mission, small_descent_m=small_descent_m)

@@ -18,8 +18,8 @@ import contextlib
 import ctypes
 import functools
 import os
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 __all__ = ["single_blas_thread"]
 
@@ -38,6 +38,8 @@ def _library_dirs() -> list[Path]:
 
     out = []
     for mod in (numpy, scipy):
+        if mod.__file__ is None:  # not loaded from a file: no wheel directory beside it
+            continue
         d = Path(os.path.dirname(mod.__file__)).parent / f"{mod.__name__}.libs"
         if d.is_dir():
             out.append(d)
@@ -74,5 +76,5 @@ def single_blas_thread() -> Iterator[None]:
     try:
         yield
     finally:
-        for (_get, put), n in zip(controls, previous):
+        for (_get, put), n in zip(controls, previous, strict=True):
             put(n)

@@ -27,8 +27,8 @@ State arrays are component-major as in ``solve_bvp``: ``y`` is ``(4, n)`` with r
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from numpy.typing import NDArray
@@ -131,21 +131,18 @@ def costate_jacobian(
 
 
 def boundary_residual(
-    ya: NDArray[np.float64], yb: NDArray[np.float64], goal_unit: NDArray[np.float64], weight_hat: Optional[float]
+    ya: NDArray[np.float64], yb: NDArray[np.float64], goal_unit: NDArray[np.float64], weight_hat: float | None
 ) -> NDArray[np.float64]:
     """Boundary conditions, shape ``(4,)``: ``u(0) = 0`` and ``u(1) = u_B`` or (21) if ``weight_hat``.
 
     ``ya``, ``yb`` are the states ``(4,)`` at ``s = 0`` and ``s = 1``; ``goal_unit`` ``(2,)`` is
     ``u_B``; ``weight_hat`` is ``k̂ = k ℓ² / f_s`` or ``None`` for the hard terminal condition.
     """
-    if weight_hat is None:
-        end = yb[:2] - goal_unit
-    else:
-        end = yb[2:] + weight_hat * (yb[:2] - goal_unit)
+    end = yb[:2] - goal_unit if weight_hat is None else yb[2:] + weight_hat * (yb[:2] - goal_unit)
     return np.concatenate((ya[:2], end))
 
 
-def boundary_jacobian(weight_hat: Optional[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def boundary_jacobian(weight_hat: float | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(d bc/d ya, d bc/d yb)``, each ``(4, 4)``, of :func:`boundary_residual`."""
     dya = np.zeros((4, 4))
     dyb = np.zeros((4, 4))
@@ -233,10 +230,12 @@ class BvpSolution:
     s: NDArray[np.float64]
     y: NDArray[np.float64]
     scaling: Scaling
-    sol: object
+    sol: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None
 
     def path_m(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         """The path at parameters ``s`` ``(n,)`` in metres, ``(2, n)``."""
+        if self.sol is None:
+            raise ValueError(f"bvp: path_m: this solution has no interpolant (solve_bvp status {self.status})")
         return self.scaling.to_metres(self.sol(s)[:2])
 
 
@@ -256,7 +255,7 @@ def _finish(res, v_hat: float, field: ThreatField, scaling: Scaling) -> BvpSolut
 
 def solve_fixed_length(
     field: ThreatField, goal_m: NDArray[np.float64], length_m: float, s: NDArray[np.float64], y: NDArray[np.float64],
-    scaling: Scaling, *, terminal_weight: Optional[float] = None, tol: float = 1e-6, max_nodes: int = 4000,
+    scaling: Scaling, *, terminal_weight: float | None = None, tol: float = 1e-6, max_nodes: int = 4000,
 ) -> BvpSolution:
     """Solve (20)-(23) for the specified speed ``Ṽ = length_m`` from the scaled guess ``(s, y)``.
 
@@ -304,5 +303,6 @@ def solve_free_length(
             bc_jac=lambda ya, yb, p: free_length_boundary_jacobian(ya, yb, p, field, scaling),
             tol=tol, max_nodes=max_nodes,
         )
+    assert res.p is not None  # solve_bvp returns the unknown parameters it was given
     v_hat = float(res.p[0])
     return _finish(res, v_hat, field, scaling)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,8 +96,8 @@ def build_grid_graph(field: ThreatField, box: Box, cells: int) -> GridGraph:
     """The grid graph over ``box`` with about ``cells`` square cells along its longer side."""
     x0, x1, y0, y1 = box
     h = max(x1 - x0, y1 - y0) / cells
-    nx = max(3, int(math.ceil((x1 - x0) / h)) + 1)
-    ny = max(3, int(math.ceil((y1 - y0) / h)) + 1)
+    nx = max(3, math.ceil((x1 - x0) / h) + 1)
+    ny = max(3, math.ceil((y1 - y0) / h) + 1)
     x = np.linspace(x0, x1, nx)
     y = np.linspace(y0, y1, ny)
     ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
@@ -135,7 +134,7 @@ class _Search:
     """Dijkstra over ``graph`` minus ``blocked`` edges, the sparse pattern built once for every ``λ``."""
 
     def __init__(self, graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64],
-                 blocked: Optional[NDArray[np.bool_]]):
+                 blocked: NDArray[np.bool_] | None):
         keep = np.ones(graph.tails.size, bool) if blocked is None else ~blocked
         self.graph = graph
         self.start_m, self.goal_m = np.asarray(start_m, float), np.asarray(goal_m, float)
@@ -149,9 +148,11 @@ class _Search:
         self.rate_lengths = np.tile(graph.lengths_m[keep] * graph.mean_rate[keep], 2)
         self.src, self.dst = graph.nearest_node(self.start_m), graph.nearest_node(self.goal_m)
 
-    def path(self, multiplier: float) -> Optional[GridPath]:
+    def path(self, multiplier: float) -> GridPath | None:
         self.matrix.data = (self.rate_lengths + multiplier * self.lengths)[self.order]
-        dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)
+        # scipy-stubs type ``indices`` as an N-d array only; a scalar index (scipy documents
+        # "array_like or int") gives 1-d distances and predecessors.
+        dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)  # type: ignore[call-overload]
         if not math.isfinite(dist[self.dst]):
             return None
         nodes = [self.dst]
@@ -169,8 +170,8 @@ class _Search:
 
 def grid_shortest_path(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], multiplier: float,
-    blocked: Optional[NDArray[np.bool_]] = None,
-) -> Optional[GridPath]:
+    blocked: NDArray[np.bool_] | None = None,
+) -> GridPath | None:
     """Dijkstra shortest path for weights ``∫ (f + multiplier) dl``; ``None`` if B is unreachable.
 
     The end nodes are the grid nodes nearest to A and B, replaced by A and B themselves.
@@ -181,8 +182,8 @@ def grid_shortest_path(
 
 def length_constrained_grid_path(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    blocked: Optional[NDArray[np.bool_]] = None, iterations: int = 8, multiplier_hint: Optional[float] = None,
-) -> Optional[GridPath]:
+    blocked: NDArray[np.bool_] | None = None, iterations: int = 8, multiplier_hint: float | None = None,
+) -> GridPath | None:
     """The grid geodesic of ``(f + λ)|dx|`` with the least ``λ >= 0`` whose length is ``<= max_length_m``.
 
     Lagrangian relaxation of the length-constrained problem: ``λ = 0`` if the free optimum is
@@ -196,8 +197,8 @@ def length_constrained_grid_path(
 
 def _bracketed_grid_paths(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    blocked: Optional[NDArray[np.bool_]], iterations: int, multiplier_hint: Optional[float],
-) -> tuple[Optional[GridPath], Optional[GridPath]]:
+    blocked: NDArray[np.bool_] | None, iterations: int, multiplier_hint: float | None,
+) -> tuple[GridPath | None, GridPath | None]:
     """:func:`length_constrained_grid_path` and the path at the largest ``λ`` tried that was too long.
 
     The second (``None`` when ``λ = 0`` meets the bound) matters where the relaxation has a
@@ -222,10 +223,10 @@ def _bracketed_grid_paths(
         return p
 
     over = free
-    hinted = multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0
-    factor = 2.0 if hinted else 4.0
+    hint = multiplier_hint if multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0 else None
+    factor = 2.0 if hint is not None else 4.0
     lo = 0.0
-    hi = float(multiplier_hint) if hinted else 1e-2 * max(float(np.max(graph.mean_rate)), 1e-300)
+    hi = float(hint) if hint is not None else 1e-2 * max(float(np.max(graph.mean_rate)), 1e-300)
     best = path(hi)
     if best.length_m <= max_length_m:
         for _ in range(40):
@@ -275,7 +276,7 @@ def winding_signature(path_m: NDArray[np.float64], points_m: NDArray[np.float64]
 
 def strong_threat_centres(
     field: ThreatField, box: Box, max_count: int, merge_distance_m: float,
-    start_m: Optional[NDArray[np.float64]] = None, goal_m: Optional[NDArray[np.float64]] = None,
+    start_m: NDArray[np.float64] | None = None, goal_m: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """Centres ``(2, K)`` of the sources inside ``box`` that obstruct the route most.
 

@@ -37,7 +37,6 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from numpy.typing import NDArray
@@ -207,7 +206,7 @@ def _objective(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, 
     return value / level.value_scale, (grad[:, 1:-1] * factor).ravel()
 
 
-def _bounds(level: _Level, area_m: Optional[Box], inner: int) -> Optional[list[tuple[float, float]]]:
+def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, float]] | None:
     if area_m is None:
         return None
     x0, x1, y0, y1 = area_m
@@ -217,7 +216,7 @@ def _bounds(level: _Level, area_m: Optional[Box], inner: int) -> Optional[list[t
     return [bx] * inner + [by] * inner
 
 
-def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Optional[Box], multiplier: float,
+def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None, multiplier: float,
                  max_iterations: int, ftol: float = 1e-10) -> tuple[NDArray[np.float64], float, float, bool, str]:
     """One level: the augmented Lagrangian over L-BFGS-B; returns path, multiplier, violation, ok, message."""
     inner = path_m.shape[1] - 2
@@ -259,7 +258,7 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Optional[Bo
 
 
 def polish_path(
-    field: ThreatField, path_m: NDArray[np.float64], *, area_m: Optional[Box],
+    field: ThreatField, path_m: NDArray[np.float64], *, area_m: Box | None,
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
     segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
     ftol: float = 1e-10,

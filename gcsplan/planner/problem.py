@@ -24,8 +24,8 @@ the risk ``J = Ṽ J_aux / V`` is least at the largest of them, :func:`fastest_s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Optional
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -80,8 +80,8 @@ class PlanningProblem:
     goal_m: NDArray[np.float64]
     speed_range_m_s: tuple[float, float]
     time_range_s: tuple[float, float]
-    area_m: Optional[tuple[float, float, float, float]] = None
-    max_length_m: Optional[float] = None
+    area_m: tuple[float, float, float, float] | None = None
+    max_length_m: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.threats, ThreatField):
@@ -103,7 +103,8 @@ class PlanningProblem:
         if self.area_m is not None:
             box = tuple(float(v) for v in self.area_m)
             if len(box) != 4 or not all(math.isfinite(v) for v in box) or not (box[0] < box[1] and box[2] < box[3]):
-                raise ValueError(f"planner: area_m: expected finite (x_min, x_max, y_min, y_max) with x_min < x_max, y_min < y_max, got {self.area_m!r}")
+                raise ValueError("planner: area_m: expected finite (x_min, x_max, y_min, y_max) with x_min < x_max,"
+                                 f" y_min < y_max, got {self.area_m!r}")
             for name, p in (("start_m", a), ("goal_m", b)):
                 if not (box[0] <= p[0] <= box[1] and box[2] <= p[1] <= box[3]):
                     raise ValueError(f"planner: {name}: {p.tolist()} lies outside area_m {box}")
@@ -186,13 +187,13 @@ def fastest_speed(problem: PlanningProblem, length_m: float) -> float:
     return hi
 
 
-def _intersect(a: Optional[tuple[float, float, float, float]], b: Optional[tuple[float, float, float, float]]):
+def _intersect(a: tuple[float, float, float, float] | None, b: tuple[float, float, float, float] | None):
     if a is None or b is None:
         return a if b is None else b
     return (max(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), min(a[3], b[3]))
 
 
-def problem_from_scenario(scenario: "Scenario") -> PlanningProblem:
+def problem_from_scenario(scenario: Scenario) -> PlanningProblem:
     """The 2D problem of a loaded scenario: its threats, route, vehicle limits and length bound.
 
     The planning area is the scenario's ``route.area`` intersected with the terrain's extent

@@ -46,8 +46,8 @@ table stays BVP-only.  Points are ``(2, n)`` arrays in metres.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
-from typing import Callable, Optional
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -146,7 +146,7 @@ class PlannerOptions:
     sweep_points: int = 8
     tol: float = 1e-5
     max_nodes: int = 2000
-    terminal_weight: Optional[float] = None
+    terminal_weight: float | None = None
     terminal_tolerance_m: float = 1e-3
     length_limit_factor: float = 3.0
 
@@ -262,7 +262,7 @@ class PathPlan:
         """``J_aux`` of the chosen path, ``line_integral / path_length_m`` (per second)."""
         return self.line_integral / self.path_length_m
 
-    def at_speed(self, speed_m_s: float) -> "PathPlan":
+    def at_speed(self, speed_m_s: float) -> PathPlan:
         """The same path flown at ``speed_m_s`` (m/s): ``T = Ṽ / V``, ``J = ∫ f dl / V``, ``P = exp(-J)``.
 
         The speed must be admissible for the path's length (:func:`admissible_speed_range`);
@@ -278,7 +278,7 @@ class PathPlan:
         return replace(self, speed_m_s=v, flight_time_s=self.path_length_m / v, risk=risk,
                        success_probability=math.exp(-risk))
 
-    def rated_on(self, problem: PlanningProblem) -> "PathPlan":
+    def rated_on(self, problem: PlanningProblem) -> PathPlan:
         """The chosen path with its figures on ``problem``'s threat field (a path planned on another field).
 
         The line integral is computed on the polyline (:func:`line_integral_of_polyline`); the
@@ -295,7 +295,7 @@ class PathPlan:
                        speed_risks=_speed_risks(problem, self.path_length_m, li), sweep=(), candidates=(cand,),
                        chosen=0)
 
-    def with_candidate(self, index: int) -> "PathPlan":
+    def with_candidate(self, index: int) -> PathPlan:
         """The plan with candidate ``index`` (another homotopy class) as the chosen path, at its fastest speed.
 
         Its length bound is named as :func:`plan_path` names it.  Raises ``IndexError`` for an
@@ -392,7 +392,7 @@ def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
                   reason="; ".join(reasons), left_area=left)
 
 
-def _fixed(ctx: _Context, s: NDArray, y: NDArray, length_m: float, max_nodes: Optional[int] = None) -> _State:
+def _fixed(ctx: _Context, s: NDArray, y: NDArray, length_m: float, max_nodes: int | None = None) -> _State:
     opts = ctx.options
     sol = solve_fixed_length(ctx.problem.threats, ctx.problem.goal_m, length_m, s, y, ctx.scaling,
                              terminal_weight=opts.terminal_weight, tol=opts.tol,
@@ -466,7 +466,7 @@ def _smooth(path_m: NDArray[np.float64], points: int = 201, width: int = 7) -> N
 
 
 def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
-              max_nodes: Optional[int] = None, halvings: int = 4, stretch: bool = False) -> _State:
+              max_nodes: int | None = None, halvings: int = 4, stretch: bool = False) -> _State:
     """Continuation from the converged ``start`` to the length ``target``.
 
     A failed step is retried from intermediate lengths (up to ``halvings`` halvings); the
@@ -494,7 +494,7 @@ def _continue(ctx: _Context, start: _State, target: float, tried: list[_State],
     return st
 
 
-def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
+def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> _State | None:
     """The class's optimum over ``[lo, hi]`` from a grid geodesic; every solve goes to ``tried``.
 
     The BVP is first solved at the guess's own length (a consistent start), then released to
@@ -511,7 +511,7 @@ def _optimum_of_class(ctx: _Context, guess: GridPath, tried: list[_State]) -> Op
     return min(ok, key=lambda t: t.product) if ok else None
 
 
-def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> Optional[_State]:
+def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> _State | None:
     """The search of :func:`_optimum_of_class` (``None`` when its last step failed)."""
     lo, hi, scaling = ctx.lo, ctx.hi, ctx.scaling
     smooth = _smooth(guess.path_m)
@@ -570,7 +570,7 @@ def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> Option
     return _finish_at(ctx, st, lo * (1 + 1e-3) if lo <= ctx.problem.chord_m else lo, tried)
 
 
-def _finish_at(ctx: _Context, start: _State, target: float, tried: list[_State]) -> Optional[_State]:
+def _finish_at(ctx: _Context, start: _State, target: float, tried: list[_State]) -> _State | None:
     st = _continue(ctx, start, target, tried)
     return st if st.converged else None
 
@@ -591,7 +591,7 @@ def _sweep_lengths(ctx: _Context, optima: list[float]) -> NDArray[np.float64]:
 
 
 def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: list[_State],
-           progress: Optional[Callable[[int], None]] = None) -> list[_State]:
+           progress: Callable[[int], None] | None = None) -> list[_State]:
     """Continuation of one class from its optimum ``start`` outward to each of ``lengths``.
 
     The sweep's solves get fewer step halvings than the optima and a mesh limit between 1000
@@ -680,8 +680,8 @@ class _ClassBest:
     line integral of whichever path is the class's best.
     """
 
-    state: Optional[_State]
-    polished: Optional[PolishedPath]
+    state: _State | None
+    polished: PolishedPath | None
     product: float
     length_m: float
     multiplier_per_s: float
@@ -707,7 +707,15 @@ def _keep_better(optima: list[_ClassBest], new: _ClassBest) -> None:
                            signature=win.signature)
 
 
-def _coarse_polish(ctx: _Context, guess: GridPath, st: Optional[_State]) -> Optional[tuple[PolishedPath, float]]:
+def _class_path(ctx: _Context, best: _ClassBest) -> NDArray[np.float64]:
+    """The class's best path ``(2, n)``: the polished polyline, else its BVP optimum sampled densely."""
+    if best.polished is not None:
+        return best.polished.path_m
+    assert best.state is not None  # a class without a polished path is a BVP optimum
+    return _dense_path(ctx, best.state)
+
+
+def _coarse_polish(ctx: _Context, guess: GridPath, st: _State | None) -> tuple[PolishedPath, float] | None:
     """The class's grid path polished at ``_POLISH_COARSE_SEGMENTS`` segments, with its exact value.
 
     The value is the line integral of the polyline itself (32 samples per segment: the
@@ -723,7 +731,7 @@ def _coarse_polish(ctx: _Context, guess: GridPath, st: Optional[_State]) -> Opti
     return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
 
 
-def _bvp_from_polyline(ctx: _Context, done: PolishedPath, tried: list[_State]) -> Optional[_State]:
+def _bvp_from_polyline(ctx: _Context, done: PolishedPath, tried: list[_State]) -> _State | None:
     """The BVP started from a polished polyline: at the bound its length sits on, else free (``H = 0``).
 
     ``None`` unless it converged inside the admissible lengths (and the area).
@@ -744,7 +752,7 @@ def _bvp_from_polyline(ctx: _Context, done: PolishedPath, tried: list[_State]) -
     return st if ok else None
 
 
-def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, Optional[_State], Optional[tuple[PolishedPath, float]]]],
+def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tuple[PolishedPath, float] | None]],
                     centres: NDArray[np.float64], known: list[float], tried: list[_State]) -> list[_ClassBest]:
     """Classes the BVP did not settle, polished (module docstring).
 
@@ -760,8 +768,8 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, Optional[_State], 
     field, area, span = problem.threats, problem.area_m, (ctx.lo, ctx.hi)
     tol = 1e-6 * problem.chord_m
     coarse = []
-    for guess, st, made in todo:
-        made = made if made is not None else _coarse_polish(ctx, guess, st)
+    for guess, st, given in todo:
+        made = given if given is not None else _coarse_polish(ctx, guess, st)
         if made is not None:
             coarse.append((made[0], made[1], guess))
     if not coarse:
@@ -839,7 +847,7 @@ def _length_range(problem: PlanningProblem, options: PlannerOptions) -> tuple[fl
 
 def plan_path(
     problem: PlanningProblem, options: PlannerOptions = PlannerOptions(),
-    progress: Optional[Callable[[int, int], None]] = None, *, warm: Optional[PathPlan] = None,
+    progress: Callable[[int, int], None] | None = None, *, warm: PathPlan | None = None,
 ) -> PathPlan:
     """The risk-optimal 2D path of ``problem`` (module docstring), with the sweep and candidates.
 
@@ -866,8 +874,8 @@ def plan_path(
         return _plan(problem, options, progress, warm)
 
 
-def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[Callable[[int, int], None]],
-          warm: Optional[PathPlan]) -> PathPlan:
+def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[[int, int], None] | None,
+          warm: PathPlan | None) -> PathPlan:
     """:func:`plan_path` after its argument checks."""
     lo, hi, upper_name = _length_range(problem, options)
     if warm is not None:
@@ -899,7 +907,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
 
     tried: list[_State] = []
     optima: list[_ClassBest] = []
-    todo: list[tuple[GridPath, Optional[_State], Optional[tuple[PolishedPath, float]]]] = []
+    todo: list[tuple[GridPath, _State | None, tuple[PolishedPath, float] | None]] = []
     # A too-long class seed (globalinit._bracketed_grid_paths) does not set the cutoff: its value is that of a longer path.
     best_grid = min((g.line_integral for g, _ in classes if g.length_m <= hi * (1.0 + _GRID_SLACK) * (1.0 + 1e-9)),
                     default=min((g.line_integral for g, _ in classes), default=0.0))
@@ -943,7 +951,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
             _keep_better(optima, best)
     # Only the straight segment has the length |AB|; the BVP cannot reach it (H -> inf), so it is
     # evaluated directly: it wins when even the shortest detour costs more (a threat behind A).
-    straight = None
+    straight: tuple[NDArray[np.float64], float] | None = None
     if lo <= problem.chord_m * (1.0 + 1e-12):
         seg = np.vstack((np.linspace(problem.start_m[0], problem.goal_m[0], 2),
                          np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
@@ -962,6 +970,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
             path = o.polished.path_m
             converged, reason = o.polished.converged, "" if o.polished.converged else f"polish: {o.polished.message}"
         else:
+            assert o.state is not None  # a class without a polished path is a BVP optimum
             path = o.state.sol.path_m(np.linspace(0.0, 1.0, 401))
             path.setflags(write=False)
             converged, reason = True, ""
@@ -971,7 +980,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
             grid_line_integral=o.guess.line_integral, converged=converged, reason=reason,
         ))
     straight_wins = straight is not None and (not optima or straight[1] < optima[0].product)
-    if straight_wins:
+    if straight is not None and straight_wins:
         seg, value = straight
         seg.setflags(write=False)
         candidates.insert(0, Candidate(
@@ -1008,7 +1017,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Optional[
                          ActiveBound.STRAIGHT, sweep, candidates, 0)
     best = optima[0]
     mult = best.multiplier_per_s
-    path = best.polished.path_m if best.polished is not None else _dense_path(ctx, best.state)
+    path = _class_path(ctx, best)
     bound = _bound_name(problem, path, best.length_m, mult, lo, hi, upper_name)
     return _assemble(problem, options, path, best.length_m, best.product, best.miss_m, mult, lo, hi, bound,
                      sweep, candidates, 0)
@@ -1034,7 +1043,7 @@ def _warm_applies(problem: PlanningProblem, options: PlannerOptions, warm: PathP
     )
 
 
-def _warm_scaling(problem: PlanningProblem, hi: float) -> Optional[Scaling]:
+def _warm_scaling(problem: PlanningProblem, hi: float) -> Scaling | None:
     """The BVP's scaling for a warm start: the peak of f on a 41 x 41 lattice over the search box (``None``: f = 0)."""
     x0, x1, y0, y1 = _search_box(problem, hi)
     gx, gy = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
@@ -1044,7 +1053,7 @@ def _warm_scaling(problem: PlanningProblem, hi: float) -> Optional[Scaling]:
     return Scaling(origin_m=problem.start_m, length_m=problem.chord_m, rate_per_s=peak)
 
 
-def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> Optional[_ClassBest]:
+def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> _ClassBest | None:
     """Candidate ``c`` of a looser plan continued to the upper bound ``ctx.hi``, or ``None``.
 
     Off the area's edge: the fixed-length BVP at ``ctx.hi`` started from ``c``'s path and
@@ -1075,7 +1084,7 @@ def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> Optional[_C
                       multiplier_per_s=fine.multiplier_per_s, miss_m=0.0, guess=guess, signature=c.signature)
 
 
-def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan) -> Optional[PathPlan]:
+def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan) -> PathPlan | None:
     """``problem`` planned from ``warm``, a plan of it with a looser upper bound, or ``None`` (plan afresh).
 
     The optimum over a smaller set that contains the larger set's optimum is that optimum; so a
@@ -1120,21 +1129,23 @@ def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan
                          np.linspace(problem.start_m[1], problem.goal_m[1], 2)))
         if line_integral_of_polyline(problem.threats, seg, samples_per_segment=FINEST_SIMPSON_SAMPLES) < top:
             return None
-    entries: list[tuple[float, int, Optional[_ClassBest], Optional[Candidate]]] = (
-        [(o.product, k, o, None) for o, k in optima] + [(c.line_integral, c.index, None, c) for c in kept])
+    entries: list[tuple[float, int, _ClassBest | Candidate]] = (
+        [(o.product, k, o) for o, k in optima] + [(c.line_integral, c.index, c) for c in kept])
     entries.sort(key=lambda e: e[0])
     candidates: list[Candidate] = []
     sweep: list[SweepSample] = []
     renumber: dict[int, int] = {}
-    for i, (_value, old_index, o, c) in enumerate(entries):
+    for i, (_value, old_index, entry) in enumerate(entries):
         renumber[old_index] = i
-        if c is not None:
-            candidates.append(replace(c, index=i))
+        if isinstance(entry, Candidate):
+            candidates.append(replace(entry, index=i))
             continue
+        o = entry
         if o.polished is not None:
             path = o.polished.path_m
             converged, reason = o.polished.converged, "" if o.polished.converged else f"polish: {o.polished.message}"
         else:
+            assert o.state is not None  # a class without a polished path is a BVP optimum
             path = o.state.sol.path_m(np.linspace(0.0, 1.0, 401))
             path.setflags(write=False)
             converged, reason = True, ""
@@ -1148,14 +1159,15 @@ def _warm_plan(problem: PlanningProblem, options: PlannerOptions, warm: PathPlan
     sweep.extend(replace(smp, candidate=renumber[smp.candidate]) for smp in warm.sweep
                  if smp.candidate in renumber and smp.specified_speed_m <= hi * (1.0 + 1e-9))
     sweep.sort(key=lambda smp: (smp.specified_speed_m, smp.candidate))
-    _value, _old, o, c = entries[0]
-    if c is not None:
+    first = entries[0][2]
+    if isinstance(first, Candidate):
         # Still admissible, the old choice stands, with its dense path when it was warm's choice.
-        path = warm.path_m if c is warm.candidates[warm.chosen] else c.path_m
-        length, product, miss, mult = c.path_length_m, c.line_integral, c.terminal_miss_m, c.multiplier_per_s
+        path = warm.path_m if first is warm.candidates[warm.chosen] else first.path_m
+        length, product = first.path_length_m, first.line_integral
+        miss, mult = first.terminal_miss_m, first.multiplier_per_s
     else:
-        path = o.polished.path_m if o.polished is not None else _dense_path(ctx, o.state)
-        length, product, miss, mult = o.length_m, o.product, o.miss_m, o.multiplier_per_s
+        path = _class_path(ctx, first)
+        length, product, miss, mult = first.length_m, first.product, first.miss_m, first.multiplier_per_s
     bound = _bound_name(problem, path, length, mult, lo, hi, upper_name)
     return _assemble(problem, options, path, length, product, miss, mult, lo, hi, bound, sweep, candidates, 0,
                      warm_started=True)
