@@ -175,7 +175,7 @@ def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
                               grid_x_m=x, grid_y_m=y, grid_heights_m=h) for (sx, sy), law in zip(sites, laws, strict=True))
     build = time.perf_counter() - t0
     try:
-        truth = ThreatField(masked)  # type: ignore[arg-type]  # until ThreatField holds sites
+        truth = ThreatField(masked)
     except TypeError as exc:
         print(f"planning: skipped, ThreatField does not hold sites yet ({exc})")
         return

@@ -30,9 +30,11 @@ from .errors import GcsplanError, ScenarioError
 from .geo import LocalFrame
 from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .inputfiles import quote_value, read_input_bytes
+from .site_threat import RadarLaw, RangeLaw, SiteThreat
 from .terrain import (
     DelaunayTerrain,
     FlatTerrain,
+    GridTerrain,
     Terrain,
     planning_window_m,
     seed_terrain,
@@ -42,6 +44,7 @@ from .threats import (
     ModifiedRationalThreat,
     RationalSmoothThreat,
     RationalThreat,
+    Source,
     Threat,
     ThreatField,
     ThreatModel,
@@ -260,6 +263,8 @@ def _key_name(name: str) -> str:
 
 _POINT_KEYS = ("x", "y", "lat", "lon")
 _ALL_THREAT_PARAMS = ("alpha", "beta", "gamma", "v", "m", "n", "a", "b", "c", "d")
+#: The keys of a ``model = "site"`` threat besides ``at`` and its law's parameters (``r0`` is the radar law's).
+_SITE_KEYS = ("law", "sensor_height_m", "target_height_m", "max_range", "softening", "grid_step")
 
 #: The keys each table may hold, by its path with array indices dropped (``threats[]``).  A key
 #: outside these is reported before anything else of the table (a typo would otherwise surface
@@ -273,7 +278,7 @@ _KNOWN_KEYS: dict[str, tuple[str, ...]] = {
     "route.start": _POINT_KEYS,
     "route.goal": _POINT_KEYS,
     "route.area": ("x_min", "x_max", "y_min", "y_max"),
-    "threats[]": ("model", "at", "min_distance", *_ALL_THREAT_PARAMS),
+    "threats[]": ("model", "at", "min_distance", *_ALL_THREAT_PARAMS, "r0", *_SITE_KEYS),
     "threats[].at": _POINT_KEYS,
     "vehicle": ("speed_m_s", "flight_time_s", "max_climb_m_s", "max_descent_m_s", "max_bank_deg", "type"),
     "terrain": ("source", "method", "elevation_m", "crs", "fill_voids", "window_margin_m"),
@@ -509,19 +514,55 @@ _THREAT_PARAMS = {
 }
 
 
-def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: float) -> Threat:
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class _SiteSpec:
+    """A ``model = "site"`` table, read and checked before the terrain it is built on (metres)."""
+
+    table: _Table
+    law: RangeLaw
+    x_m: float
+    y_m: float
+    sensor_height_m: float
+    target_height_m: float | None
+    max_range_m: float
+    softening_m: float | None
+    grid_step_m: float | None
+
+
+#: The laws of a site: the radial models by their names, and the radar law.
+_SITE_LAWS = ("gaussian", "rational", "modified_rational", "rational_smooth", "radar")
+#: A site's grid has at most this many nodes a side (4097^2 doubles: 134 MB per array).
+_MAX_SITE_NODES = 4097
+#: A site's grid step when neither ``grid_step`` nor a grid terrain sets it, metres (SRTM's 1 arc-second).
+_DEFAULT_SITE_STEP_M = 30.0
+
+
+def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: float) -> Threat | _SiteSpec:
     model_name = t.string("model", choices=tuple(m.value for m in ThreatModel))
     model = ThreatModel(model_name)
     x_m, y_m = _point(t, "at", frame, unit_m)
+    if model is ThreatModel.SITE:
+        return _site_spec(t, unit_m, default_min_distance, x_m, y_m)
+    for k in t.data:
+        if k in _SITE_KEYS or k == "r0":
+            raise t.error(k, f"only for model 'site', not {model.value!r}")
+    return _radial(t, model, model, unit_m, default_min_distance, x_m, y_m)
+
+
+def _radial(t: _Table, model: ThreatModel, named: ThreatModel, unit_m: float, default_min_distance: float,
+            x_m: float, y_m: float) -> Threat:
+    """A radial model's source at ``(x_m, y_m)`` metres from its parameters in ``t`` (``named`` in messages)."""
     # Parameters are in frame units: build the source in units, then scale it to metres.
     params = _THREAT_PARAMS[model]
+    what = f"model {model.value!r}" if named is model else f"law {model.value!r}"
     for k in t.data:
-        if k in _ALL_THREAT_PARAMS and k not in params:
-            raise t.error(k, f"not a parameter of model {model.value!r} (it takes {', '.join(params)})")
+        if (k in _ALL_THREAT_PARAMS or k == "r0") and k not in params:
+            raise t.error(k, f"not a parameter of {what} (it takes {', '.join(params)})")
     p = {name: t.number(name, check=_positive) for name in params}
     rational = model in (ThreatModel.RATIONAL, ThreatModel.MODIFIED_RATIONAL)
     rho0 = t.number("min_distance", default_min_distance, check=_positive) if rational else default_min_distance
-    t.finish()
+    if named is model:
+        t.finish()
     x_u, y_u = x_m / unit_m, y_m / unit_m
     try:
         if model is ThreatModel.GAUSSIAN:
@@ -544,16 +585,109 @@ def _threat(t: _Table, frame: LocalFrame, unit_m: float, default_min_distance: f
     return threat
 
 
+def _site_spec(t: _Table, unit_m: float, default_min_distance: float, x_m: float, y_m: float) -> _SiteSpec:
+    """``model = "site"``: its law (built like a radial model, centred on the site) and its keys, metres."""
+    law_name = t.string("law", choices=_SITE_LAWS)
+    law: RangeLaw
+    if law_name == "radar":
+        for k in t.data:
+            if (k in _ALL_THREAT_PARAMS or k == "min_distance") and k != "a":
+                raise t.error(k, "not a parameter of law 'radar' (it takes a, r0)")
+        a = t.number("a", check=_positive)
+        r0 = _length_m(t, "r0", unit_m, _positive)
+        law = RadarLaw(a=a, r0_m=r0)
+    else:
+        if t.has("r0"):
+            raise t.error("r0", f"not a parameter of law {law_name!r} (it takes {', '.join(_THREAT_PARAMS[ThreatModel(law_name)])})")
+        law = _radial(t, ThreatModel(law_name), ThreatModel.SITE, unit_m, default_min_distance, x_m, y_m)
+        # The site is where its law is centred (scaling to metres may move it by an ulp).
+        x_m, y_m = law.x_m, law.y_m
+    spec = _SiteSpec(
+        table=t, law=law, x_m=x_m, y_m=y_m,
+        sensor_height_m=t.number("sensor_height_m", check=_non_negative),
+        target_height_m=t.number("target_height_m", check=_non_negative) if t.has("target_height_m") else None,
+        max_range_m=_length_m(t, "max_range", unit_m, _positive),
+        softening_m=_length_m(t, "softening", unit_m, _positive) if t.has("softening") else None,
+        grid_step_m=_length_m(t, "grid_step", unit_m, _positive) if t.has("grid_step") else None,
+    )
+    t.finish()
+    return spec
+
+
+def _site_step_m(spec: _SiteSpec, terrain: Terrain) -> float:
+    """The step (metres) of a site's grid: ``grid_step``, else a grid terrain's own, else 30 m; at most ``max_range / 50``."""
+    if spec.grid_step_m is not None:
+        return spec.grid_step_m
+    step = _DEFAULT_SITE_STEP_M
+    if isinstance(terrain, GridTerrain):
+        step = min(float(terrain.x_m[1] - terrain.x_m[0]), float(terrain.y_m[1] - terrain.y_m[0]))
+    return min(step, spec.max_range_m / 50.0)
+
+
+def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) -> SiteThreat:
+    """Build a site on the terrain sampled at the nodes of a grid centred on it, over its range cut to the data.
+
+    The grid's nodes are ``x_m + k step`` (and likewise in y) for ``|k| <= ceil(max_range / step)``,
+    kept inside the terrain's extent; the site threat is zero beyond them.  A node without data
+    (a void) within the range is refused, naming ``max_range``.
+    """
+    t = spec.table
+    sx, sy = spec.x_m, spec.y_m
+    if not bool(terrain.contains(np.array([sx, sy]))):
+        raise t.error("at", f"({sx:.1f}, {sy:.1f}) m lies outside the terrain data")
+    step = _site_step_m(spec, terrain)
+    rng = spec.max_range_m
+    half = math.ceil(rng / step)
+    if 2 * half + 1 > _MAX_SITE_NODES:
+        key = "grid_step" if spec.grid_step_m is not None else "max_range"
+        raise t.error(key, f"a grid of step {step / unit_m:.6g} over max_range {rng / unit_m:.6g} (frame units) would have"
+                           f" {2 * half + 1} nodes a side, more than {_MAX_SITE_NODES}: raise grid_step or lower max_range")
+    k = np.arange(-half, half + 1, dtype=float)
+    xs, ys = sx + step * k, sy + step * k
+    extent = terrain.extent_m
+    if extent is not None:
+        xs = xs[(xs >= extent[0]) & (xs <= extent[1])]
+        ys = ys[(ys >= extent[2]) & (ys <= extent[3])]
+    if xs.size < 2 or ys.size < 2:
+        raise t.error("at", f"({sx:.1f}, {sy:.1f}) m is within one grid step ({step:.6g} m) of the terrain's edge on both sides")
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.stack([gx.ravel(), gy.ravel()])
+    ok = terrain.contains(pts)
+    if not ok.all():
+        near = ~ok & (np.hypot(pts[0] - sx, pts[1] - sy) <= rng + 2.0 * step)
+        if near.any():
+            i = int(np.argmax(near))
+            raise t.error("max_range", f"the terrain has no data (a void) at {int(near.sum())} of the site's grid nodes within"
+                                       f" range, first at ({pts[0, i]:.1f}, {pts[1, i]:.1f}) m: fill the voids"
+                                       " (terrain.fill_voids) or lower max_range")
+    heights = np.full(pts.shape[1], np.nan)
+    heights[ok] = terrain.height_m(pts[:, ok])
+    # Nodes beyond the range are never on a line of sight: any height will do.
+    heights[~ok] = float(np.min(heights[ok]))
+    target = clearance_m if spec.target_height_m is None else spec.target_height_m
+    try:
+        return SiteThreat(x_m=sx, y_m=sy, law=spec.law, sensor_height_m=spec.sensor_height_m, target_height_m=target,
+                          max_range_m=rng, grid_x_m=xs, grid_y_m=ys, grid_heights_m=heights.reshape(ys.size, xs.size),
+                          softening_m=spec.softening_m)
+    except ValueError as exc:
+        name, _, why = str(exc).partition(": ")
+        key = {"max_range_m": "max_range", "softening_m": "softening", "x_m, y_m": "at"}.get(name, name)
+        units = "" if unit_m == 1.0 else f" (lengths in metres: frame.units is {_fmt(unit_m)} m)"
+        raise t.error(key, f"{why}{units}") from None
+
+
 def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float, *, start: tuple[float, float],
              goal: tuple[float, float], max_length_m: float | None, area_m: tuple[float, float, float, float] | None,
-             vehicle: Vehicle) -> Terrain:
+             vehicle: Vehicle, sites_m: tuple[tuple[float, float], ...] = ()) -> Terrain:
     """``[terrain]``: flat, the seed relief, CSV points, or gridded files read through GDAL by the window.
 
     A gridded source (one file GDAL opens, a directory of tiles, a list of files, a
     ``.vrt``) is read only over the planning window: the bounding box of the
     ellipse a path of the longest admissible length can reach (``route.max_length``
     or ``V2 T2``, else three times ``max(|AB|, V1 T1)``, the planner's default
-    search limit), cut to ``route.area``, widened by ``window_margin_m``.
+    search limit), cut to ``route.area``, widened by ``window_margin_m``, and grown to hold the
+    line-of-sight sites ``sites_m`` (metres), so that the terrain between a site and the
+    route is read.
     """
     if t is None:
         return FlatTerrain(elevation_m=0.0)
@@ -626,6 +760,9 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
     length = _window_length_m(start, goal, max_length_m, vehicle)
     margin = max(2000.0, 0.1 * length) if margin_given is None else margin_given
     window_m = planning_window_m(start, goal, length, area_m, margin)
+    for sx, sy in sites_m:
+        window_m = (min(window_m[0], sx - margin), max(window_m[1], sx + margin),
+                    min(window_m[2], sy - margin), max(window_m[3], sy + margin))
     grid = rasters.read_window(dem, rasters.source_window(dem, frame, window_m, unit_m))
     if fill:
         grid = rasters.fill_voids(grid)
@@ -675,23 +812,32 @@ def _check_longest_path(vt: _Table, rt: _Table, longest_m: float, start: tuple[f
                            " (its square must be a double)")
 
 
-def _check_rates(tables: list[_Table], threats: ThreatField, length_m: float) -> None:
+def _law_peak(s: Threat | _SiteSpec) -> tuple[float, str]:
+    """A source's peak rate (per second; a site's law's, which its field never exceeds) and the parameter scaling it."""
+    if not isinstance(s, _SiteSpec):
+        return peak_rate_per_s(s), peak_parameter(s)
+    if isinstance(s.law, RadarLaw):
+        return s.law.a, "a"
+    return peak_rate_per_s(s.law), peak_parameter(s.law)
+
+
+def _check_rates(tables: list[_Table], sources: list[Threat | _SiteSpec], length_m: float) -> None:
     """Refuse a field whose peak rate the planner cannot sum without overflow.
 
-    ``tables`` are the ``[[threats]]`` tables of ``threats``' sources; ``length_m`` the longest
+    ``tables`` are the ``[[threats]]`` tables of ``sources``; ``length_m`` the longest
     path the planner considers (metres).  The bound is :func:`~gcsplan.threats.max_field_rate_per_s`;
     the field never exceeds the sum of its sources' peaks, so that sum is held to it.  The
     strongest source is named, with the largest value of its rate parameter that fits.
     """
-    if not threats.sources:
+    if not sources:
         return
-    peaks = [peak_rate_per_s(t) for t in threats.sources]
+    peaks = [_law_peak(s)[0] for s in sources]
     total = math.fsum(peaks) if all(math.isfinite(p) for p in peaks) else math.inf
     bound = max_field_rate_per_s(length_m)
     if total <= bound:
         return
     i = max(range(len(peaks)), key=lambda k: peaks[k])
-    name = peak_parameter(threats.sources[i])
+    name = _law_peak(sources[i])[1]
     value = float(tables[i].data[name])
     room = bound - (total - peaks[i]) if math.isfinite(total) else 0.0
     limit = f"must be <= {value * (room / peaks[i]):.3g} for this scenario" if room > 0.0 and math.isfinite(peaks[i]) else "is too large"
@@ -874,7 +1020,8 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     if not isinstance(raw_threats, list):
         raise top.error("threats", "must be an array of tables ([[threats]])")
     threat_tables = [_Table(source, f"threats[{i}]", item) for i, item in enumerate(raw_threats)]
-    threats = ThreatField(tuple(_threat(t, frame, unit_m, 0.01 * distance / unit_m) for t in threat_tables))
+    specs = [_threat(t, frame, unit_m, 0.01 * distance / unit_m) for t in threat_tables]
+    sites_m = tuple((s.x_m, s.y_m) for s in specs if isinstance(s, _SiteSpec))
 
     vt = top.table("vehicle", required=True)
     v1, v2 = vt.pair("speed_m_s", check=_positive)
@@ -894,11 +1041,11 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
     vt.finish()
     longest_m = _window_length_m(start, goal, max_length_m, vehicle)
     _check_longest_path(vt, rt, longest_m, start, goal, max_length_m, vehicle)
-    _check_rates(threat_tables, threats, longest_m)
+    _check_rates(threat_tables, specs, longest_m)
 
     base = Path(base_dir)
     terrain = _terrain(top.table("terrain"), base, frame, unit_m, start=start, goal=goal, max_length_m=max_length_m,
-                       area_m=area, vehicle=vehicle)
+                       area_m=area, vehicle=vehicle, sites_m=sites_m)
     ends = np.array([[start[0], goal[0]], [start[1], goal[1]]])
     inside = terrain.contains(ends)
     for label, (px, py), ok in zip(("start", "goal"), (start, goal), inside, strict=True):
@@ -920,6 +1067,10 @@ def parse_scenario(text: str, *, source: str = "<scenario>", base_dir: str | Pat
             home_amsl_m=alt.number("home_amsl_m", None, check=_finite) if alt.has("home_amsl_m") else None,
         )
         alt.finish()
+    sources: list[Source] = [
+        _site(s, terrain, altitude.clearance_m, unit_m) if isinstance(s, _SiteSpec) else s for s in specs
+    ]
+    threats = ThreatField(tuple(sources))
 
     mt = top.table("mission")
     plane = vehicle.kind.takes_off_like_a_plane

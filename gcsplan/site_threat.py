@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import cast
+from typing import ClassVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,6 +53,7 @@ from gcsplan.threats import (
     RationalSmoothThreat,
     RationalThreat,
     ThreatField,
+    ThreatModel,
 )
 from gcsplan.viewshed import (
     STANDARD_EFFECTIVE_EARTH_RADIUS_M,
@@ -273,6 +274,7 @@ class SiteThreat:
     read-only; misuse raises ``ValueError`` naming the field.
     """
 
+    model: ClassVar[ThreatModel] = ThreatModel.SITE
     x_m: float
     y_m: float
     law: RangeLaw

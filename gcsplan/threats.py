@@ -15,6 +15,12 @@ section II.A, written here with ``dx = x - x_i``, ``dy = y - y_i`` and
 ``rational_smooth``
     ``a / (b + c dx^2 + d dy^2)^n``.  ``c``, ``d`` in 1/m^2, ``b`` dimensionless.
 
+``site``
+    a sensor site with line of sight (:class:`~gcsplan.site_threat.SiteThreat`): a range
+    law (one of the models above centred on the site, or the radar-like
+    ``a / (1 + (rho / r0)^4)``) times the softened viewshed of the site over the terrain, a
+    C2 bicubic spline on a grid, exactly 0 beyond the site's range (issue 15).
+
 The two rational models are singular at their centre.  gcsplan regularises them
 with a minimum distance ``rho_0 > 0`` (``min_distance_m``): ``rho`` is replaced by
 ``sqrt(rho^2 + rho_0^2)``, so the rate is finite (``alpha v^m / rho_0^n`` at the
@@ -31,10 +37,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar, TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from .site_threat import BicubicField, SiteThreat
 
 __all__ = [
     "ThreatModel",
@@ -43,6 +52,7 @@ __all__ = [
     "ModifiedRationalThreat",
     "RationalSmoothThreat",
     "Threat",
+    "Source",
     "ThreatField",
     "FINEST_SIMPSON_SAMPLES",
     "peak_rate_per_s",
@@ -59,6 +69,7 @@ class ThreatModel(StrEnum):
     RATIONAL = "rational"
     MODIFIED_RATIONAL = "modified_rational"
     RATIONAL_SMOOTH = "rational_smooth"
+    SITE = "site"
 
 
 def _check(name: str, value: float, *, positive: bool = True, allow_zero: bool = False) -> float:
@@ -179,6 +190,22 @@ class RationalSmoothThreat:
 
 Threat = GaussianThreat | RationalThreat | ModifiedRationalThreat | RationalSmoothThreat
 
+#: A source of a :class:`ThreatField`: a radial model, or a site with line of sight.
+Source: TypeAlias = "Threat | SiteThreat"
+
+
+def _site_type() -> type[SiteThreat]:
+    # site_threat builds on this module: imported when first needed, not at import time.
+    from .site_threat import SiteThreat
+
+    return SiteThreat
+
+
+def _combine_splines(splines: tuple[BicubicField, ...]) -> tuple[BicubicField, ...]:
+    from .site_threat import combine_splines
+
+    return combine_splines(splines)
+
 
 def _rational_form(t: Threat) -> tuple[float, float, float, float, float]:
     """``(A, B, C, D, N)`` with ``f = A / (B + C dx^2 + D dy^2)^N`` for the rational-type models.
@@ -209,12 +236,15 @@ def _rational_form(t: Threat) -> tuple[float, float, float, float, float]:
 FINEST_SIMPSON_SAMPLES = 4096
 
 
-def peak_rate_per_s(t: Threat) -> float:
+def peak_rate_per_s(t: Source) -> float:
     """The largest rate of the source (at its centre), per second; ``inf`` when a double cannot hold it.
 
     ``alpha`` (gaussian), ``alpha v^m / rho_0^n`` (regularised rationals), ``a / b^n``
-    (rational smooth), computed with logarithms so that no intermediate overflows.
+    (rational smooth), computed with logarithms so that no intermediate overflows; a site's
+    largest spline coefficient (its field never exceeds it).
     """
+    if not isinstance(t, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)):
+        return t.peak_rate_per_s
     if isinstance(t, GaussianThreat):
         return t.alpha
     if isinstance(t, RationalSmoothThreat):
@@ -225,8 +255,10 @@ def peak_rate_per_s(t: Threat) -> float:
     return math.exp(log_peak) if log_peak < math.log(np.finfo(float).max) else math.inf
 
 
-def peak_parameter(t: Threat) -> str:
-    """The name of the parameter that scales the source's rate (``a`` or ``alpha``)."""
+def peak_parameter(t: Source) -> str:
+    """The name of the parameter that scales the source's rate (``a`` or ``alpha``; a site's law's)."""
+    if not isinstance(t, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)):
+        return "alpha" if isinstance(t.law, (GaussianThreat, RationalThreat, ModifiedRationalThreat)) else "a"
     return "a" if isinstance(t, RationalSmoothThreat) else "alpha"
 
 
@@ -244,15 +276,18 @@ def max_field_rate_per_s(length_m: float) -> float:
     return float(np.finfo(float).max) / (3.0 * FINEST_SIMPSON_SAMPLES * max(1.0, float(length_m)))
 
 
-def coefficient_overflow(t: Threat) -> str | None:
+def coefficient_overflow(t: Source) -> str | None:
     """``None``, or ``"name: reason"`` when a coefficient of the source's derivatives overflows.
 
     :class:`ThreatField` forms ``4 a c^2`` (gaussian, ``c`` = ``beta``, ``gamma``) and
     ``4 p (p + 1) a c^2`` (rationals, ``c`` = ``c``, ``d``; 1 for the regularised models) for
     the Hessian; a source so strong or so narrow (far narrower than a metre) that one is
     infinite would turn the planner's derivatives into inf and NaN.  Names are the dataclass
-    fields (lengths in metres).
+    fields (lengths in metres).  A site's derivatives are its spline's, finite wherever its
+    coefficients are: ``None``.
     """
+    if not isinstance(t, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)):
+        return None
     widths: tuple[tuple[str, float], ...]
     if isinstance(t, GaussianThreat):
         a, q = t.alpha, 4.0
@@ -282,22 +317,32 @@ _CHUNK_ELEMENTS = 1 << 14
 class ThreatField:
     """The threat field ``f = sum_i f_i`` of the seed's eq. (1), vectorised over points and sources.
 
-    ``sources`` is a tuple of threats in metres; an empty tuple is the zero field.
+    ``sources`` is a tuple of threats in metres; an empty tuple is the zero field.  The radial
+    models are evaluated together from parameter tables; each
+    :class:`~gcsplan.site_threat.SiteThreat` adds its own spline.
     """
 
-    sources: tuple[Threat, ...] = ()
+    sources: tuple[Source, ...] = ()
+    _sites: tuple[SiteThreat, ...] = field(init=False, repr=False)
+    _splines: tuple[BicubicField, ...] = field(init=False, repr=False)
     _gauss: NDArray[np.float64] = field(init=False, repr=False)
     _rational: NDArray[np.float64] = field(init=False, repr=False)
     _integer_power: int = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         sources = tuple(self.sources)
+        site = _site_type()
         for i, s in enumerate(sources):
-            if not isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)):
+            if not isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat, site)):
                 raise TypeError(f"sources[{i}]: expected a threat, got {type(s).__name__}")
         object.__setattr__(self, "sources", sources)
-        gauss = [(s.x_m, s.y_m, s.alpha, s.beta, s.gamma) for s in sources if isinstance(s, GaussianThreat)]
-        rational = [(s.x_m, s.y_m, *_rational_form(s)) for s in sources if not isinstance(s, GaussianThreat)]
+        radial = [s for s in sources if isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat))]
+        sites = tuple(s for s in sources if isinstance(s, site))
+        object.__setattr__(self, "_sites", sites)
+        # Sites on one lattice share one spline: one evaluation however many sites there are.
+        object.__setattr__(self, "_splines", _combine_splines(tuple(s.spline for s in sites)))
+        gauss = [(s.x_m, s.y_m, s.alpha, s.beta, s.gamma) for s in radial if isinstance(s, GaussianThreat)]
+        rational = [(s.x_m, s.y_m, *_rational_form(s)) for s in radial if not isinstance(s, GaussianThreat)]
         # Parameter tables, one row per parameter and one column per source: (5, Mg) and (7, Mr).
         g = np.array(gauss, dtype=float).reshape(-1, 5).T.copy()
         r = np.array(rational, dtype=float).reshape(-1, 7).T.copy()
@@ -343,6 +388,25 @@ class ThreatField:
         """``(f, grad f, Hessian f)`` with shapes ``(n,)``, ``(2, n)``, ``(2, 2, n)`` in one pass."""
         return self._evaluate(xy_m, order=2)
 
+    @property
+    def sites(self) -> tuple[SiteThreat, ...]:
+        """The sources that are sites with line of sight, in order."""
+        return self._sites
+
+    def rate_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.float64]:
+        """The rate (per second) at 3D points: ``f`` of the radial sources, sites judged at the altitude flown.
+
+        ``xy_m`` ``(2, n)`` metres, ``z_amsl_m`` ``(n,)`` metres AMSL; each site adds
+        :meth:`~gcsplan.site_threat.SiteThreat.rate_at` (its law where it sees the point, unsoftened)
+        instead of its planning field.  Returns ``(n,)``.
+        """
+        xy = np.asarray(xy_m, dtype=float)
+        radial = ThreatField(tuple(s for s in self.sources if not isinstance(s, _site_type())))
+        out = radial.value(xy)
+        for site in self._sites:
+            out += site.rate_at(xy, z_amsl_m)
+        return out
+
     def _evaluate(self, xy_m: ArrayLike, order: int):
         xy = np.asarray(xy_m, dtype=float)
         if xy.ndim != 2 or xy.shape[0] != 2:
@@ -359,6 +423,13 @@ class ThreatField:
             y = xy[1, sl]
             self._add_gaussian(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
             self._add_rational(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
+        for spline in self._splines:
+            fs, gs, hs = spline.evaluate(xy, order)
+            f += fs
+            if grad is not None and gs is not None:
+                grad += gs
+            if hess is not None and hs is not None:
+                hess += hs
         return f, grad, hess
 
     def _add_gaussian(self, x, y, order, f, grad, hess) -> None:
