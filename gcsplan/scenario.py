@@ -625,10 +625,12 @@ def _site_step_m(spec: _SiteSpec, terrain: Terrain) -> float:
 
 
 def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) -> SiteThreat:
-    """Build a site on the terrain sampled at the nodes of a grid centred on it, over its range cut to the data.
+    """Build a site on the terrain sampled at the nodes of a grid over its range, cut to the data.
 
-    The grid's nodes are ``x_m + k step`` (and likewise in y) for ``|k| <= ceil(max_range / step)``,
-    kept inside the terrain's extent; the site threat is zero beyond them.  A node without data
+    The grid's nodes are ``x0 + k step`` (and likewise in y) for the integers ``k`` that cover
+    ``[x_m - max_range, x_m + max_range]``, kept inside the terrain's extent, with ``x0`` a grid
+    terrain's first node (else 0): every site of one step shares a lattice.  The site threat is
+    zero beyond the nodes.  A node without data
     (a void) within the range is refused, naming ``max_range``.
     """
     t = spec.table
@@ -637,13 +639,17 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
         raise t.error("at", f"({sx:.1f}, {sy:.1f}) m lies outside the terrain data")
     step = _site_step_m(spec, terrain)
     rng = spec.max_range_m
-    half = math.ceil(rng / step)
-    if 2 * half + 1 > _MAX_SITE_NODES:
+    # One lattice for every site (a grid terrain's own nodes, else multiples of the step from the
+    # frame's origin), so that the field sums the sites of one step into one spline.
+    ox, oy = (float(terrain.x_m[0]), float(terrain.y_m[0])) if isinstance(terrain, GridTerrain) else (0.0, 0.0)
+    kx = np.arange(math.floor((sx - rng - ox) / step), math.ceil((sx + rng - ox) / step) + 1, dtype=float)
+    ky = np.arange(math.floor((sy - rng - oy) / step), math.ceil((sy + rng - oy) / step) + 1, dtype=float)
+    side = max(kx.size, ky.size)
+    if side > _MAX_SITE_NODES:
         key = "grid_step" if spec.grid_step_m is not None else "max_range"
         raise t.error(key, f"a grid of step {step / unit_m:.6g} over max_range {rng / unit_m:.6g} (frame units) would have"
-                           f" {2 * half + 1} nodes a side, more than {_MAX_SITE_NODES}: raise grid_step or lower max_range")
-    k = np.arange(-half, half + 1, dtype=float)
-    xs, ys = sx + step * k, sy + step * k
+                           f" {side} nodes a side, more than {_MAX_SITE_NODES}: raise grid_step or lower max_range")
+    xs, ys = ox + step * kx, oy + step * ky
     extent = terrain.extent_m
     if extent is not None:
         xs = xs[(xs >= extent[0]) & (xs <= extent[1])]

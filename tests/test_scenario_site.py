@@ -215,3 +215,17 @@ def test_a_site_at_a_latitude_and_longitude():
     lat, lon = sc.frame.enu_to_geodetic(site.x_m, site.y_m)
     assert float(lat) == pytest.approx(36.58, abs=1e-9) and float(lon) == pytest.approx(-84.25, abs=1e-9)
     assert site.y_m == pytest.approx(-1110.0, abs=2.0)
+
+
+def test_sites_of_one_scenario_share_a_lattice_and_sum_into_one_spline(tmp_path):
+    from gcsplan.site_threat import combine_splines
+
+    ridge_asc(tmp_path)
+    one = on_the_ridge()
+    block = one[one.index("[[threats]]") : one.index("[vehicle]")]
+    two = one.replace(block, block + block.replace("x = 0.0, y = -2000.0", "x = 1234.5, y = -2222.2"))
+    sc = parse(two, tmp_path)
+    assert len(sc.threats.sites) == 2
+    assert len(combine_splines(tuple(s.spline for s in sc.threats.sites))) == 1
+    p = np.stack([np.linspace(-3000.0, 3000.0, 50), np.linspace(-4000.0, 1000.0, 50)])
+    np.testing.assert_allclose(sc.threats.value(p), sum(s.value(p) for s in sc.threats.sites), rtol=1e-12, atol=1e-18)
