@@ -92,7 +92,9 @@ def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]
     point set); the trajectory's figures; the mission's item count, deviation,
     leg clearance and frame; the clearance the autopilot is predicted to keep flying it
     (``predicted_min_clearance_m``, ``predicted_min_clearance_at_m`` along the route,
-    ``predicted_fraction_below_requested``; null when it was planned without a model).
+    ``predicted_fraction_below_requested``; null when it was planned without a model); for each
+    site with line of sight (``sites``), the seconds it sees the flight and its share of ``risk_3d``,
+    judged at the altitude flown.
     """
     from .trajectory import trajectory_summary
 
@@ -126,11 +128,25 @@ def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]
         "predicted_min_clearance_m": None if result.flown is None else round(result.flown.minimum_m, 3),
         "predicted_min_clearance_at_m": None if result.flown is None else round(result.flown.minimum_at_m, 3),
         "predicted_fraction_below_requested": None if result.flown is None else round(result.flown.fraction_below, 4),
+        # Sites with line of sight (issue 15), judged at the altitude flown: seconds seen and risk share.
+        "sites": _site_figures(result),
         "notes": list(result.notes) + list(built.mission.notes),
         "timings_s": {name: round(t, 6) for name, t in _merge(result.timings_s)},
     })
     out["path_xy_m"] = path
     return out
+
+
+def _site_figures(result: MissionPlan) -> list[dict[str, float]]:
+    """Per site with line of sight: where it is (m), how long it sees the flight (s) and its risk share."""
+    sites = result.scenario.threats.sites
+    if not sites:
+        return []
+    from .site_threat import risk_3d_along, visible_time_s
+
+    traj = result.trajectory
+    return [{"x_m": site.x_m, "y_m": site.y_m, "visible_time_s": round(visible_time_s(site, traj.xyz_m, traj.t_s), 3),
+             "risk_3d": risk_3d_along(site, traj.xyz_m, traj.t_s)} for site in sites]
 
 
 def _merge(timings: tuple[tuple[str, float], ...]) -> list[tuple[str, float]]:

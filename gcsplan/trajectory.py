@@ -766,16 +766,30 @@ def constant_speed_times(xyz_m: ArrayLike, speed_m_s: float) -> tuple[NDArray[np
 def risk_along(threats: ThreatField, xyz_m: ArrayLike, speed_m_s: float) -> float:
     """The risk ``J = ∫ f dt`` (dimensionless) of flying the polyline ``xyz_m`` (3, n) metres at ``speed_m_s``.
 
-    ``f`` (per second) depends on ``x, y`` only; ``dt = dl / V`` with ``dl`` the
-    3D arc length.  Simpson's rule on each segment (ends and midpoint).
+    ``dt = dl / V`` with ``dl`` the 3D arc length.  The radial sources' ``f`` (per second)
+    depends on ``x, y`` only: Simpson's rule on each segment (ends and midpoint).  A site with
+    line of sight (:class:`~gcsplan.site_threat.SiteThreat`) is judged at the altitude flown, not
+    at the height its planning field assumes: its law where the sensor sees the point, 0 where
+    the terrain hides it (:func:`~gcsplan.site_threat.risk_3d_along`, the midpoint rule on pieces
+    of its grid step, since that visibility switches on and off).
     """
     xyz = np.asarray(xyz_m, dtype=float)
-    _, length = constant_speed_times(xyz, speed_m_s)
-    xy = xyz[:2]
-    f_nodes = threats.value(xy)
-    f_mid = threats.value(0.5 * (xy[:, :-1] + xy[:, 1:]))
-    per_segment = (f_nodes[:-1] + 4.0 * f_mid + f_nodes[1:]) / 6.0
-    return float(np.dot(per_segment, np.diff(length)) / float(speed_m_s))
+    t, length = constant_speed_times(xyz, speed_m_s)
+    sites = threats.sites
+    radial = threats
+    total = 0.0
+    if sites:
+        from .site_threat import SiteThreat, risk_3d_along
+
+        radial = ThreatField(tuple(s for s in threats.sources if not isinstance(s, SiteThreat)))
+        total = sum(risk_3d_along(site, xyz, t) for site in sites)
+    if len(radial):
+        xy = xyz[:2]
+        f_nodes = radial.value(xy)
+        f_mid = radial.value(0.5 * (xy[:, :-1] + xy[:, 1:]))
+        per_segment = (f_nodes[:-1] + 4.0 * f_mid + f_nodes[1:]) / 6.0
+        total += float(np.dot(per_segment, np.diff(length)) / float(speed_m_s))
+    return float(total)
 
 
 def path_curvature(xy_m: ArrayLike) -> NDArray[np.float64]:

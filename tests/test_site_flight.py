@@ -1,0 +1,77 @@
+"""Sites with line of sight in a whole plan (issue 15): risk_3d and summary.json judge them at the altitude flown."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcsplan import parse_scenario
+from gcsplan.pipeline import plan_mission
+from gcsplan.planner import PlannerOptions
+from gcsplan.site_threat import SiteThreat
+from gcsplan.summary import mission_summary
+from gcsplan.trajectory import risk_along
+
+FLAT_SITE = """\
+name = "site"
+[frame]
+origin = { lat = 36.59, lon = -84.25 }
+units = "km"
+[route]
+start = { x = -3.0, y = 0.0 }
+goal = { x = 3.0, y = 0.0 }
+[[threats]]
+model = "site"
+at = { x = 0.0, y = -2.0 }
+law = "radar"
+a = 0.002
+r0 = 2.0
+sensor_height_m = 10.0
+max_range = 5.0
+[vehicle]
+speed_m_s = [15.0, 25.0]
+flight_time_s = [0.0, 900.0]
+[terrain]
+source = "flat"
+elevation_m = 100.0
+[altitude]
+clearance_m = 40.0
+ceiling_m = 300.0
+"""
+
+
+@pytest.fixture(scope="module")
+def planned():
+    sc = parse_scenario(FLAT_SITE, source="site.toml", base_dir=".")
+    return plan_mission(sc, planner_options=PlannerOptions(sweep_points=0))
+
+
+def test_risk_3d_over_flat_ground_is_the_law_along_the_flight(planned):
+    # Flat ground: the sensor sees every point in range, so the site's risk is its law integrated
+    # along the flight (an independent midpoint sum on a fine split of the trajectory).
+    traj = planned.trajectory
+    (site,) = planned.scenario.threats.sites
+    assert isinstance(site, SiteThreat)
+    xyz, t = traj.xyz_m, traj.t_s
+    k = 20
+    frac = (np.arange(k) + 0.5) / k
+    mid = (xyz[:, :-1, None] + np.diff(xyz, axis=1)[:, :, None] * frac).reshape(3, -1)
+    dt = np.repeat(np.diff(t) / k, k)
+    law = site.rate_at(mid[:2], mid[2])
+    inside = np.hypot(mid[0] - site.x_m, mid[1] - site.y_m) <= site.max_range_m
+    assert np.all(law[inside] > 0)  # seen everywhere in range over flat ground
+    assert traj.risk_3d == pytest.approx(float(np.dot(law, dt)), rel=2e-3)
+    assert risk_along(planned.scenario.threats, xyz, traj.speed_m_s) == traj.risk_3d
+
+
+def test_summary_reports_each_sites_visible_time(planned):
+    summary = mission_summary(planned)
+    (fig,) = summary["sites"]
+    assert (fig["x_m"], fig["y_m"]) == (0.0, -2000.0)
+    traj = planned.trajectory
+    # Seen while within range (5 km of the site): the time the flight spends within it.
+    pts = traj.xyz_m
+    within = np.hypot(pts[0] - 0.0, pts[1] + 2000.0) <= 5000.0
+    t_in = float(np.sum(np.diff(traj.t_s)[within[:-1] & within[1:]]))
+    assert fig["visible_time_s"] == pytest.approx(t_in, abs=2.0)
+    assert fig["risk_3d"] == pytest.approx(traj.risk_3d, rel=1e-9)  # the only threat
