@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
@@ -47,6 +48,7 @@ __all__ = [
 
 # Artist ids (``Artist.get_gid()``) that tests and tools can find the plotted data by.
 GID_CHOSEN_PATH = "chosen-path"
+GID_SITE_SHADOW = "site-shadow"
 GID_SWEEP_MINIMUM = "sweep-minimum"
 GID_TRAJECTORY = "trajectory"
 
@@ -112,7 +114,9 @@ def threat_field_figure(result: MissionPlan) -> Figure:
     """Filled contours of the hazard rate f with the candidate family and the chosen path (Fig. 1).
 
     The chosen path is the line with gid ``"chosen-path"``; its data are ``plan.path_m``
-    in the plotted unit.  Each candidate (the best path of one homotopy class) is a thin
+    in the plotted unit.  A site with line of sight shows its range (a dotted circle) and, hatched,
+    the terrain's shadow: the cells in range it cannot see at its judging height (gid
+    ``"site-shadow-K"`` for site ``K``).  Each candidate (the best path of one homotopy class) is a thin
     line labelled with its class signature and line integral.
     """
     plan = result.plan
@@ -133,6 +137,14 @@ def threat_field_figure(result: MissionPlan) -> Figure:
     sig = f" class {_class_label(chosen.signature)}" if chosen is not None else ""
     ax.plot(plan.path_m[0] / scale, plan.path_m[1] / scale, "-", color="tab:blue", lw=2.5, gid=GID_CHOSEN_PATH,
             label=f"chosen{sig}: ∫f dl = {plan.line_integral:.4g}")
+    for k, site in enumerate(result.scenario.threats.sites):
+        # The terrain's shadow: in range, but hidden from the sensor at the judging height.
+        ax.contourf(site.grid_x_m / scale, site.grid_y_m / scale, site.shadow.astype(float), levels=[0.5, 1.5],
+                    colors="none", hatches=["////"], gid=f"{GID_SITE_SHADOW}-{k}")
+        ax.contour(site.grid_x_m / scale, site.grid_y_m / scale, site.shadow.astype(float), levels=[0.5],
+                   colors="tab:blue", linewidths=0.6, alpha=0.7)
+        ax.add_patch(Circle((site.x_m / scale, site.y_m / scale), site.max_range_m / scale, fill=False, ls=":",
+                            color="tab:blue", lw=1.0, label="site range; hatched: hidden by the terrain" if k == 0 else None))
     centres = result.scenario.threats.centres_m
     if centres.shape[1]:
         ax.plot(centres[0] / scale, centres[1] / scale, "x", color="k", ms=6, label="threat centres")

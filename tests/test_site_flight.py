@@ -75,3 +75,21 @@ def test_summary_reports_each_sites_visible_time(planned):
     t_in = float(np.sum(np.diff(traj.t_s)[within[:-1] & within[1:]]))
     assert fig["visible_time_s"] == pytest.approx(t_in, abs=2.0)
     assert fig["risk_3d"] == pytest.approx(traj.risk_3d, rel=1e-9)  # the only threat
+
+
+def test_the_threat_field_plot_hatches_the_terrains_shadow(tmp_path):
+    # A 160 m ridge at y = -1 km between the site (y = -2 km) and the route: the plot hatches its shadow.
+    from matplotlib.collections import Collection
+    from test_scenario_site import on_the_ridge, ridge_asc
+
+    from gcsplan.plots import GID_SITE_SHADOW, threat_field_figure
+
+    ridge_asc(tmp_path)
+    sc = parse_scenario(on_the_ridge(), source="ridge.toml", base_dir=tmp_path)
+    result = plan_mission(sc, planner_options=PlannerOptions(sweep_points=0))
+    fig = threat_field_figure(result)
+    ax = fig.axes[0]
+    hatched = [c for c in ax.findobj(Collection) if str(c.get_gid() or "").startswith(GID_SITE_SHADOW)]
+    assert hatched and all(list(getattr(c, "hatches", [])) == ["////"] for c in hatched)
+    (site,) = sc.threats.sites
+    assert site.shadow.any()  # the ridge hides part of the range
