@@ -89,6 +89,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         load_scenario,
         parse_scenario,
     )
+    from .site_threat import RadarLaw, SiteThreat, risk_3d_along, visible_time_s
     from .terrain import (
         DelaunayTerrain,
         FlatTerrain,
@@ -167,6 +168,11 @@ _LAZY: dict[str, str] = {
     "FlownClearance": ".flown_clearance",
     "hold_flown_clearance": ".flown_clearance",
     "predict_flown_clearance": ".flown_clearance",
+    # sites with line of sight
+    "SiteThreat": ".site_threat",
+    "RadarLaw": ".site_threat",
+    "visible_time_s": ".site_threat",
+    "risk_3d_along": ".site_threat",
     # rehearsal (SITL)
     "ClearanceMinimum": ".rehearsal",
     "FlownTrack": ".rehearsal",
@@ -385,4 +391,9 @@ __all__ = [
     "FlownClearance",
     "predict_flown_clearance",
     "hold_flown_clearance",
+    # sites with line of sight
+    "SiteThreat",
+    "RadarLaw",
+    "visible_time_s",
+    "risk_3d_along",
 ]

@@ -187,7 +187,7 @@ BAD = [
     ("goal = { x = 3.0, y = 3.0 }", "goal = { x = 3.0, y = 3.0 }\narea = { x_min = -2.0, x_max = 5.0, y_min = -5.0, y_max = 5.0 }",
      "s.toml: route.start: lies outside route.area"),
     ('model = "rational_smooth"', 'model = "cubic"',
-     "s.toml: threats[0].model: must be one of 'gaussian', 'rational', 'modified_rational', 'rational_smooth', got 'cubic'"),
+     "s.toml: threats[0].model: must be one of 'gaussian', 'rational', 'modified_rational', 'rational_smooth', 'site', got 'cubic'"),
     ("b = 1.0", "b = -5.0", "s.toml: threats[0].b: must be > 0, got -5.0"),
     ("b = 1.0", "", "s.toml: threats[0].b: missing"),
     ("b = 1.0", "b = 1.0\nalpha = 3.0", "s.toml: threats[0].alpha: not a parameter of model 'rational_smooth' (it takes a, b, c, d, n)"),
