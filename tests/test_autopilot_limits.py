@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import random
 import struct
 from collections import Counter
@@ -38,7 +39,9 @@ from gcsplan.errors import InfeasibleError, InputError, LinkError, LinkTimeoutEr
 from gcsplan.link.params import decode_param_value, read_parameters
 from gcsplan.scenario import Vehicle, VehicleType
 
-PLANE_PARM = Path(__file__).resolve().parents[1].parent / "shared" / "sitl" / "plane.parm"
+# ArduPilot's plane.parm: the one .ci/run names (GCSPLAN_SITL_DEFAULTS), else next to the repository.
+PLANE_PARM = Path(os.environ.get("GCSPLAN_SITL_DEFAULTS")
+                  or Path(__file__).resolve().parents[1].parent / "shared" / "sitl" / "plane.parm")
 
 REAL32, INT8, INT16, INT32, UINT8 = 9, 2, 4, 6, 1
 
