@@ -408,30 +408,20 @@ def compare_with_scenario(limits: AutopilotLimits, vehicle: Vehicle) -> list[Lim
     """
     _check_plane(vehicle)
     out: list[LimitMismatch] = []
-    if vehicle.speed_min_m_s < limits.airspeed_min_m_s:
-        out.append(LimitMismatch(
-            key="vehicle.speed_m_s[0]", parameter="AIRSPEED_MIN", scenario_value=vehicle.speed_min_m_s,
-            autopilot_value=limits.airspeed_min_m_s,
-            message=f"vehicle.speed_m_s[0] {vehicle.speed_min_m_s:g} m/s is below the autopilot's AIRSPEED_MIN "
-                    f"{limits.airspeed_min_m_s:g} m/s{_whence(limits, 'AIRSPEED_MIN')}"))
-    if vehicle.speed_max_m_s > limits.airspeed_max_m_s:
-        out.append(LimitMismatch(
-            key="vehicle.speed_m_s[1]", parameter="AIRSPEED_MAX", scenario_value=vehicle.speed_max_m_s,
-            autopilot_value=limits.airspeed_max_m_s,
-            message=f"vehicle.speed_m_s[1] {vehicle.speed_max_m_s:g} m/s is above the autopilot's AIRSPEED_MAX "
-                    f"{limits.airspeed_max_m_s:g} m/s{_whence(limits, 'AIRSPEED_MAX')}"))
-    if vehicle.max_climb_m_s > limits.climb_max_m_s:
-        out.append(LimitMismatch(
-            key="vehicle.max_climb_m_s", parameter="TECS_CLMB_MAX", scenario_value=vehicle.max_climb_m_s,
-            autopilot_value=limits.climb_max_m_s,
-            message=f"vehicle.max_climb_m_s {vehicle.max_climb_m_s:g} m/s is above the autopilot's TECS_CLMB_MAX "
-                    f"{limits.climb_max_m_s:g} m/s{_whence(limits, 'TECS_CLMB_MAX')}"))
-    if vehicle.max_descent_m_s > limits.sink_max_m_s:
-        out.append(LimitMismatch(
-            key="vehicle.max_descent_m_s", parameter="TECS_SINK_MAX", scenario_value=vehicle.max_descent_m_s,
-            autopilot_value=limits.sink_max_m_s,
-            message=f"vehicle.max_descent_m_s {vehicle.max_descent_m_s:g} m/s is above the autopilot's TECS_SINK_MAX "
-                    f"{limits.sink_max_m_s:g} m/s{_whence(limits, 'TECS_SINK_MAX')}"))
+    # (scenario key, its value, parameter, the autopilot's value, True when the scenario's must not be lower)
+    bounds = (
+        ("vehicle.speed_m_s[0]", vehicle.speed_min_m_s, "AIRSPEED_MIN", limits.airspeed_min_m_s, True),
+        ("vehicle.speed_m_s[1]", vehicle.speed_max_m_s, "AIRSPEED_MAX", limits.airspeed_max_m_s, False),
+        ("vehicle.max_climb_m_s", vehicle.max_climb_m_s, "TECS_CLMB_MAX", limits.climb_max_m_s, False),
+        ("vehicle.max_descent_m_s", vehicle.max_descent_m_s, "TECS_SINK_MAX", limits.sink_max_m_s, False),
+    )
+    for key, value, parameter, bound, is_minimum in bounds:
+        if (value < bound) if is_minimum else (value > bound):
+            side = "below" if is_minimum else "above"
+            out.append(LimitMismatch(
+                key=key, parameter=parameter, scenario_value=value, autopilot_value=bound,
+                message=f"{key} {value:g} m/s is {side} the autopilot's {parameter} {bound:g} m/s"
+                        f"{_whence(limits, parameter)}"))
     bank = vehicle.max_bank_deg
     if bank is None or bank > limits.roll_limit_deg:
         radius = limits.turn_radius_m(vehicle.speed_max_m_s)

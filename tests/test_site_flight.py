@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_scenario_site import SITE  # a radar 2 km south of a 6 km route over flat ground
 
 from gcsplan import parse_scenario
 from gcsplan.pipeline import plan_mission
@@ -12,37 +13,10 @@ from gcsplan.site_threat import SiteThreat
 from gcsplan.summary import mission_summary
 from gcsplan.trajectory import risk_along
 
-FLAT_SITE = """\
-name = "site"
-[frame]
-origin = { lat = 36.59, lon = -84.25 }
-units = "km"
-[route]
-start = { x = -3.0, y = 0.0 }
-goal = { x = 3.0, y = 0.0 }
-[[threats]]
-model = "site"
-at = { x = 0.0, y = -2.0 }
-law = "radar"
-a = 0.002
-r0 = 2.0
-sensor_height_m = 10.0
-max_range = 5.0
-[vehicle]
-speed_m_s = [15.0, 25.0]
-flight_time_s = [0.0, 900.0]
-[terrain]
-source = "flat"
-elevation_m = 100.0
-[altitude]
-clearance_m = 40.0
-ceiling_m = 300.0
-"""
-
 
 @pytest.fixture(scope="module")
 def planned():
-    sc = parse_scenario(FLAT_SITE, source="site.toml", base_dir=".")
+    sc = parse_scenario(SITE, source="site.toml", base_dir=".")
     return plan_mission(sc, planner_options=PlannerOptions(sweep_points=0))
 
 
