@@ -904,6 +904,19 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(sigterm, before)
 
 
+def run() -> None:
+    """The ``gcsplan`` program (console script and ``python -m gcsplan``): :func:`main`, then exit with its status.
+
+    Once ``main`` has returned, the outputs are in place and the status is decided: a Ctrl-C or
+    SIGTERM arriving while the interpreter shuts down is ignored instead of killing a finished
+    command (which would report a complete, successful run as interrupted).
+    """
+    status = main()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
+    sys.exit(status)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``gcsplan`` with ``argv`` (default: ``sys.argv[1:]``) and return the exit status (see the module docstring)."""
     parser = build_parser()
