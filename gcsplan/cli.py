@@ -392,7 +392,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     out = _output_dir(args.out, "--out")
-    result = _run_pipeline(default_scenario_path(), args)
+    result = _run_pipeline(site_scenario_path() if args.site else default_scenario_path(), args)
     stages = _Stages(args.verbose)
     with _writing_outputs(out) as outputs:
         written = _write_outputs(result, outputs, not args.no_plot)
@@ -404,6 +404,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def default_scenario_path() -> Path:
     """The embedded default scenario (``gcsplan/data/demo.toml``) that ``gcsplan demo`` plans."""
     return Path(__file__).resolve().parent / "data" / "demo.toml"
+
+
+def site_scenario_path() -> Path:
+    """The embedded scenario with a line-of-sight site (``gcsplan/data/demo-site.toml``), ``gcsplan demo --site``."""
+    return Path(__file__).resolve().parent / "data" / "demo-site.toml"
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -824,6 +829,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="run the whole pipeline on the embedded default scenario")
     p.add_argument("--out", metavar="DIR", default="gcsplan-demo", help="output directory (default: gcsplan-demo)")
     p.add_argument("--no-plot", action="store_true", help="do not write the plots and report.html")
+    p.add_argument("--site", action="store_true",
+                   help="plan the embedded scenario with a radar behind the ridges (a line-of-sight site) instead")
     _autopilot_arguments(p)
     _common(p)
     p.set_defaults(func=_cmd_demo)
