@@ -49,6 +49,7 @@ __all__ = [
 # Artist ids (``Artist.get_gid()``) that tests and tools can find the plotted data by.
 GID_CHOSEN_PATH = "chosen-path"
 GID_SITE_SHADOW = "site-shadow"
+GID_SITES = "sites"
 GID_SWEEP_MINIMUM = "sweep-minimum"
 GID_TRAJECTORY = "trajectory"
 
@@ -116,7 +117,8 @@ def threat_field_figure(result: MissionPlan) -> Figure:
     The chosen path is the line with gid ``"chosen-path"``; its data are ``plan.path_m``
     in the plotted unit.  A site with line of sight shows its range (a dotted circle) and, hatched,
     the terrain's shadow: the cells in range it cannot see at its judging height (gid
-    ``"site-shadow-K"`` for site ``K``).  Each candidate (the best path of one homotopy class) is a thin
+    ``"site-shadow-K"`` for site ``K``), and the sites are white triangles (gid ``"sites"``).
+    Each candidate (the best path of one homotopy class) is a thin
     line labelled with its class signature and line integral.
     """
     plan = result.plan
@@ -148,6 +150,10 @@ def threat_field_figure(result: MissionPlan) -> Figure:
     centres = result.scenario.threats.centres_m
     if centres.shape[1]:
         ax.plot(centres[0] / scale, centres[1] / scale, "x", color="k", ms=6, label="threat centres")
+    sites = result.scenario.threats.sites
+    if sites:
+        ax.plot([s.x_m / scale for s in sites], [s.y_m / scale for s in sites], "^", color="white", mec="k", ms=10,
+                gid=GID_SITES, label="sites with line of sight")
     a, b = plan.problem.start_m, plan.problem.goal_m
     ax.plot([a[0] / scale], [a[1] / scale], "o", color="tab:green", ms=9, mec="k", label="start A")
     ax.plot([b[0] / scale], [b[1] / scale], "s", color="tab:red", ms=9, mec="k", label="goal B")
