@@ -1,6 +1,7 @@
 """``report.html``: one self-contained page about a pipeline run (plots inlined as base64 PNG).
 
-:func:`report_html` builds the page as a string (no I/O): the summary table, the plots, the
+:func:`report_html` builds the page as a string (no I/O): the summary table, the figures of
+each line-of-sight site (:func:`site_rows`: the time it sees the flight, its risk share), the plots, the
 sweep table (the seed's Fig. 2 as numbers), the risk for each admissible speed (the seed's
 V = 2 / V = 4 comparison), the validation result and the mission table.  :func:`write_report`
 writes it atomically.  Every text that reaches the page goes through :func:`html.escape`.
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
     from .mission.validate import Violation
     from .pipeline import MissionPlan
 
-__all__ = ["PLOT_CAPTIONS", "fmt", "summary_rows", "report_html", "write_report"]
+__all__ = ["PLOT_CAPTIONS", "fmt", "summary_rows", "site_rows", "report_html", "write_report"]
 
 # Captions of the plots, by file name (the names :func:`gcsplan.plots.write_plots` writes).
 PLOT_CAPTIONS: dict[str, str] = {
@@ -164,6 +165,51 @@ def _mission_section(result: MissionPlan) -> str:
     return f"<h2>Mission</h2>\n{table}"
 
 
+def site_rows(result: MissionPlan) -> tuple[tuple[str, ...], ...]:
+    """Per site with line of sight, the report's row (figures as :func:`fmt` prints them).
+
+    Site number, latitude and longitude (degrees), sensor height and judging height (metres
+    above the terrain), range (metres), the seconds the site sees the flight judged at the
+    altitude flown (:func:`gcsplan.site_threat.visible_time_s`) and that time's share of the
+    flight, the site's share of ``risk_3d`` (:func:`gcsplan.site_threat.risk_3d_along`) and of
+    the whole ``risk_3d`` in percent, and the 2D plan's risk from the site's softened planning
+    field along the planned path (``∫ f dl / V``).  Empty without sites.
+    """
+    sites = result.scenario.threats.sites
+    if not sites:
+        return ()
+    from .planner import line_integral_of_polyline
+    from .site_threat import risk_3d_along, visible_time_s
+    from .threats import ThreatField
+
+    traj, plan = result.trajectory, result.plan
+    flight_s = traj.flight_time_s
+    rows = []
+    for k, site in enumerate(sites):
+        seen_s = visible_time_s(site, traj.xyz_m, traj.t_s)
+        risk = risk_3d_along(site, traj.xyz_m, traj.t_s)
+        planned = line_integral_of_polyline(ThreatField((site,)), plan.path_m) / plan.speed_m_s
+        lat, lon = result.scenario.frame.enu_to_geodetic(site.x_m, site.y_m)
+        share = 100.0 * risk / traj.risk_3d if traj.risk_3d > 0 else math.nan
+        rows.append((str(k), f"{float(lat):.7f}", f"{float(lon):.7f}", fmt(site.sensor_height_m), fmt(site.target_height_m),
+                     fmt(site.max_range_m), fmt(seen_s), fmt(100.0 * seen_s / flight_s if flight_s > 0 else math.nan),
+                     fmt(risk), fmt(share), fmt(planned)))
+    return tuple(rows)
+
+
+def _sites_section(result: MissionPlan) -> str:
+    rows = site_rows(result)
+    if not rows:
+        return ""
+    table = _table(("site", "lat (deg)", "lon (deg)", "sensor (m above terrain)", "judged at (m above terrain)",
+                    "range (m)", "visible (s)", "visible (% of flight)", "risk_3d share", "of risk_3d (%)",
+                    "2D plan risk (softened field)"), rows, cls="sites")
+    return ("<h2>Sites with line of sight</h2>\n<p>Each site sees the flight only where the line of sight from its "
+            "sensor clears the terrain, judged at the altitude flown (the trajectory climbs above the planning "
+            "height where the limits force it); the 2D plan used each site's softened viewshed at the judging "
+            f"height.</p>\n{table}")
+
+
 def _plots_section(images: dict[str, bytes]) -> str:
     out = ["<h2>Plots</h2>"]
     for name, data in images.items():
@@ -197,6 +243,7 @@ def report_html(result: MissionPlan, images: dict[str, bytes] | None = None, *,
         f"<p>Scenario {_e(result.scenario.source)}.</p>",
         "<h2>Summary</h2>",
         _table(("quantity", "value"), summary_rows(result), text_columns=(0,), cls="summary"),
+        _sites_section(result),
     ]
     notes = list(result.notes) + list(result.built.mission.notes)
     if notes:

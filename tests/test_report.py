@@ -125,6 +125,14 @@ def test_no_images_no_plots_section(seed):
     assert "<img" not in page and "<h2>Plots</h2>" not in page
 
 
+def test_no_sites_no_sites_section(seed, page):
+    # The seed's threats are radial fields: no line-of-sight site, no sites table (tests/test_demo_site.py has one).
+    from gcsplan.report import site_rows
+
+    assert site_rows(seed) == ()
+    assert "Sites with line of sight" not in page and "sites" not in _parse(page).tables
+
+
 def test_mission_table_has_one_row_per_item(seed, page):
     rows = _parse(page).tables["mission"]
     mission = seed.built.mission
