@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
+import statistics
 import sys
 import tempfile
 import time
@@ -181,15 +183,23 @@ def bench_sitl(sizes, repeats: int) -> None:
                      f"floor {0.02 * n:.2f} s upload (20 ms/item); upload/floor {best_up / (0.02 * n):.2f}")
 
 
-def _lossy_runs(peer: str, link, holds, n: int, runs: int, loss: float) -> None:
-    """``runs`` uploads with ``--verify`` of new ``n``-item missions; each success checked with ``holds``."""
-    times, failures, false_successes = [], [], 0
+def _lossy_runs(peer: str, link, holds, n: int, runs: int, loss: float, options: LinkOptions = OPTIONS,
+                progress: bool = False) -> None:
+    """``runs`` uploads with ``--verify`` of new ``n``-item missions; each success checked with ``holds``.
+
+    Prints the runs that succeeded, the median of the whole (upload + verify) and of each part
+    (seconds, wall clock), the worst, the false successes and up to three failures; ``progress``
+    also prints each run.
+    """
+    times, uploads, verifies, failures, false_successes = [], [], [], [], 0
     for run in range(runs):
         mission = _plane_mission(n, 1000 + run)
         t0 = time.perf_counter()
+        t1 = math.nan
         try:
-            result = gcsplan.upload_mission(link, mission, OPTIONS)
-            check = gcsplan.verify_mission(link, mission, OPTIONS, opaque_id=result.opaque_id)
+            result = gcsplan.upload_mission(link, mission, options)
+            t1 = time.perf_counter()
+            check = gcsplan.verify_mission(link, mission, options, opaque_id=result.opaque_id)
         except gcsplan.LinkError as exc:
             failures.append(f"{time.perf_counter() - t0:.0f} s: {exc}")
             continue
@@ -200,15 +210,22 @@ def _lossy_runs(peer: str, link, holds, n: int, runs: int, loss: float) -> None:
         if not holds(mission):
             false_successes += 1
         times.append(elapsed)
-    times.sort()
-    median = f"median {times[len(times) // 2]:.1f} s, worst {times[-1]:.1f} s" if times else "no success"
+        uploads.append(t1 - t0)
+        verifies.append(elapsed - (t1 - t0))
+        if progress:
+            print(f"{peer} run {run + 1}/{runs}: upload {t1 - t0:.1f} s, verify {elapsed - (t1 - t0):.1f} s", flush=True)
+    if times:
+        median = (f"median {statistics.median(times):.1f} s (upload {statistics.median(uploads):.1f} s, "
+                  f"verify {statistics.median(verifies):.1f} s), worst {max(times):.1f} s")
+    else:
+        median = "no success"
     print(f"{peer:<16} {n:>5}  {len(times)}/{runs} succeeded at {loss:.0%} loss each way, {median}, "
-          f"{false_successes} false successes")
+          f"{false_successes} false successes", flush=True)
     for failure in failures[:3]:
-        print(f"{'':<23}failed after {failure[:200]}")
+        print(f"{'':<23}failed after {failure[:200]}", flush=True)
 
 
-def bench_lossy_mavsdk(n: int, runs: int, loss: float) -> None:
+def bench_lossy_mavsdk(n: int, runs: int, loss: float, options: LinkOptions = OPTIONS, progress: bool = False) -> None:
     """MAVSDK's mission server behind the lossy proxy (gcsplan upload with verify)."""
     reason = mavsdk_unavailable_reason()
     if reason:
@@ -224,10 +241,10 @@ def bench_lossy_mavsdk(n: int, runs: int, loss: float) -> None:
             return [(it[0], it[9], it[10]) for it in items] == [
                 (it.seq, round(it.lat_deg * 1e7), round(it.lon_deg * 1e7)) for it in mission.items]
 
-        _lossy_runs("lossy-mavsdk", link, holds, n, runs, loss)
+        _lossy_runs("lossy-mavsdk", link, holds, n, runs, loss, options, progress)
 
 
-def bench_lossy_sitl(n: int, runs: int, loss: float) -> None:
+def bench_lossy_sitl(n: int, runs: int, loss: float, options: LinkOptions = OPTIONS, progress: bool = False) -> None:
     """ArduPlane SITL behind the lossy proxy; each success re-checked by a loss-free download."""
     gcs_port = free_udp_port()
     with LossyUdpProxy(("127.0.0.1", gcs_port), loss=0.0, seed=2) as proxy, _arduplane(proxy.front_port) as sitl:
@@ -245,7 +262,7 @@ def bench_lossy_sitl(n: int, runs: int, loss: float) -> None:
                     proxy.loss.update({"to back": loss, "to front": loss})
 
             proxy.loss.update({"to back": loss, "to front": loss})
-            _lossy_runs("lossy-arduplane", link, holds, n, runs, loss)
+            _lossy_runs("lossy-arduplane", link, holds, n, runs, loss, options, progress)
 
 
 def main() -> None:

@@ -11,7 +11,7 @@ Not part of the gcsplan package: tests import it from the repository root.
 """
 
 from .links import SimulatedLink, UdpVehicle, free_udp_port
-from .vehicle import ARDUPILOT, ARDUPILOT_NO_TERRAIN, PX4, FakeVehicle, Fault, Profile, WireItem
+from .vehicle import ARDUPILOT, ARDUPILOT_NO_TERRAIN, PX4, UNCHECKED_SEQ, FakeVehicle, Fault, Profile, WireItem
 
 __all__ = [
     "FakeVehicle",
@@ -21,6 +21,7 @@ __all__ = [
     "ARDUPILOT",
     "ARDUPILOT_NO_TERRAIN",
     "PX4",
+    "UNCHECKED_SEQ",
     "SimulatedLink",
     "UdpVehicle",
     "free_udp_port",

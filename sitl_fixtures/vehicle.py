@@ -138,6 +138,7 @@ class Profile:
     answers_home: bool = True          # answer MAV_CMD_REQUEST_MESSAGE(HOME_POSITION) / GET_HOME_POSITION
     home: tuple = (-353632621, 1491652374, 584.0)  # lat, lon (1e-7 deg), alt m AMSL
     heartbeat_s: float = 1.0
+    stores_unrequested: bool = False   # an item it did not request fills the place it waits for (MAVSDK before 2026-07)
 
 
 # Measured on ArduPlane 4.7 SITL (../shared/sitl/README.md): capacity 655 items including home;
@@ -155,6 +156,11 @@ PX4 = Profile(
     invalid_sequence_ack=False, atomic=True, frames=frozenset({0, 3, 5, 6}), positionless_frame_2=True,
     deprecated_requests=False, reack_last_item=True, opaque_ids=True, altitude_cm=False,
 )
+# MAVSDK's MissionRawServer before its commit fa747adf (2026-07-15) appended every MISSION_ITEM_INT
+# it received, whatever its seq: an item it did not request took the place of the one it waited for.
+# A generic autopilot (MAV_AUTOPILOT 0), re-requesting every 0.5 s, leaving after 5 requests.
+UNCHECKED_SEQ = replace(PX4, name="unchecked-seq", autopilot=0, rerequest_s=0.5, abort_s=2.5, reack_last_item=False,
+                        opaque_ids=False, stores_unrequested=True)
 
 
 class Fault(Enum):
@@ -576,7 +582,10 @@ class FakeVehicle:
         mocklink = bool(self.faults & _MOCKLINK_INDEX_FAULTS)
         if not mocklink and item.seq != up.current():
             self.stats["unexpected items"] += 1
-            return [self._ack(partner, INVALID_SEQUENCE, up.mission_type)] if p.invalid_sequence_ack else []
+            if not p.stores_unrequested:
+                return [self._ack(partner, INVALID_SEQUENCE, up.mission_type)] if p.invalid_sequence_ack else []
+            self.log.append(f"{now:.3f} item {item.seq} stored in the place of item {up.current()} (unchecked seq)")
+            item = replace(item, seq=up.current())
         result = self._check_item(item)
         if result != ACCEPTED:
             self._upload = None

@@ -8,10 +8,12 @@ every success leaves exactly the intended mission on board.  MAVSDK's own lossy 
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 import gcsplan
-from sitl_fixtures import ARDUPILOT, PX4, FakeVehicle, SimulatedLink
+from sitl_fixtures import ARDUPILOT, PX4, UNCHECKED_SEQ, FakeVehicle, SimulatedLink
 from sitl_fixtures.missions import expected_wire, sample_mission, wire_keys
 
 UP_S = 60.0  # the fake booted a minute before the link: its mission store is ready
@@ -46,10 +48,34 @@ def test_200_items_with_10_percent_loss_each_way_succeed_in_99_of_100_seeded_run
     ok = [r for status, r, _ in outcomes if status == "ok"]
     failures = [r for status, r, _ in outcomes if status == "failed"]
     assert len(ok) >= 99, failures
-    # the link really was lossy, and the losses were recovered by repeats or (ArduPilot) items pushed unasked
+    # the link really was lossy, and the losses were recovered by repeats or items pushed unasked
     assert sum(r.requests + 2 * r.pushes for r in ok) > 1.1 * 200 * len(ok)
-    assert (sum(r.pushes for r in ok) > 0) == (name == "ardupilot")
+    assert sum(r.pushes for r in ok) > 0
     assert max(r.requests / (r.item_count * r.attempts) for r in ok) < 1.6
+
+
+def test_items_pushed_to_a_server_that_stores_them_anywhere_never_give_a_false_success():
+    # MAVSDK's server before July 2026 took an item it did not request in the place of the one it
+    # waited for: a push there can leave a wrong mission.  gcsplan reads back after pushing to any
+    # autopilot but ArduPilot and PX4, and uploads again without pushing when the read-back differs.
+    outcomes = _uploads(UNCHECKED_SEQ, 200, range(30), loss=0.10)  # _uploads checks every success's mission
+    ok = [r for status, r, _ in outcomes if status == "ok"]
+    # (a few end in a refusal such as an early ACCEPTED: failures, never a false success)
+    assert len(ok) >= 25, [r for status, r, _ in outcomes if status == "failed"]
+    corrupted = [v for status, _, v in outcomes if any("unchecked seq" in line for line in v.log)]
+    assert corrupted  # pushes really did store items in the wrong place
+    again = [r for r in ok if any("uploading again without pushing" in note for note in r.notes)]
+    assert again and all(r.attempts >= 2 for r in again)
+
+
+def test_items_pushed_to_a_generic_autopilot_are_confirmed_by_reading_back():
+    checks_seq = dataclasses.replace(PX4, name="generic", autopilot=0)  # MAVSDK's server since July 2026
+    outcomes = _uploads(checks_seq, 200, range(10), loss=0.10)
+    ok = [r for status, r, _ in outcomes if status == "ok"]
+    assert len(ok) >= 9
+    assert all(r.attempts == 1 for r in ok)
+    assert all(r.notes[-1].endswith("items sent unasked; the mission read back is the one uploaded")
+               for r in ok if r.pushes)
 
 
 @pytest.mark.parametrize("name", PROFILES)

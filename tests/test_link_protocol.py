@@ -217,20 +217,32 @@ def test_upload_fails_naming_the_cause(name, fault):
     profile = PROFILES[name]
     vehicle = _vehicle(profile, fault)
     cls, message = UPLOAD_FAILURES[fault]
-    if fault is Fault.NO_REQUEST_AFTER_ITEM_0 and profile.atomic:
-        # PX4 still holds the silenced transfer when gcsplan starts again: "busy" is its answer
-        cls, message = LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1) (attempt 2 of 3)"
-    if fault is Fault.NO_REQUEST_AFTER_ITEM_0 and not profile.atomic:
-        # ArduPilot checks the sequence, so gcsplan pushes item 1 unasked; this vehicle takes it and goes on
+    if fault is Fault.NO_REQUEST_AFTER_ITEM_0:
+        # ArduPilot and PX4 check the sequence, so gcsplan pushes item 1 unasked; the vehicle takes it and goes on
         result, _ = _upload(vehicle, sample_mission(10, _flavour(profile)))
         _assert_holds_exactly(vehicle, sample_mission(10, _flavour(profile)))
-        assert result.attempts == 1
+        assert result.attempts == 1 and result.pushes >= 1
         return
     with pytest.raises(cls) as err:
         _upload(vehicle, sample_mission(10, _flavour(profile)))
     assert str(err.value) == message
     if fault is not Fault.EARLY_ACCEPT_AFTER_ITEM_3 and not fault.name.endswith("WRONG_SEQ"):
         _assert_unchanged_if_atomic(vehicle, profile)
+
+
+@pytest.mark.parametrize("name", PROFILES)
+def test_a_vehicle_that_stops_requesting_fails_when_items_are_not_pushed(name):
+    profile = PROFILES[name]
+    vehicle = _vehicle(profile, Fault.NO_REQUEST_AFTER_ITEM_0)
+    if profile.atomic:
+        # PX4 still holds the silenced transfer when gcsplan starts again: "busy" is its answer
+        cls, message = LinkError, "upload: vehicle refused MISSION_COUNT 10: MAV_MISSION_ERROR (1) (attempt 2 of 3)"
+    else:
+        cls, message = UPLOAD_FAILURES[Fault.NO_REQUEST_AFTER_ITEM_0]
+    with pytest.raises(cls) as err:
+        _upload(vehicle, sample_mission(10, _flavour(profile)), LinkOptions(push_items=False))
+    assert str(err.value) == message
+    _assert_unchanged_if_atomic(vehicle, profile)
 
 
 @pytest.mark.parametrize("name", PROFILES)
@@ -252,7 +264,8 @@ def test_repeated_items_are_paced_whatever_the_timeout():
     vehicle = _vehicle(PX4, Fault.NO_REQUEST_AFTER_ITEM_0)
     link = SimulatedLink(vehicle)
     with pytest.raises(LinkTimeoutError):
-        gcsplan.upload_mission(link, sample_mission(10, "px4"), LinkOptions(timeout_s=0.2, retries=3, restarts=0))
+        gcsplan.upload_mission(link, sample_mission(10, "px4"),
+                               LinkOptions(timeout_s=0.2, retries=3, restarts=0, push_items=False))
     assert link.sent.count("MISSION_ITEM_INT") == 1 + 3 and link.clock() >= 0.2 + 3 * 1.5
 
 

@@ -94,7 +94,7 @@ def test_lossy_udp_upload_succeeds():
         with gcsplan.open_connection(vehicle.url, LinkOptions(heartbeat_timeout_s=5.0)) as link:
             result = gcsplan.upload_mission(link, mission)
         assert wire_keys(vehicle.holds(0)) == wire_keys(expected_wire(mission))
-    assert result.requests > 40
+    assert result.requests + 2 * result.pushes > 40  # the losses were recovered by repeats or pushed items
 
 
 # -- signing ------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ one transfer and closed.  To upload and verify over one link, open it once::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable, Iterator
@@ -61,6 +62,7 @@ def _check_type(where: str, mission_type: object, allowed: tuple[int, ...]) -> i
 
 
 _FLOAT32_MAX = 3.4028234663852886e38
+_CHECKS_SEQUENCE = frozenset({3, 12})  # MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4
 _INT32 = (-(2**31), 2**31 - 1)
 _UINT_FIELDS = (("frame", 255), ("command", 65535), ("current", 255), ("autocontinue", 255))
 
@@ -152,26 +154,57 @@ def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
     """Upload; when the end is ambiguous (no final ACK), read the mission back before uploading again.
 
     A lost final ACK costs a read-back instead of a whole second upload (MAVSDK ignores a
-    repeated last item, ArduPilot answers it with MAV_MISSION_ERROR).  Attempts, read-backs
-    included, are bounded by ``options.restarts``.
+    repeated last item, ArduPilot answers it with MAV_MISSION_ERROR).  An upload in which
+    items were pushed unasked (``options.push_items``) to a vehicle other than ArduPilot is
+    also read back: success only if the vehicle holds exactly the mission, else it is uploaded
+    again without pushing.  Attempts, read-backs included, are bounded by ``options.restarts``.
     """
     first_attempt = 1
+    push = options.push_items
+    # ArduPilot (measured on SITL) and PX4 (mavlink_mission.cpp) ignore an item they did not request
+    checks_seq = int(getattr(link, "target_autopilot", 0)) in _CHECKS_SEQUENCE
+    notes: tuple[str, ...] = ()
     while True:
         machine = UploadMachine(mission.items, mav=link.mav, target_system=link.target_system,
                                 target_component=link.target_component, mission_type=mission.mission_type,
-                                options=options, progress=progress, first_attempt=first_attempt,
-                                nudge=autopilot_of(link) is Autopilot.ARDUPILOT)
+                                options=options, progress=progress, first_attempt=first_attempt, nudge=push)
         try:
-            return drive(link, machine)
+            result = drive(link, machine)
+            if not machine.unasked_items or checks_seq:
+                return dataclasses.replace(result, notes=notes + result.notes) if notes else result
+            # Items went unasked (pushed, or repeated after a timeout) to a vehicle that may store an
+            # item it did not request in the wrong place: success only if it holds exactly the mission.
+            opaque_id, why = _read_back(link, mission, options)
+            if opaque_id is not None:
+                note = f"{machine.unasked_items} items sent unasked; the mission read back is the one uploaded"
+                return dataclasses.replace(result, notes=notes + result.notes + (note,),
+                                           elapsed_s=link.clock() - machine.started_at)
+            if machine.attempt > options.restarts:
+                of = f" (attempt {machine.attempt} of {options.restarts + 1})" if machine.attempt > 1 else ""
+                raise LinkError(f"upload: {machine.unasked_items} items were sent unasked and the read-back failed: "
+                                f"{why}{of}")
+            notes += (f"attempt {machine.attempt}: items were sent unasked and the read-back failed "
+                      f"({why}); uploading again without pushing"),
+            push = False
+            first_attempt = machine.attempt + 1
         except LinkError as exc:
             if not machine.unsettled:
-                raise
+                if not (machine.pushes and not checks_seq and push and machine.attempt <= options.restarts):
+                    raise
+                # the pushed items may be what went wrong (an early ACCEPTED, a refusal): once more without
+                notes += (f"attempt {machine.attempt}: {str(exc).removeprefix('upload: ')} after items were pushed "
+                          f"unasked; uploading again without pushing"),
+                push = False
+                first_attempt = machine.attempt + 1
+                continue
             opaque_id, why = _read_back(link, mission, options)
             if opaque_id is not None:
                 return machine.settle(link.clock(), opaque_id, f"attempt {machine.attempt}: {str(exc).removeprefix('upload: ')}; "
                                                                f"the mission read back is the one uploaded")
             if machine.attempt > options.restarts:
                 raise type(exc)(f"{exc}; read back: {why}") from None
+            if machine.pushes and not checks_seq:
+                push = False  # the pushed items may be what the vehicle holds wrongly
             first_attempt = machine.attempt + 1
 
 

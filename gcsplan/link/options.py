@@ -51,6 +51,16 @@ class LinkOptions:
     longest wait for an item during a download (after three items the wait follows the
     measured round trip, 3x the slowest of the last 20, at least 0.05 s); each wait is
     repeated ``retries`` (5) times, resending what was last sent, before the transfer fails.
+    ``push_items`` (True): when the vehicle's next request does not come within a few measured
+    round trips (RFC 6298's ``srtt + 4 rttvar``, at least 0.05 s), send the last item and the
+    next one unasked, so a lost request or item costs a few round trips instead of the
+    vehicle's own re-request timer (ArduPilot 1 s, MAVSDK 0.5 s).  Only a vehicle that
+    ignores items it did not request takes this safely: ArduPilot does (checked on SITL), so
+    does PX4 (its ``mavlink_mission.cpp``) and MAVSDK's server since July 2026; for any other
+    autopilot (MAV_AUTOPILOT_GENERIC, as MAVSDK's server says) an upload in which items were pushed is reported only after reading
+    the mission back, and if the vehicle does not hold it exactly (a server that stores
+    unrequested items, as MAVSDK's did before July 2026), it is uploaded again without
+    pushing.  False never pushes.
     ``restarts`` (2): whole uploads started again when the vehicle left the transfer (two
     timeouts without a request, or an error in reply to a repeated item, as after a
     reboot), read-backs that settle an upload whose final ACK did not come (the mission on
@@ -74,6 +84,7 @@ class LinkOptions:
     retries: int = 5
     restarts: int = 2
     boot_wait_s: float = 15.0
+    push_items: bool = True
     heartbeat_timeout_s: float = 5.0
     heartbeat_interval_s: float = 1.0
     target_system: int | None = None
@@ -86,6 +97,8 @@ class LinkOptions:
     def __post_init__(self) -> None:
         for name in ("timeout_s", "item_timeout_s", "heartbeat_timeout_s", "heartbeat_interval_s", "boot_wait_s"):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        if not isinstance(self.push_items, bool):
+            raise LinkOptionError("push_items", "must be True or False", self.push_items)
         _count("retries", self.retries, 0, 100)
         _count("restarts", self.restarts, 0, 100)
         _count("source_system", self.source_system, 1, 255)

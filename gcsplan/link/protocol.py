@@ -60,6 +60,7 @@ from ..scenario import Autopilot
 from .codec import MissionResult, item_to_message, message_to_item, opaque_id_of, result_name
 from .connection import Connection
 from .options import LinkOptions
+from .timing import RetransmitTimer
 
 __all__ = [
     "UploadResult",
@@ -99,10 +100,8 @@ _ABANDONED_AFTER_TIMEOUTS = 2
 # A repeated item is never sent sooner than this after the last one (seconds).
 _MIN_ITEM_RESEND_S = 1.5
 # Download: item waits follow the measured round trip once this many were seen, over the last window.
-_ROUND_TRIPS_BEFORE_ADAPTING = 3
-_ROUND_TRIP_WINDOW = 20
-_MIN_ITEM_WAIT_S = 0.05
-_MIN_NUDGE_S = 0.08
+_MIN_ITEM_WAIT_S = 0.03
+_MIN_NUDGE_S = 0.05
 _MAX_PUSHES = 3  # per item
 
 
@@ -359,11 +358,12 @@ class UploadMachine(_Machine[UploadResult]):
         self.unsettled = False
         self.nudge = nudge  # push items unasked after a few silent round trips (sequence-checking vehicles only)
         self.pushes = 0
+        self.unasked_items = 0  # items sent without a request for them: pushes and repeats after a timeout
         self._nudge_at: float | None = None
         self._nudged: Counter[int] = Counter()
         self._pushed: set[int] = set()
         self._sent_at: float | None = None
-        self._round_trips: list[float] = []
+        self.rto = RetransmitTimer(initial_s=options.timeout_s / 2, floor_s=_MIN_NUDGE_S, ceiling_s=options.timeout_s / 2)
         self.requests = 0
         self.ignored_acks = 0
         self.notes: list[str] = []
@@ -464,7 +464,7 @@ class UploadMachine(_Machine[UploadResult]):
             # a sequence-checking vehicle only moves on to seq once it stored seq - 1: the pushed copy was taken
             self._requested.add(seq - 1)
         if seq == (self._last_sent or 0) + 1 and self._solicited and self._sent_at is not None:
-            self._round_trips.append(now - self._sent_at)
+            self.rto.sample(now - self._sent_at)
         if seq not in self._requested:
             self._requested.add(seq)
             if self.progress is not None:
@@ -483,11 +483,12 @@ class UploadMachine(_Machine[UploadResult]):
         return [self._item_msgs[seq]]
 
     def _nudge_wait(self) -> float:
-        """Seconds without the next request before items are pushed: 4x the slowest recent round trip."""
-        if len(self._round_trips) < _ROUND_TRIPS_BEFORE_ADAPTING:
-            return self.options.timeout_s / 2
-        slowest = max(self._round_trips[-_ROUND_TRIP_WINDOW:])
-        return min(self.options.timeout_s / 2, max(_MIN_NUDGE_S, 4.0 * slowest))
+        """Seconds without the next request before items are pushed (:class:`RetransmitTimer`).
+
+        ``srtt + 4 rttvar`` of the round trips from an item to the next request, within
+        [0.05 s, timeout_s / 2]; ``timeout_s / 2`` until one is measured.
+        """
+        return self.rto.timeout_s
 
     def _push(self, now: float) -> list[Any]:
         """No request came within a few round trips after item k: send k again and k + 1 unasked.
@@ -508,6 +509,7 @@ class UploadMachine(_Machine[UploadResult]):
         self._sent_at = None  # the next request's delay is no clean round trip
         self._pushed.add(k + 1)
         self.pushes += 1
+        self.unasked_items += 2
         if self._nudged[k] < _MAX_PUSHES:  # the push may be lost too: again, later each time
             self._nudge_at = now + self._nudge_wait() * (1 + self._nudged[k])
             self.deadline = min(self.deadline, self._nudge_at)
@@ -663,7 +665,10 @@ class UploadMachine(_Machine[UploadResult]):
         self.resends += 1
         self._solicited = False
         self._wait(now, max(self.options.timeout_s, _MIN_ITEM_RESEND_S))
-        return [self._item_msgs[self._last_sent]] if self._last_sent is not None else []
+        if self._last_sent is None:
+            return []
+        self.unasked_items += 1
+        return [self._item_msgs[self._last_sent]]
 
     def _unsettle(self, now: float, message: str) -> list[Any]:
         """End an upload whose outcome only a read-back can settle (see :attr:`unsettled`)."""
@@ -696,23 +701,25 @@ class DownloadMachine(_Machine[DownloadResult]):
         self.items: list[MissionItem] = []
         self._wrong: int | None = None
         self._asked_at = 0.0           # when the current item was first requested
-        self._round_trips: list[float] = []
+        self.rto = RetransmitTimer(initial_s=options.item_timeout_s, floor_s=_MIN_ITEM_WAIT_S,
+                                   ceiling_s=max(options.item_timeout_s, options.timeout_s))
         self.resumes = 0
+        self.relists = 0
         self._stale_error: str | None = None
         self._asked_seq = -1
-        self._asks = 0
+        self._asks = 0                 # consecutive requests for _asked_seq
+        self._asked: Counter[int] = Counter()  # requests per item, over every MISSION_REQUEST_LIST
 
     def _item_wait(self) -> float:
-        """Seconds to wait for an item: 3x the slowest of the last round trips, within [0.05 s, item_timeout_s].
+        """Seconds to wait for an item after ``self.tries`` unanswered requests (:class:`RetransmitTimer`).
 
         On a lossy link most of a download's time is spent waiting for items that were lost:
         a wait that follows the measured round trip (1 ms to MAVSDK, 20 ms to ArduPilot's
-        50 Hz loop) instead of the spec's fixed 250 ms costs far less per loss.
+        50 Hz loop) instead of the spec's fixed 250 ms costs far less per loss.  Until a round
+        trip is measured it is ``item_timeout_s``; then ``srtt + 4 rttvar`` within
+        [0.03 s, max(item_timeout_s, timeout_s)], doubled for each repeat of the same request.
         """
-        if len(self._round_trips) < _ROUND_TRIPS_BEFORE_ADAPTING:
-            return self.options.item_timeout_s
-        slowest = max(self._round_trips[-_ROUND_TRIP_WINDOW:])
-        return min(self.options.item_timeout_s, max(_MIN_ITEM_WAIT_S, 3.0 * slowest))
+        return self.rto.backoff(self.tries)
 
     @property
     def _what(self) -> str:
@@ -725,6 +732,7 @@ class DownloadMachine(_Machine[DownloadResult]):
         self.requests += 1
         self._asks = self._asks + 1 if seq == self._asked_seq else 1
         self._asked_seq = seq
+        self._asked[seq] += 1
         return self.mav.mission_request_int_encode(self.target_system, self.target_component, seq, self.mission_type)
 
     def start(self, now: float) -> list[Any]:
@@ -766,8 +774,9 @@ class DownloadMachine(_Machine[DownloadResult]):
             self.phase = _Phase.RECEIVING
             self.tries = 0
             self._asked_at = now
-            self._wait(now, self.options.item_timeout_s)
-            return [self._request(0)]
+            out = [self._request(0)]
+            self._wait(now, self._item_wait())
+            return out
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             if self.phase is not _Phase.RECEIVING:
                 return []
@@ -779,8 +788,8 @@ class DownloadMachine(_Machine[DownloadResult]):
                 return []  # out of sequence: dropped, the expected item is requested again
             self.items.append(message_to_item(msg))
             self._stale_error = None
-            if self.tries == 0:  # answered at the first request: a clean round trip
-                self._round_trips.append(now - self._asked_at)
+            if self._asks == 1:  # answered at the first request: a clean round trip (Karn's rule)
+                self.rto.sample(now - self._asked_at)
             if self.progress is not None:
                 self.progress(len(self.items), self.count)
             if len(self.items) == self.count:
@@ -788,8 +797,9 @@ class DownloadMachine(_Machine[DownloadResult]):
             self.tries = 0
             self._wrong = None
             self._asked_at = now
+            out = [self._request(len(self.items))]
             self._wait(now, self._item_wait())
-            return [self._request(len(self.items))]
+            return out
         if kind == "MISSION_ACK":
             result = int(msg.type)
             if result in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
@@ -819,19 +829,35 @@ class DownloadMachine(_Machine[DownloadResult]):
             return [self._request_list()]
         seq = len(self.items)
         if self.tries > retries and self.resumes < self.options.restarts and self._wrong is None:
-            # a run of losses, not a vehicle that refuses: ask again for the same item, paced at the full timeout
             self.resumes += 1
             self.tries = 0
             self.resends += 1
-            self._wait(now, self.options.timeout_s)
-            return [self._request(seq)]
+            if self.autopilot is Autopilot.ARDUPILOT:
+                # a run of losses, not a vehicle that refuses: ArduPilot serves any item it is asked
+                # for, so ask again for the same one, paced at the full timeout
+                self._wait(now, self.options.timeout_s)
+                return [self._request(seq)]
+            # MAVSDK's server leaves a download after sending one item 5 times and then serves
+            # no request until a new MISSION_REQUEST_LIST, which starts again from item 0
+            return self._relist(now)
         if self.tries > retries:
             instead = f" (it sent item {self._wrong} instead)" if self._wrong is not None else ""
-            return self._fail(now, f"vehicle did not send item {seq} of {self.count} after {self._asks} requests{instead}",
+            return self._fail(now, f"vehicle did not send item {seq} of {self.count} after {self._asked[seq]} requests{instead}",
                               timeout=True)
         self.resends += 1
-        self._wait(now, self._item_wait() * (1 + self.tries) if self.tries < 3 else self.options.item_timeout_s)
-        return [self._request(seq)]
+        out = [self._request(seq)]
+        self._wait(now, self._item_wait())
+        return out
+
+    def _relist(self, now: float) -> list[Any]:
+        """Start the download again from ``MISSION_REQUEST_LIST``, forgetting the items received."""
+        self.relists += 1
+        self.items.clear()
+        self.count = -1
+        self._asked_seq, self._asks = -1, 0
+        self.phase = _Phase.LIST_SENT
+        self._wait(now, self.options.timeout_s)
+        return [self._request_list()]
 
 
 class ClearMachine(_Machine[ClearResult]):
