@@ -19,18 +19,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 from pyproj import CRS
 from pyproj.exceptions import CRSError
 
-from . import demfiles, rasters
+from . import demfiles
 from .errors import GcsplanError, ScenarioError
 from .geo import LocalFrame
 from .geofence import FenceCircle, FencePolygon, FenceReturnPoint, GeoFence, RallyPoint
 from .inputfiles import quote_value, read_input_bytes
-from .site_threat import RadarLaw, RangeLaw, SiteThreat
 from .terrain import (
     DelaunayTerrain,
     FlatTerrain,
@@ -53,6 +52,9 @@ from .threats import (
     peak_parameter,
     peak_rate_per_s,
 )
+
+if TYPE_CHECKING:
+    from .site_threat import RangeLaw, SiteThreat
 
 __all__ = [
     "AltitudeFrame",
@@ -587,6 +589,8 @@ def _radial(t: _Table, model: ThreatModel, named: ThreatModel, unit_m: float, de
 
 def _site_spec(t: _Table, unit_m: float, default_min_distance: float, x_m: float, y_m: float) -> _SiteSpec:
     """``model = "site"``: its law (built like a radial model, centred on the site) and its keys, metres."""
+    from .site_threat import RadarLaw  # line-of-sight sites (scipy.ndimage) only for scenarios that have them
+
     law_name = t.string("law", choices=_SITE_LAWS)
     law: RangeLaw
     if law_name == "radar":
@@ -633,6 +637,8 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
     zero beyond the nodes.  A node without data
     (a void) within the range is refused, naming ``max_range``.
     """
+    from .site_threat import SiteThreat
+
     t = spec.table
     sx, sy = spec.x_m, spec.y_m
     if not bool(terrain.contains(np.array([sx, sy]))):
@@ -745,6 +751,8 @@ def _terrain(t: _Table | None, base_dir: Path, frame: LocalFrame, unit_m: float,
         raise t.error("fill_voids", f"must be true or false, got {_fmt(fill)}")
     margin_given = t.number("window_margin_m", check=_non_negative) if t.has("window_margin_m") else None
     t.finish()
+    from . import rasters  # GDAL's reader only for scenarios on gridded DEM files
+
     assumed = None
     if crs_key is not None and crs_key != "local":
         try:
@@ -822,6 +830,8 @@ def _law_peak(s: Threat | _SiteSpec) -> tuple[float, str]:
     """A source's peak rate (per second; a site's law's, which its field never exceeds) and the parameter scaling it."""
     if not isinstance(s, _SiteSpec):
         return peak_rate_per_s(s), peak_parameter(s)
+    from .site_threat import RadarLaw
+
     if isinstance(s.law, RadarLaw):
         return s.law.a, "a"
     return peak_rate_per_s(s.law), peak_parameter(s.law)

@@ -331,16 +331,19 @@ class ThreatField:
 
     def __post_init__(self) -> None:
         sources = tuple(self.sources)
-        site = _site_type()
-        for i, s in enumerate(sources):
-            if not isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat, site)):
-                raise TypeError(f"sources[{i}]: expected a threat, got {type(s).__name__}")
+        kinds = (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat)
+        radial = [s for s in sources if isinstance(s, kinds)]
+        sites: tuple[SiteThreat, ...] = ()
+        if len(radial) < len(sources):  # site_threat (scipy.ndimage) only for a field that has sites
+            site = _site_type()
+            for i, s in enumerate(sources):
+                if not isinstance(s, (*kinds, site)):
+                    raise TypeError(f"sources[{i}]: expected a threat, got {type(s).__name__}")
+            sites = tuple(s for s in sources if isinstance(s, site))
         object.__setattr__(self, "sources", sources)
-        radial = [s for s in sources if isinstance(s, (GaussianThreat, RationalThreat, ModifiedRationalThreat, RationalSmoothThreat))]
-        sites = tuple(s for s in sources if isinstance(s, site))
         object.__setattr__(self, "_sites", sites)
         # Sites on one lattice share one spline: one evaluation however many sites there are.
-        object.__setattr__(self, "_splines", _combine_splines(tuple(s.spline for s in sites)))
+        object.__setattr__(self, "_splines", _combine_splines(tuple(s.spline for s in sites)) if sites else ())
         gauss = [(s.x_m, s.y_m, s.alpha, s.beta, s.gamma) for s in radial if isinstance(s, GaussianThreat)]
         rational = [(s.x_m, s.y_m, *_rational_form(s)) for s in radial if not isinstance(s, GaussianThreat)]
         # Parameter tables, one row per parameter and one column per source: (5, Mg) and (7, Mr).

@@ -65,8 +65,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.polynomial import Chebyshev
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import make_smoothing_spline
-from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from .errors import InfeasibleError
 from .geo import LocalFrame
@@ -661,6 +659,8 @@ def _fit(
 ) -> NDArray[np.float64]:
     """The smooth fit of ``data`` (m,) at ``s`` (m,) metres, evaluated at ``s_eval`` (n,)."""
     if method is ProfileSmoothing.SPLINE:
+        from scipy.interpolate import make_smoothing_spline  # scipy.interpolate only where a spline is fitted
+
         h = (s[-1] - s[0]) / (s.size - 1)
         spline = make_smoothing_spline(s, data, lam=smoothing_length_m**4 / h)
         return spline(s_eval)
@@ -672,6 +672,8 @@ def _cover(deficit: NDArray[np.float64], w: int) -> NDArray[np.float64]:
     """A smooth bump (n,) at least ``deficit`` (n,, >= 0) everywhere: a max filter of radius ``2 w``
     stations, then two moving averages of radius ``w`` (each average of the dilated deficit over
     ``|u| <= w`` is at least the deficit's maximum within ``w``, and so on)."""
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d  # scipy.ndimage only where a bump is needed
+
     bump = maximum_filter1d(deficit, 4 * w + 1, mode="nearest")
     bump = uniform_filter1d(bump, 2 * w + 1, mode="nearest")
     return uniform_filter1d(bump, 2 * w + 1, mode="nearest")

@@ -69,6 +69,13 @@ _GROUND_CACHE_LEGS = 50_000
 _ground_cache: dict[tuple[int, bytes, int], NDArray[np.float64] | None] = {}
 _ground_cache_owner: list[object] = []  # the terrains whose ids key the cache (kept alive with it)
 
+# Cached terrain-sample fractions of a leg (see _fractions), by check count; bounded.
+_FRACTIONS_MAX = 4096
+_FRACTIONS: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+# Stations of a long candidate leg looked at first for a quick rejection (see _leg).
+_SPARSE = 32
+
 # Stations tried after the next one when the leg to the next one fails.
 _SCAN = 64
 
@@ -175,6 +182,22 @@ def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.
     return ground
 
 
+def _fractions(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(t, 1 - t)`` for the ``_REFINE (n - 1)`` terrain samples of a leg checked at ``n`` points
+    (``t`` in (0, 1], the leg's start left out), read-only and cached: a build asks for the same
+    few sizes thousands of times, and ``linspace`` costs more than the arithmetic on them."""
+    got = _FRACTIONS.get(n)
+    if got is None:
+        t = np.linspace(0.0, 1.0, _REFINE * (n - 1) + 1)[1:]
+        one_minus = 1.0 - t
+        t.setflags(write=False)
+        one_minus.setflags(write=False)
+        if len(_FRACTIONS) >= _FRACTIONS_MAX:
+            _FRACTIONS.clear()
+        got = _FRACTIONS[n] = (t, one_minus)
+    return got
+
+
 def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0) -> _Leg:
     """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
 
@@ -184,22 +207,33 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
     the gradient limits over the leg's horizontal length less ``shrink_m``; ``lift`` in
     [0, 1] picks a higher one instead, that fraction of the way up the interval.
     """
+    # The builder tests thousands of legs: array methods (not the np.max-style wrappers) and
+    # Python floats for the scalars keep the per-leg overhead low; the arithmetic is unchanged.
     a, b = xyz[:2, i], xyz[:2, j]
     d = b - a
     length2 = float(d @ d)
-    inner = xyz[:, i + 1 : j]
     if length2 == 0.0:
         return _Leg(ok=False)
+    ax, ay, dx, dy = float(a[0]), float(a[1]), float(d[0]), float(d[1])
+    inner = xyz[:, i + 1 : j]
+    has_inner = inner.shape[1] > 0
     length = math.sqrt(length2)
+    if inner.shape[1] > 4 * _SPARSE:
+        # A long leg fails on a few of its stations when it fails at all: look at every k-th first
+        # (the same distances, so the same outcome when they reject it; else all of them below).
+        few = inner[:, :: inner.shape[1] // _SPARSE]
+        uf = np.minimum(np.maximum(((few[0] - ax) * dx + (few[1] - ay) * dy) / length2, 0.0), 1.0)
+        if float(np.hypot(few[0] - (ax + uf * dx), few[1] - (ay + uf * dy)).max()) > lim.tol_h + _SLACK_M:
+            return _Leg(ok=False)
     # Horizontal: distance of the stations in between to the segment.
-    u = np.clip(((inner[0] - a[0]) * d[0] + (inner[1] - a[1]) * d[1]) / length2, 0.0, 1.0)
-    px, py = a[0] + u * d[0], a[1] + u * d[1]
-    horizontal = float(np.max(np.hypot(inner[0] - px, inner[1] - py))) if inner.shape[1] else 0.0
+    u = np.minimum(np.maximum(((inner[0] - ax) * dx + (inner[1] - ay) * dy) / length2, 0.0), 1.0)
+    horizontal = float(np.hypot(inner[0] - (ax + u * dx), inner[1] - (ay + u * dy)).max()) if has_inner else 0.0
     if horizontal > lim.tol_h + _SLACK_M:
         return _Leg(ok=False)
     # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
     # never below the trajectory at the item itself.
-    lo, hi = xyz[2, j], xyz[2, j] + lim.tol_v
+    z_track = float(xyz[2, j])
+    lo, hi = z_track, z_track + lim.tol_v
     # Gradients over the length the leg may have once its ends are rounded.
     run = max(0.0, length - lim.shrink_m)
     if lim.climb is not None:
@@ -209,37 +243,37 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
     pos = u > 1e-12
-    if np.any(pos):
+    if pos.any():
         uu, zz = u[pos], inner[2, pos]
-        lo = max(lo, float(np.max((zz - lim.tol_v - z_i * (1.0 - uu)) / uu)))
-        hi = min(hi, float(np.min((zz + lim.tol_v - z_i * (1.0 - uu)) / uu)))
+        lo = max(lo, float(((zz - lim.tol_v - z_i * (1.0 - uu)) / uu).max()))
+        hi = min(hi, float(((zz + lim.tol_v - z_i * (1.0 - uu)) / uu).min()))
         if lo > hi + _SLACK_M:
             return _Leg(ok=False)
     # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
     # and _REFINE - 1 more between each two (the terrain can kink between them).
     n = max(2, math.ceil(length / lim.step_m) + 1)
-    t = np.linspace(0.0, 1.0, _REFINE * (n - 1) + 1)[1:]
+    t, one_minus_t = _fractions(n)
     ground = _ground(terrain, a, b, t)
     if ground is None:
         return _Leg(ok=False)
-    lo = max(lo, float(np.max((ground + lim.clearance_m - z_i * (1.0 - t)) / t)))
+    start_share = z_i * one_minus_t
+    lo = max(lo, float(((ground + lim.clearance_m - start_share) / t).max()))
     if lim.ceiling_m is not None:
-        hi = min(hi, float(np.min((ground + lim.ceiling_m - z_i * (1.0 - t)) / t)))
+        hi = min(hi, float(((ground + lim.ceiling_m - start_share) / t).min()))
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
     z_j = min(lo, hi) + lift * max(0.0, hi - lo)
     if lim.small_descent_m is not None and z_i - lim.small_descent_m < z_j < z_i:
         # A descent under GLIDE_SLOPE_MIN is flown at the leg's start: its end altitude must keep the
         # clearance over the whole leg.
-        floor = float(np.max(ground)) + lim.clearance_m
+        floor = float(ground.max()) + lim.clearance_m
         if floor > z_j:
             if floor > hi + _SLACK_M:
                 return _Leg(ok=False)
             z_j = min(floor, hi)
-    zl = z_i * (1.0 - t) + z_j * t
-    clearance = float(np.min(zl - ground))
-    vertical = float(np.max(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]))) if inner.shape[1] else 0.0
-    vertical = max(vertical, abs(z_j - xyz[2, j]))
+    clearance = float((start_share + z_j * t - ground).min())
+    vertical = float(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]).max()) if has_inner else 0.0
+    vertical = max(vertical, abs(z_j - z_track))
     return _Leg(ok=True, z_end=z_j, horizontal=horizontal, vertical=vertical, clearance=clearance)
 
 

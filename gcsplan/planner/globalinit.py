@@ -130,22 +130,49 @@ class GridPath:
     multiplier_per_s: float
 
 
-class _Search:
-    """Dijkstra over ``graph`` minus ``blocked`` edges, the sparse pattern built once for every ``λ``."""
+class _Pattern:
+    """The sparse pattern of ``graph`` with each edge in both directions, built once for every cut.
 
-    def __init__(self, graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64],
-                 blocked: NDArray[np.bool_] | None):
-        keep = np.ones(graph.tails.size, bool) if blocked is None else ~blocked
-        self.graph = graph
-        self.start_m, self.goal_m = np.asarray(start_m, float), np.asarray(goal_m, float)
-        t, h = graph.tails[keep], graph.heads[keep]
+    ``indptr`` ``(n + 1,)``, ``indices`` ``(2E,)``: the CSR structure (columns sorted in each
+    row); ``rows`` ``(2E,)`` the row of each stored entry; ``order`` ``(2E,)`` the doubled edge
+    (``e`` or ``E + e`` for edge ``e`` reversed) each stored entry is; ``lengths`` and
+    ``rate_lengths`` ``(2E,)`` per doubled edge (m, hazard·m).
+    """
+
+    def __init__(self, graph: GridGraph):
+        t, h = graph.tails, graph.heads
         n = graph.node_count
         # Stored entry k of the CSR matrix is doubled edge ``order[k]`` (the data are 1-based ids).
         ids = np.arange(1, 2 * t.size + 1, dtype=float)
-        self.matrix = csr_matrix((ids, (np.concatenate((t, h)), np.concatenate((h, t)))), shape=(n, n))
-        self.order = self.matrix.data.astype(np.int64) - 1
-        self.lengths = np.tile(graph.lengths_m[keep], 2)
-        self.rate_lengths = np.tile(graph.lengths_m[keep] * graph.mean_rate[keep], 2)
+        matrix = csr_matrix((ids, (np.concatenate((t, h)), np.concatenate((h, t)))), shape=(n, n))
+        self.n = n
+        self.indptr, self.indices = matrix.indptr, matrix.indices
+        self.order = matrix.data.astype(np.int64) - 1
+        self.rows = np.repeat(np.arange(n, dtype=self.indices.dtype), np.diff(self.indptr))
+        self.lengths = np.tile(graph.lengths_m, 2)
+        self.rate_lengths = np.tile(graph.lengths_m * graph.mean_rate, 2)
+
+
+class _Search:
+    """Dijkstra over ``graph`` minus ``blocked`` edges, the sparse pattern built once for every ``λ``
+    (``pattern``: the graph's full pattern when the caller has it, else built here)."""
+
+    def __init__(self, graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64],
+                 blocked: NDArray[np.bool_] | None, pattern: _Pattern | None = None):
+        full = _Pattern(graph) if pattern is None else pattern
+        self.graph = graph
+        self.start_m, self.goal_m = np.asarray(start_m, float), np.asarray(goal_m, float)
+        if blocked is None:
+            order, indices, indptr = full.order, full.indices, full.indptr
+        else:
+            # The full pattern's entries minus the blocked edges' (both directions), in the same order.
+            kept = ~np.concatenate((blocked, blocked))[full.order]
+            order, indices = full.order[kept], full.indices[kept]
+            indptr = np.concatenate(([0], np.cumsum(np.bincount(full.rows[kept], minlength=full.n))))
+            indptr = indptr.astype(full.indptr.dtype)
+        self.order = order
+        self.matrix = csr_matrix((np.zeros(order.size), indices, indptr), shape=(full.n, full.n))
+        self.lengths, self.rate_lengths = full.lengths, full.rate_lengths
         self.src, self.dst = graph.nearest_node(self.start_m), graph.nearest_node(self.goal_m)
 
     def path(self, multiplier: float) -> GridPath | None:
@@ -198,6 +225,7 @@ def length_constrained_grid_path(
 def _bracketed_grid_paths(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
     blocked: NDArray[np.bool_] | None, iterations: int, multiplier_hint: float | None,
+    pattern: _Pattern | None = None,
 ) -> tuple[GridPath | None, GridPath | None]:
     """:func:`length_constrained_grid_path` and the path at the largest ``λ`` tried that was too long.
 
@@ -207,7 +235,7 @@ def _bracketed_grid_paths(
     optimum of the bounded problem (measured: a 10-threat field whose optimum, 1836 hazard·m at
     the 30 km bound, lies in the too-long class; the shorter class's best is 1984).
     """
-    search = _Search(graph, start_m, goal_m, blocked)
+    search = _Search(graph, start_m, goal_m, blocked, pattern)
     free = search.path(0.0)
     if free is None or free.length_m <= max_length_m:
         return free, None
@@ -354,7 +382,8 @@ def homotopy_grid_paths(
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])
     found: dict[tuple[int, ...], GridPath] = {}
-    first, over = _bracketed_grid_paths(graph, start_m, goal_m, max_length_m, None, iterations, None)
+    pattern = _Pattern(graph)
+    first, over = _bracketed_grid_paths(graph, start_m, goal_m, max_length_m, None, iterations, None, pattern)
     trials = [first]
     # The forced classes start their λ search at the free class's λ, with fewer bisection steps:
     # the BVP meets the bound exactly, the grid only has to find the class's basin.
@@ -366,8 +395,8 @@ def homotopy_grid_paths(
         for i in range(k):
             blocked |= cuts[i][(choice >> i) & 1]
         # A start or goal sitting on a cut disconnects them: that class is left out.
-        trials.append(length_constrained_grid_path(graph, start_m, goal_m, max_length_m, blocked,
-                                                   iterations=forced_iterations, multiplier_hint=hint))
+        trials.append(_bracketed_grid_paths(graph, start_m, goal_m, max_length_m, blocked, forced_iterations, hint,
+                                            pattern)[0])
     for p in trials:
         if p is None or p.length_m > max_length_m * (1.0 + 1e-9):
             continue
