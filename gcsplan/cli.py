@@ -551,21 +551,15 @@ def _as_json(value) -> str:
 
 def _check_vehicle_home(link, mission, options, args):
     """The vehicle's home (or None) before a mission with relative altitudes; refuses one planned from another home."""
-    from .errors import LinkError
-    from .link.home import home_mismatch, read_home, uses_relative_altitudes
+    from .link.home import HomeCheck, check_vehicle_home
 
-    if not uses_relative_altitudes(mission):
-        return None
-    home = read_home(link, options)
-    if home is None:
-        print("gcsplan: warning: upload: home: the vehicle reported neither HOME_POSITION nor a GPS fix: "
-              "relative altitudes not checked against its home", file=sys.stderr)
-        return None
-    problem = home_mismatch(mission, home, args.home_tolerance)
-    if problem is not None:
-        if not args.allow_home_mismatch:
-            raise LinkError(f"upload: {problem}; --allow-home-mismatch uploads anyway")
-        print(f"gcsplan: warning: upload: {problem}; uploading as --allow-home-mismatch asks", file=sys.stderr)
+    check = HomeCheck(altitude_tolerance_m=args.home_tolerance, distance_m=args.home_distance,
+                      allow_mismatch=args.allow_home_mismatch)
+    home, note = check_vehicle_home(link, mission, options, check, hint="; --allow-home-mismatch uploads anyway",
+                                    without_plan=True)
+    if note is not None:
+        why = "; uploading as --allow-home-mismatch asks" if home is not None else ""
+        print(f"gcsplan: warning: upload: {note}{why}", file=sys.stderr)
     return home
 
 
@@ -590,8 +584,9 @@ def _cmd_upload(args: argparse.Namespace) -> int:
         raise _UsageError("gcsplan upload: MISSION is required (or --clear)")
     stages = _Stages(args.verbose)
     mission = check_mission(read_mission(args.mission), args.mission)  # before any byte goes on the link
-    if not (args.home_tolerance >= 0.0):
-        raise InputError(f"--home-tolerance: must be a number >= 0, got {args.home_tolerance}")
+    for flag, value in (("--home-tolerance", args.home_tolerance), ("--home-distance", args.home_distance)):
+        if not (value >= 0.0):
+            raise InputError(f"{flag}: must be a number >= 0, got {value}")
     # The fence and rally points first, so the mission is never flown against an old fence.
     transfers, left_out = uploads_for(mission, args.type, args.mission)
     for note in left_out:
@@ -607,7 +602,7 @@ def _cmd_upload(args: argparse.Namespace) -> int:
             kind = _TYPE_NAMES[piece.mission_type]
             progress = _Progress(f"upload {kind}", not args.quiet and not args.json)
             try:
-                uploaded = upload_mission(link, piece, options, progress)
+                uploaded = upload_mission(link, piece, options, progress, home_check=None)  # checked above
             finally:
                 progress.close()
             stages.log(f"upload {kind}")
@@ -703,6 +698,9 @@ def _link_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--home-tolerance", metavar="M", type=float, default=5.0,
                        help="refuse a mission with relative altitudes when the vehicle's home altitude differs "
                             "from the planned home by more than M metres (default 5)")
+        p.add_argument("--home-distance", metavar="M", type=float, default=50.0,
+                       help="refuse a mission with relative altitudes when the vehicle's home is more than M metres "
+                            "away from the planned home, horizontally (default 50)")
         p.add_argument("--allow-home-mismatch", action="store_true",
                        help="upload even when the vehicle's home differs from the planned home")
 

@@ -6,8 +6,12 @@ with ``MissionRawServer`` on its server component (:mod:`sitl_fixtures.mavsdk_pe
 sends GENERIC heartbeats, and only once gcsplan's heartbeat reached it.  gcsplan talks to it
 over real pymavlink UDP (``udpout:127.0.0.1:PORT``).
 
-MAVSDK's server accepts items without checking their sequence (REFERENCES.md), so it is the
-oracle for the happy path only: what MAVSDK reports receiving must be exactly the wire form
+REFERENCES.md says MAVSDK's server accepts items without checking their sequence; that was
+so until its commit fa747adf (2026-07-15, "ignore duplicate/out-of-order mission items on the
+server"), which the installed library has: an item it did not request is ignored (it only
+refreshes the server's 0.5 s re-request timer).  gcsplan's pushed items rely on that, and
+:func:`test_the_installed_server_ignores_items_it_did_not_request` checks it on the wire.  It
+is the oracle for the happy path: what MAVSDK reports receiving must be exactly the wire form
 of the mission, computed independently of gcsplan's codec, and reading it back must match.
 """
 
@@ -85,3 +89,41 @@ def test_1000_items_uploaded_and_verified_quickly(server):
         elapsed = time.monotonic() - start
     assert check.ok and result.requests == 1000
     assert elapsed < 2.0  # the issue's target, on loopback without loss
+
+
+def test_the_installed_server_ignores_items_it_did_not_request(server):
+    # Raw pymavlink, no gcsplan: MISSION_COUNT 3; while item 0 is awaited send item 1, then item 0
+    # twice.  A sequence-checking server stores 0, 1, 2 and asks for each exactly once.
+    from pymavlink import mavutil
+
+    def item(mav, seq):
+        return mav.mission_item_int_encode(1, 1, seq, 3, 16, 0, 1, 0, 0, 0, 0, -353600000 - seq, 1491650000, 50.0 + seq, 0)
+
+    conn = mavutil.mavlink_connection(server.url, source_system=255, source_component=190)
+    try:
+        conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0) is not None
+        conn.mav.send(conn.mav.mission_count_encode(1, 1, 3, 0))
+        requests, deadline, pushed = [], time.monotonic() + 5.0, False
+        while time.monotonic() < deadline:
+            msg = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                assert msg.type == 0
+                break
+            requests.append(msg.seq)
+            if msg.seq == 0 and not pushed:
+                pushed = True
+                conn.mav.send(item(conn.mav, 1))  # not requested: must be ignored
+                time.sleep(0.05)
+                conn.mav.send(item(conn.mav, 0))
+                conn.mav.send(item(conn.mav, 0))  # a duplicate: must be ignored
+            elif msg.seq in (1, 2):
+                conn.mav.send(item(conn.mav, msg.seq))
+        assert requests == [0, 1, 2]
+        assert server.wait_for_mission(1, timeout_s=2.0)
+        status, received = server.incoming[-1]
+        assert status == "SUCCESS" and [(i[0], i[9]) for i in received] == [(s, -353600000 - s) for s in range(3)]
+    finally:
+        conn.close()

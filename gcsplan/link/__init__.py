@@ -10,6 +10,7 @@ comparison of a mission read back (:mod:`.verify`) and the public functions (:mo
 from .api import clear_mission, download_mission, upload_mission, verify_mission
 from .codec import MissionResult
 from .connection import Connection
+from .home import HomeCheck, HomeMismatchError, VehicleHome
 from .options import LinkOptions, read_signing_key
 from .params import read_parameters
 from .protocol import ClearResult, DownloadResult, UploadResult
@@ -33,4 +34,7 @@ __all__ = [
     "ItemMismatch",
     "MissionResult",
     "read_parameters",
+    "HomeCheck",
+    "HomeMismatchError",
+    "VehicleHome",
 ]

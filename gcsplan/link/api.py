@@ -23,6 +23,7 @@ from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, 
 from ..scenario import Autopilot
 from .codec import GLOBAL_FRAMES
 from .connection import Connection
+from .home import DEFAULT_HOME_CHECK, HomeCheck, check_vehicle_home
 from .options import LinkOptions
 from .protocol import (
     ClearResult,
@@ -122,7 +123,7 @@ def check_mission(mission: object, where: str = "upload") -> Mission:
 
 
 def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),
-                   progress: Progress | None = None) -> UploadResult:
+                   progress: Progress | None = None, *, home_check: HomeCheck | None = DEFAULT_HOME_CHECK) -> UploadResult:
     """Upload ``mission`` (of its ``mission_type``) and return once the vehicle ACCEPTED it.
 
     ``progress(done, total)`` is called as items are requested.  Raises :class:`InputError`,
@@ -130,10 +131,24 @@ def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     :class:`LinkError` when the vehicle refuses (the message names the MAV_MISSION_RESULT and
     the item) or breaks the protocol, :class:`LinkTimeoutError` when it stops answering.
     Success is never reported without the vehicle's final ``MISSION_ACK(ACCEPTED)``.
+
+    ``home_check``: a mission with relative altitudes (frame 3) and a planned home is flown
+    above the home the vehicle takes, so its home is read first (``HOME_POSITION``, or its
+    GPS fix while no home is set) and compared: by default (:class:`HomeCheck`) a home more
+    than 5 m higher or lower, or more than 50 m away, raises :class:`HomeMismatchError`
+    before any item is sent (``HomeCheck(allow_mismatch=True)`` uploads anyway and notes it).
+    A vehicle that reports no home is uploaded to, noted (``HomeCheck(require_home=True)``
+    refuses).  None skips the check.  The home read is ``UploadResult.vehicle_home``.
     """
     mission = check_mission(mission, "upload")
+    if home_check is not None and not isinstance(home_check, HomeCheck):
+        raise InputError(f"upload: home_check: expected a HomeCheck or None, got {type(home_check).__name__}")
     with _connected(connection_or_url, options) as link:
-        return _upload_settled(link, mission, options, progress)
+        home, note = (None, None) if home_check is None else check_vehicle_home(link, mission, options, home_check)
+        result = _upload_settled(link, mission, options, progress)
+    if home is None and note is None:
+        return result
+    return dataclasses.replace(result, vehicle_home=home, notes=(note,) + result.notes if note else result.notes)
 
 
 def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tuple[int | None, str]:

@@ -59,6 +59,7 @@ from ..mission.items import Mission, MissionItem, MissionType
 from ..scenario import Autopilot
 from .codec import MissionResult, item_to_message, message_to_item, opaque_id_of, result_name
 from .connection import Connection
+from .home import VehicleHome
 from .options import LinkOptions
 from .timing import RetransmitTimer
 
@@ -136,7 +137,9 @@ class UploadResult:
     gcsplan repeated after a timeout; ``ignored_acks``: ``INVALID_SEQUENCE`` ACKs taken as
     noise; ``messages_sent``/``messages_received``: mission-protocol messages of the transfer;
     ``notes``: what was survived, one line each; ``pushes``: times items k and k + 1 were
-    sent unasked after a few silent round trips (sequence-checking vehicles only).
+    sent unasked after a few silent round trips (:attr:`LinkOptions.push_items`);
+    ``vehicle_home``: the vehicle's home read before the upload (``upload_mission``'s
+    ``home_check``), None if it was not read or the vehicle gave none.
     """
 
     mission_type: int
@@ -153,6 +156,7 @@ class UploadResult:
     messages_received: int
     notes: tuple[str, ...] = ()
     pushes: int = 0
+    vehicle_home: VehicleHome | None = None
 
     @property
     def requests_per_item(self) -> float:
