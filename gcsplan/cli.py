@@ -865,7 +865,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("download", help="download the vehicle's mission over MAVLink")
     p.add_argument("--connect", metavar="URL", required=True, help="pymavlink connection string")
-    p.add_argument("--out", metavar="FILE", required=True, help="mission file to write (.waypoints or .plan)")
+    p.add_argument("-o", "--out", metavar="FILE", required=True, help="mission file to write (.waypoints or .plan)")
     p.add_argument("--type", choices=("mission", "all"), default="mission",
                    help="mission (default) or all: also the fence and rally points (a .plan holds them)")
     _link_arguments(p)

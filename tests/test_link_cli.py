@@ -85,7 +85,8 @@ def test_upload_and_download_carry_a_plans_fence_and_rally_points(tmp_path, caps
         assert len(vehicle.holds(0)) == len(planned.items)
         assert len(vehicle.holds(1)) > 0 and len(vehicle.holds(2)) == len(planned.rally_points)
         back = tmp_path / "back.plan"
-        assert main(["download", "--connect", vehicle.url, "--out", str(back), "--type", "all", "--quiet"]) == 0
+        assert main(["download", "--connect", vehicle.url, "-o", str(back), "--type", "all", "--quiet"]) == 0
+        assert main(["validate", str(back), "--quiet"]) == 0, capsys.readouterr().err  # a download validates clean
         got = read_mission(back)
         assert got.geofence.polygons == planned.geofence.polygons
         assert got.geofence.circles == planned.geofence.circles
