@@ -56,7 +56,6 @@ curvature 1/m, angles degrees where the name says ``_deg``.
 
 from __future__ import annotations
 
-import io
 import math
 from dataclasses import dataclass, replace
 from enum import StrEnum
@@ -1070,10 +1069,9 @@ def trajectory_csv(traj: Trajectory, frame: LocalFrame) -> str:
         i, j = (int(v) for v in np.argwhere(~np.isfinite(table))[0])
         name = TRAJECTORY_CSV_HEADER.split(",")[j]
         raise ValueError(f"trajectory.csv: row {i}: {name}: must be finite, got {table[i, j]!r}")
-    out = io.StringIO()
-    np.savetxt(out, table, fmt=["%.6f"] * 4 + ["%.9f"] * 2 + ["%.6f"] * 2, delimiter=",",
-               header=TRAJECTORY_CSV_HEADER, comments="")
-    return out.getvalue()
+    # One %-format over the whole table (what np.savetxt does row by row, ~4x slower).
+    row = ",".join(["%.6f"] * 4 + ["%.9f"] * 2 + ["%.6f"] * 2) + "\n"
+    return TRAJECTORY_CSV_HEADER + "\n" + (row * n) % tuple(table.ravel().tolist())
 
 
 def trajectory_summary(traj: Trajectory) -> dict[str, float | int | bool | str | None]:

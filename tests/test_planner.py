@@ -310,3 +310,35 @@ def test_grid_costs_that_overflow_raise_planning_error_not_attribute_error():
     with pytest.raises(PlanningError, match=r"^planner: the grid search's path costs overflow a double at the length"
                                             r" multiplier .* the threat rates are too large$"):
         length_constrained_grid_path(graph, a, b, 9.0)
+
+
+def test_a_path_on_the_bound_within_the_solvers_accuracy_flies_at_the_top_speed():
+    # Issue 12: a polished path 6e-9 (relative) longer than V2*T2 (60000.00037 m against 60000 m, seen
+    # planning bench/bench_viewshed.py's three threats with T2 = 2400 s) made fastest_speed raise
+    # InfeasibleError (its tolerance 1e-12): it is the optimum at that bound and flies at V2.
+    from dataclasses import replace
+
+    from gcsplan.planner.solve import solved_length
+
+    laws = [RationalSmoothThreat(x_m=sx, y_m=sy, a=2e-3, b=1.0, c=1 / 3000.0**2, d=1 / 3000.0**2, n=2.0)
+            for sx, sy in ((-6000.0, -5000.0), (4000.0, 6000.0), (9000.0, -3000.0))]
+    pr = problem(laws, start=(-15_000.0, -12_000.0), goal=(15_000.0, 12_000.0), speeds=(15.0, 25.0), times=(0.0, 2400.0),
+                 area_m=(-20_000.0, 20_000.0, -20_000.0, 20_000.0))
+    plan = plan_path(pr, PlannerOptions(sweep_points=0))
+    assert plan.active_bound == ActiveBound.SPEED_TIME and plan.path_length_m <= 60_000.0 * (1 + 1e-9)
+    chosen = plan.candidates[plan.chosen]
+    over = 60_000.00037
+    with pytest.raises(InfeasibleError, match=r"^vehicle\.flight_time_s: no admissible speed flies a path of 60000 m"):
+        fastest_speed(pr, over)  # the raw length needs V > V2: what _assemble asked before
+    again = replace(plan, candidates=(replace(chosen, path_length_m=over),), chosen=0).with_candidate(0)
+    assert again.speed_m_s == 25.0 and again.path_length_m == over
+    assert all(s.speed_m_s <= 25.0 for s in again.speed_risks)
+    # Judged at the bound within the solvers' slack (1e-9 of the bound, 1e-6 |AB|), not beyond it.
+    chord = pr.chord_m
+    assert solved_length(over, 1.0, 60_000.0, chord) == 60_000.0
+    assert solved_length(60_000.0 * (1 + 1e-9) + 1e-6 * chord, 1.0, 60_000.0, chord) == 60_000.0
+    beyond = 60_000.0 * (1 + 1e-9) + 2e-6 * chord
+    assert solved_length(beyond, 1.0, 60_000.0, chord) == beyond
+    assert solved_length(59_999.0, 1.0, 60_000.0, chord) == 59_999.0
+    with pytest.raises(InfeasibleError):
+        replace(plan, candidates=(replace(chosen, path_length_m=beyond),), chosen=0).with_candidate(0)

@@ -79,6 +79,11 @@ __all__ = [
     "line_integral_of_polyline",
 ]
 
+# How far outside its length range a solved path may lie (relative to the bound, and to |AB|): the
+# BVP's acceptance (1e-9 of the bound) and the polished polylines' (1e-6 |AB|), see solved_length.
+_SOLVED_REL = 1e-9
+_SOLVED_ABS = 1e-6
+
 # Relative length overhead allowed to grid paths over the bound (16-connected grids: <= 2.7 %).
 _GRID_SLACK = 0.03
 
@@ -303,7 +308,8 @@ class PathPlan:
         """
         c = self.candidates[index]
         lo, hi = self.length_range_m
-        v = fastest_speed(self.problem, c.path_length_m)
+        judged = solved_length(c.path_length_m, lo, hi, self.problem.chord_m)
+        v = fastest_speed(self.problem, judged)
         risk = c.line_integral / v
         return replace(
             self, path_m=c.path_m, path_length_m=c.path_length_m, line_integral=c.line_integral,
@@ -311,7 +317,7 @@ class PathPlan:
             flight_time_s=c.path_length_m / v, risk=risk, success_probability=math.exp(-risk),
             active_bound=_bound_name(self.problem, c.path_m, c.path_length_m, c.multiplier_per_s, lo, hi,
                                      _upper_name(self.problem, hi)),
-            speed_risks=_speed_risks(self.problem, c.path_length_m, c.line_integral), chosen=index,
+            speed_risks=_speed_risks(self.problem, judged, c.line_integral), chosen=index,
         )
 
 
@@ -658,15 +664,32 @@ def _speed_risks(problem: PlanningProblem, length: float, integral: float) -> tu
     return tuple(out)
 
 
+def solved_length(length_m: float, lo: float, hi: float, chord_m: float) -> float:
+    """The length (m) a path found for the range ``[lo, hi]`` is judged at: ``length_m`` clamped to the range
+    when it lies outside by no more than the solvers hold a bound (a polished polyline to ``1e-6 |AB|``,
+    a BVP optimum to ``1e-9`` of the bound), else ``length_m`` itself.
+
+    A path 6e-9 (relative) longer than ``V2 T2`` is the optimum at that bound, flown at ``V2``; judged
+    at its own length it would need a speed above ``V2`` and no speed would be admissible.
+    """
+    slack = _SOLVED_ABS * chord_m
+    if hi < length_m <= hi * (1.0 + _SOLVED_REL) + slack:
+        return hi
+    if lo * (1.0 - _SOLVED_REL) - slack <= length_m < lo:
+        return lo
+    return length_m
+
+
 def _assemble(problem, options, path, length, integral, miss, multiplier, lo, hi, bound, sweep, candidates, chosen,
               warm_started: bool = False) -> PathPlan:
-    v = fastest_speed(problem, length)
+    judged = solved_length(length, lo, hi, problem.chord_m)
+    v = fastest_speed(problem, judged)
     risk = integral / v
     return PathPlan(
         problem=problem, options=options, path_m=path, path_length_m=length, line_integral=integral,
         terminal_miss_m=miss, multiplier_per_s=multiplier, speed_m_s=v, flight_time_s=length / v, risk=risk,
         success_probability=math.exp(-risk), length_range_m=(lo, hi), active_bound=bound,
-        speed_risks=_speed_risks(problem, length, integral), sweep=tuple(sweep), candidates=tuple(candidates),
+        speed_risks=_speed_risks(problem, judged, integral), sweep=tuple(sweep), candidates=tuple(candidates),
         chosen=chosen, warm_started=warm_started,
     )
 

@@ -1,0 +1,121 @@
+"""Start-up benchmark: the whole ``gcsplan plan`` of the seed's example as a process, and its floors.
+
+Run ``python bench/bench_startup.py [--repeats N]`` (default 7).  Wall-clock seconds, best of N
+(the machine is shared: compare figures taken in the same run).  Issue 12's targets: the default
+plan of ``examples/seed-example.toml`` under 0.7 s as a whole process; ``gcsplan plan --help`` and
+``import gcsplan`` within 0.1 s of the scipy floor.
+
+Printed, each as its own process (``python -m gcsplan`` is the console script's code path):
+
+* ``python -c pass``: the interpreter alone;
+* the scipy floor: ``from scipy.integrate import solve_bvp`` and the three scipy packages a plan
+  needs (``scipy.integrate`` for the BVP, ``scipy.optimize`` for the polish, ``scipy.sparse.csgraph``
+  for the grid geodesics), imported together;
+* ``import gcsplan``, ``python -m gcsplan plan --help``;
+* the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
+* the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
+  from ``--verbose`` (one run), so that what is left above the floor can be read off.
+
+Bytecode: a process started with ``PYTHONDONTWRITEBYTECODE`` set (as in some CI shells) compiles
+every gcsplan module from source on each start (~0.05-0.1 s).  An installed package has its
+``.pyc`` files (pip compiles them), so the figures are taken with a bytecode cache: the variable
+removed and ``PYTHONPYCACHEPREFIX`` pointed at a temporary directory warmed by one run first.  The
+seed's plan is also printed without the cache when the variable was set.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = ROOT / "examples" / "seed-example.toml"
+FLOOR_BVP = "from scipy.integrate import solve_bvp"
+FLOOR_PLAN = "import scipy.integrate, scipy.optimize, scipy.sparse.csgraph"
+
+
+def seconds(argv: list[str], env: dict[str, str]) -> float:
+    """The wall time (s) of one run of ``argv``, which must succeed."""
+    t0 = time.perf_counter()
+    subprocess.run(argv, check=True, env=env, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def best_seconds(commands: list[list[str]], env: dict[str, str], repeats: int) -> list[float]:
+    """The least wall time (s) of each command over ``repeats`` rounds, the commands interleaved in
+    each round (a load that comes and goes on a shared machine weighs on all of them alike)."""
+    best = [float("inf")] * len(commands)
+    for _ in range(repeats):
+        for k, argv in enumerate(commands):
+            best[k] = min(best[k], seconds(argv, env))
+    return best
+
+
+def import_seconds(argv: list[str], env: dict[str, str]) -> float:
+    """Seconds spent importing (the top-level rows of ``-X importtime``) in one run of ``argv``."""
+    err = subprocess.run([sys.executable, "-X", "importtime", *argv], check=True, env=env, cwd=tempfile.gettempdir(),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).stderr
+    total_us = 0
+    for line in err.splitlines():
+        parts = line.split("|")
+        if line.startswith("import time:") and len(parts) == 3 and parts[2].startswith(" ") and not parts[2].startswith("  "):
+            try:
+                total_us += int(parts[1])
+            except ValueError:
+                continue  # the header row
+    return total_us / 1e6
+
+
+def stage_lines(out: Path, env: dict[str, str]) -> list[str]:
+    """The ``--verbose`` stage timings of one run of the seed's plan."""
+    err = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(SEED), "--out", str(out), "--quiet", "--verbose"],
+                         check=True, env=env, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True).stderr
+    return [line.removeprefix("gcsplan: ") for line in err.splitlines() if line.startswith("gcsplan: ")]
+
+
+def main() -> None:
+    repeats = int(sys.argv[sys.argv.index("--repeats") + 1]) if "--repeats" in sys.argv else 7
+    py = sys.executable
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        env = dict(os.environ)
+        no_cache = env.pop("PYTHONDONTWRITEBYTECODE", None) is not None
+        env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
+        plan = [py, "-m", "gcsplan", "plan", str(SEED), "--out", str(tmp / "out"), "--quiet"]
+        subprocess.run(plan, check=True, env=env, cwd=tmp, stdout=subprocess.DEVNULL)  # warms the bytecode cache
+        rows = [
+            ("python -c pass", [py, "-c", "pass"]),
+            (f"scipy floor: {FLOOR_BVP}", [py, "-c", FLOOR_BVP]),
+            (f"scipy floor of a plan: {FLOOR_PLAN}", [py, "-c", FLOOR_PLAN]),
+            ("import gcsplan", [py, "-c", "import gcsplan"]),
+            ("gcsplan plan --help", [py, "-m", "gcsplan", "plan", "--help"]),
+            ("gcsplan plan examples/seed-example.toml", plan),
+        ]
+        print(f"whole processes, wall-clock seconds, best of {repeats} interleaved rounds (bytecode cached)")
+        figures = dict(zip((name for name, _ in rows), best_seconds([argv for _, argv in rows], env, repeats), strict=True))
+        for name, _argv in rows:
+            print(f"  {figures[name]:6.3f}  {name}")
+        seed = figures["gcsplan plan examples/seed-example.toml"]
+        floor = figures[f"scipy floor of a plan: {FLOOR_PLAN}"]
+        if no_cache:
+            cold = dict(env, PYTHONDONTWRITEBYTECODE="1")
+            cold.pop("PYTHONPYCACHEPREFIX")
+            print(f"  {best_seconds([plan], cold, repeats)[0]:6.3f}  the same plan with PYTHONDONTWRITEBYTECODE=1"
+                  " (gcsplan compiled each run)")
+        print(f"seed plan {seed:.3f} s: target < 0.7 s {'met' if seed < 0.7 else 'NOT met'};"
+              f" {seed - floor:.3f} s above the scipy floor of a plan ({floor:.3f} s)")
+        help_s = figures["gcsplan plan --help"]
+        print(f"plan --help {help_s:.3f} s, import gcsplan {figures['import gcsplan']:.3f} s"
+              f" (target: within 0.1 s of the scipy floor {figures[f'scipy floor: {FLOOR_BVP}']:.3f} s)")
+        print(f"one seed plan under -X importtime: {import_seconds(plan[1:], env):.3f} s importing; its stages (--verbose):")
+        for line in stage_lines(tmp / "verbose", env):
+            print(f"  {line}")
+
+
+if __name__ == "__main__":
+    main()
