@@ -18,10 +18,15 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
 
 * planning (issue 15's second target): three sites (a ``rational_smooth`` law each, 15 km
   range) over the 42 km relief, a 38 km route, planned with the masked field and with the
-  same laws unmasked: wall-clock seconds of :func:`gcsplan.planner.plan_path` for each, their
-  risks, and both paths' risk under the masked field.  Target: masked within 2x of unmasked.
+  same laws unmasked, without the sweep (``sweep_points = 0``, what ``gcsplan plan`` does
+  without ``--plot``) and with it (8, the default): wall-clock seconds of
+  :func:`gcsplan.planner.plan_path` for each, their ratio, their risks, and both paths' risk
+  under the masked field.  Target: masked within 2x of unmasked.  ``--variants`` also plans on
+  smoother (softening 120, 240 m) and coarser (60, 120, 240 m grid) site fields and prints how
+  much riskier each path is under the exact field than the exact field's own optimum.
 
-Run from the repository root: ``python bench/bench_viewshed.py`` (about half a minute).
+Run from the repository root: ``python bench/bench_viewshed.py`` (about half a minute);
+``--only-planning [--variants]`` for the planning figures alone.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import RectBivariateSpline, RegularGridInterpolator
 
 from gcsplan.errors import GcsplanError
-from gcsplan.planner import PlanningProblem, line_integral_of_polyline, plan_path
+from gcsplan.planner import PathPlan, PlannerOptions, PlanningProblem, line_integral_of_polyline, plan_path
 from gcsplan.site_threat import RadarLaw, SiteThreat
 from gcsplan.threats import RationalSmoothThreat, ThreatField
 from gcsplan.viewshed import viewshed
@@ -103,8 +108,14 @@ def accuracy(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only-planning", action="store_true", help="only the planning figures")
+    parser.add_argument("--variants", action="store_true",
+                        help="also plan on smoother and coarser site fields and judge the paths under the exact one")
     args = parser.parse_args()
     repeats = max(1, args.repeats)
+    if args.only_planning:
+        planning(*relief(20_000.0), repeats=min(repeats, 2), variants=args.variants)
+        return
 
     print(f"viewshed, {CELL_M:g} m grid, sensor 10 m, target 30 m above the terrain, earth 4/3")
     seen_20km = np.zeros((0, 0), dtype=bool)
@@ -163,37 +174,83 @@ def main() -> None:
     z = 600.0 + 400.0 * rng.uniform(0, 1, m)
     t, seen3d = best(lambda: site.visibility_at(p[:, :m], z), repeats)
     print(f"  {'SiteThreat visibility_at (3D ray test)':45s} {1e9 * t / m:7.0f}  ({seen3d.mean():.1%} seen, {m} points)")
-    planning(x, y, h)
+    planning(x, y, h, repeats=min(repeats, 2), variants=args.variants)
 
 
-def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64]) -> None:
-    """Print the planning times and risks of three sites masked and unmasked (module docstring)."""
-    sites = [(-6000.0, -5000.0), (4000.0, 6000.0), (9000.0, -3000.0)]
-    laws = [RationalSmoothThreat(x_m=sx, y_m=sy, a=2e-3, b=1.0, c=1 / 3000.0**2, d=1 / 3000.0**2, n=2.0) for sx, sy in sites]
-    t0 = time.perf_counter()
-    masked = tuple(SiteThreat(x_m=sx, y_m=sy, law=law, sensor_height_m=10.0, target_height_m=50.0, max_range_m=15_000.0,
-                              grid_x_m=x, grid_y_m=y, grid_heights_m=h) for (sx, sy), law in zip(sites, laws, strict=True))
-    build = time.perf_counter() - t0
+_SITES_M = ((-6000.0, -5000.0), (4000.0, 6000.0), (9000.0, -3000.0))
+
+
+def _site_laws() -> list[RationalSmoothThreat]:
+    return [RationalSmoothThreat(x_m=sx, y_m=sy, a=2e-3, b=1.0, c=1 / 3000.0**2, d=1 / 3000.0**2, n=2.0) for sx, sy in _SITES_M]
+
+
+def _sites(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], every: int = 1,
+           softening_m: float | None = None) -> ThreatField:
+    """The three sites masked, on every ``every``-th node of the relief, softened by ``softening_m`` (default 2 steps)."""
+    return ThreatField(tuple(
+        SiteThreat(x_m=sx, y_m=sy, law=law, sensor_height_m=10.0, target_height_m=50.0, max_range_m=15_000.0,
+                   grid_x_m=x[::every], grid_y_m=y[::every], grid_heights_m=h[::every, ::every], softening_m=softening_m)
+        for (sx, sy), law in zip(_SITES_M, _site_laws(), strict=True)))
+
+
+def _problem(field: ThreatField) -> PlanningProblem:
+    return PlanningProblem(threats=field, start_m=np.array([-15_000.0, -12_000.0]), goal_m=np.array([15_000.0, 12_000.0]),
+                           speed_range_m_s=(15.0, 25.0), time_range_s=(0.0, 1920.0),
+                           area_m=(-20_000.0, 20_000.0, -20_000.0, 20_000.0))
+
+
+def _timed_plan(field: ThreatField, sweep_points: int, repeats: int) -> tuple[float, PathPlan | str]:
+    """Best wall-clock seconds of ``repeats`` plans and the last plan (or the error's text)."""
     try:
-        truth = ThreatField(masked)
-    except TypeError as exc:
-        print(f"planning: skipped, ThreatField does not hold sites yet ({exc})")
+        return best(lambda: plan_path(_problem(field), PlannerOptions(sweep_points=sweep_points)), repeats)
+    except GcsplanError as exc:
+        return math.nan, str(exc)
+
+
+def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], repeats: int = 1,
+             variants: bool = False) -> None:
+    """Print the planning times and risks of three sites masked and unmasked (module docstring).
+
+    With and without the sweep (``sweep_points`` 0: ``gcsplan plan`` without ``--plot``; 8, the
+    default, with it); each risk also under the exact masked field.  ``variants``: the masked
+    field planned smoother (softening 120, 240 m) or on a coarser grid (60, 120, 240 m), each
+    path's risk under the exact field against the exact optimum's.
+    """
+    t0 = time.perf_counter()
+    truth = _sites(x, y, h)
+    build = time.perf_counter() - t0
+    unmasked = ThreatField(tuple(_site_laws()))
+    route = float(np.hypot(30_000.0, 24_000.0))
+    print(f"planning, 3 sites (built in {build:.2f} s), route {route / 1000:.1f} km, T2 1920 s at 25 m/s (best of {repeats})")
+
+    def exact_risk(plan: PathPlan) -> float:
+        return line_integral_of_polyline(truth, plan.path_m) / plan.speed_m_s
+
+    exact = math.nan
+    for sweep in (0, 8):
+        times = {}
+        for name, fld in (("unmasked", unmasked), ("masked", truth)):
+            seconds, plan = _timed_plan(fld, sweep, repeats)
+            times[name] = seconds
+            if isinstance(plan, str):
+                print(f"  sweep {sweep}  {name:9s} failed: {plan}")
+                continue
+            if name == "masked":
+                exact = exact_risk(plan)
+            print(f"  sweep {sweep}  {name:9s} {seconds:6.2f} s, length {plan.path_length_m / 1000:.2f} km, risk {plan.risk:.4g}"
+                  f" (under the masked field {exact_risk(plan):.4g})")
+        print(f"  sweep {sweep}  masked / unmasked: {times['masked'] / times['unmasked']:.1f}x (target: 2x)")
+    if not variants:
         return
-    a, b = np.array([-15_000.0, -12_000.0]), np.array([15_000.0, 12_000.0])
-    print(f"planning, 3 sites (built in {build:.2f} s), route {float(np.hypot(*(b - a))) / 1000:.1f} km, T2 1920 s at 25 m/s")
-    for name, fld in (("unmasked", ThreatField(tuple(laws))), ("masked", truth)):
-        problem = PlanningProblem(threats=fld, start_m=a, goal_m=b, speed_range_m_s=(15.0, 25.0), time_range_s=(0.0, 1920.0),
-                                  area_m=(-20_000.0, 20_000.0, -20_000.0, 20_000.0))
-        t0 = time.perf_counter()
-        try:
-            plan = plan_path(problem)
-        except GcsplanError as exc:
-            print(f"  {name:9s} failed after {time.perf_counter() - t0:.2f} s: {exc}")
+    print("  planning fields smoother than the exact one (sweep 0): time, risk under the exact field, change vs the exact optimum")
+    for label, every, soft in (("softening 120 m", 1, 120.0), ("softening 240 m", 1, 240.0),
+                               ("grid 60 m", 2, None), ("grid 120 m", 4, None), ("grid 240 m", 8, None)):
+        seconds, plan = _timed_plan(_sites(x, y, h, every, soft), 0, 1)
+        if isinstance(plan, str):
+            print(f"    {label:16s} failed: {plan}")
             continue
-        seconds = time.perf_counter() - t0
-        true_risk = line_integral_of_polyline(truth, plan.path_m) / plan.speed_m_s
-        print(f"  {name:9s} {seconds:6.2f} s, length {plan.path_length_m / 1000:.2f} km, risk {plan.risk:.4g}"
-              f" (under the masked field {true_risk:.4g})")
+        r = exact_risk(plan)
+        print(f"    {label:16s} {seconds:6.2f} s, risk {r:.4g} ({100.0 * (r / exact - 1.0):+.0f} %)")
 
 
 def radar_law_nodes(law: RadarLaw, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
