@@ -667,15 +667,39 @@ def _fit(
     return Chebyshev.fit(s, data, deg, domain=[s[0], s[-1]])(s_eval)
 
 
+def _running_max(x: NDArray[np.float64], size: int) -> NDArray[np.float64]:
+    """The maximum of ``x`` (n,) over each window of ``size`` stations centred on a station (the
+    ends extended by their own values): ``scipy.ndimage.maximum_filter1d(x, size, mode="nearest")``,
+    by doubling windows (a maximum is exact, so the same numbers)."""
+    before = size // 2
+    pad = np.concatenate((np.full(before, x[0]), x, np.full(size - before - 1, x[-1])))
+    width, m = 1, pad
+    while 2 * width <= size:  # m[i] = max(pad[i : i + width])
+        m = np.maximum(m[:-width], m[width:])
+        width *= 2
+    return np.maximum(m[: x.size], m[size - width : size - width + x.size])
+
+
+def _running_mean(x: NDArray[np.float64], size: int) -> NDArray[np.float64]:
+    """The mean of ``x`` (n,) over each window of ``size`` stations centred on a station (the ends
+    extended by their own values), with the arithmetic of ``scipy.ndimage.uniform_filter1d(x, size,
+    mode="nearest")``: the first window summed in order, then a running sum that adds the entering
+    value less the leaving one, each divided by ``size`` (``cumsum`` accumulates in order), so the
+    same numbers bit for bit (tests/test_trajectory_filters.py compares them)."""
+    before = size // 2
+    pad = np.concatenate((np.full(before, x[0]), x, np.full(size - before - 1, x[-1])))
+    first = np.cumsum(pad[:size])[-1:]
+    steps = pad[size : size + x.size - 1] - pad[: x.size - 1]
+    return np.cumsum(np.concatenate((first, steps))) / float(size)
+
+
 def _cover(deficit: NDArray[np.float64], w: int) -> NDArray[np.float64]:
     """A smooth bump (n,) at least ``deficit`` (n,, >= 0) everywhere: a max filter of radius ``2 w``
     stations, then two moving averages of radius ``w`` (each average of the dilated deficit over
     ``|u| <= w`` is at least the deficit's maximum within ``w``, and so on)."""
-    from scipy.ndimage import maximum_filter1d, uniform_filter1d  # scipy.ndimage only where a bump is needed
-
-    bump = maximum_filter1d(deficit, 4 * w + 1, mode="nearest")
-    bump = uniform_filter1d(bump, 2 * w + 1, mode="nearest")
-    return uniform_filter1d(bump, 2 * w + 1, mode="nearest")
+    bump = _running_max(deficit, 4 * w + 1)
+    bump = _running_mean(bump, 2 * w + 1)
+    return _running_mean(bump, 2 * w + 1)
 
 
 def smooth_profile(
