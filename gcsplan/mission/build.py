@@ -73,6 +73,11 @@ _ground_cache_owner: list[object] = []  # the terrains whose ids key the cache (
 _FRACTIONS_MAX = 4096
 _FRACTIONS: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
 
+# Horizontal figures of candidate legs (see _seen_geometry), by station set; bounded.
+_GEOMETRY_SETS = 4
+_GEOMETRY_FLOATS = 4_000_000
+_GEOMETRY: dict[tuple[bytes, float, float], _SeenGeometry] = {}
+
 # Stations of a long candidate leg looked at first for a quick rejection (see _leg).
 _SPARSE = 32
 
@@ -198,38 +203,108 @@ def _fractions(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return got
 
 
-def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0) -> _Leg:
-    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
+# The figures of a candidate leg that depend on the stations' horizontal positions only (not on
+# altitudes): None when the leg fails its horizontal tolerance, else (length, horizontal deviation,
+# u, 1 - u, pos, u[pos], 1 - u[pos], t, 1 - t) with u the inner stations' projections on the leg,
+# pos where u > 0, and t the terrain samples' fractions.
+_Geometry = tuple[float, float, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_] | None,
+                  NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
-    The end altitude ``z_j`` is the lowest in the interval every constraint leaves, each one
-    linear in ``z_j``: the band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical
-    band at every station in between, the clearance (and ceiling) at the terrain samples, and
-    the gradient limits over the leg's horizontal length less ``shrink_m``; ``lift`` in
-    [0, 1] picks a higher one instead, that fraction of the way up the interval.
-    """
-    # The builder tests thousands of legs: array methods (not the np.max-style wrappers) and
-    # Python floats for the scalars keep the per-leg overhead low; the arithmetic is unchanged.
+
+def _geometry(xyz: NDArray, i: int, j: int, lim: _Limits) -> _Geometry | None:
+    """The horizontal figures of the leg from station ``i`` to ``j`` (see :data:`_Geometry`), None when
+    it deviates more than ``lim.tol_h`` or has no length."""
     a, b = xyz[:2, i], xyz[:2, j]
     d = b - a
     length2 = float(d @ d)
     if length2 == 0.0:
-        return _Leg(ok=False)
+        return None
     ax, ay, dx, dy = float(a[0]), float(a[1]), float(d[0]), float(d[1])
-    inner = xyz[:, i + 1 : j]
-    has_inner = inner.shape[1] > 0
-    length = math.sqrt(length2)
+    inner = xyz[:2, i + 1 : j]
     if inner.shape[1] > 4 * _SPARSE:
         # A long leg fails on a few of its stations when it fails at all: look at every k-th first
         # (the same distances, so the same outcome when they reject it; else all of them below).
         few = inner[:, :: inner.shape[1] // _SPARSE]
         uf = np.minimum(np.maximum(((few[0] - ax) * dx + (few[1] - ay) * dy) / length2, 0.0), 1.0)
         if float(np.hypot(few[0] - (ax + uf * dx), few[1] - (ay + uf * dy)).max()) > lim.tol_h + _SLACK_M:
-            return _Leg(ok=False)
+            return None
     # Horizontal: distance of the stations in between to the segment.
     u = np.minimum(np.maximum(((inner[0] - ax) * dx + (inner[1] - ay) * dy) / length2, 0.0), 1.0)
-    horizontal = float(np.hypot(inner[0] - (ax + u * dx), inner[1] - (ay + u * dy)).max()) if has_inner else 0.0
+    horizontal = float(np.hypot(inner[0] - (ax + u * dx), inner[1] - (ay + u * dy)).max()) if inner.shape[1] else 0.0
     if horizontal > lim.tol_h + _SLACK_M:
+        return None
+    length = math.sqrt(length2)
+    pos = u > 1e-12
+    if pos.all():
+        uu, kept = u, None
+    elif pos.any():
+        uu, kept = u[pos], pos
+    else:
+        uu, kept = u[:0], pos
+    n = max(2, math.ceil(length / lim.step_m) + 1)
+    t, one_minus_t = _fractions(n)
+    return (length, horizontal, u, 1.0 - u, kept, uu, 1.0 - uu, t, one_minus_t)
+
+
+class _SeenGeometry:
+    """The horizontal figures of the legs already tested between the stations of one station set, by
+    ``(i, j)`` (see :func:`_seen_geometry`); forgets them all when they hold :data:`_GEOMETRY_FLOATS`
+    numbers."""
+
+    __slots__ = ("floats", "legs")
+
+    def __init__(self) -> None:
+        self.legs: dict[tuple[int, int], _Geometry | None] = {}
+        self.floats = 0
+
+    def get(self, xyz: NDArray, i: int, j: int, lim: _Limits) -> _Geometry | None:
+        key = (i, j)
+        legs = self.legs
+        if key in legs:
+            return legs[key]
+        geo = _geometry(xyz, i, j, lim)
+        if geo is not None:
+            self.floats += 4 * geo[2].size
+            if self.floats > _GEOMETRY_FLOATS:
+                legs.clear()
+                self.floats = 0
+        legs[key] = geo
+        return geo
+
+
+def _seen_geometry(pts: NDArray, lim: _Limits) -> _SeenGeometry:
+    """The cached horizontal figures of the legs between the stations of ``pts`` (3, m) at ``lim``'s
+    tolerance and check step: a build tests each pair at several altitudes, and the rebuilds of a
+    trajectory whose altitudes were raised (the flown-clearance rounds, slower speeds) have the same
+    stations.  The last :data:`_GEOMETRY_SETS` station sets are kept."""
+    key = (pts[:2].tobytes(), lim.tol_h, lim.step_m)
+    seen = _GEOMETRY.pop(key, None)
+    _GEOMETRY[key] = seen = _SeenGeometry() if seen is None else seen  # most recent last
+    while len(_GEOMETRY) > _GEOMETRY_SETS:
+        del _GEOMETRY[next(iter(_GEOMETRY))]
+    return seen
+
+
+def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0,
+         seen: _SeenGeometry | None = None) -> _Leg:
+    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
+
+    The end altitude ``z_j`` is the lowest in the interval every constraint leaves, each one
+    linear in ``z_j``: the band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical
+    band at every station in between, the clearance (and ceiling) at the terrain samples, and
+    the gradient limits over the leg's horizontal length less ``shrink_m``; ``lift`` in
+    [0, 1] picks a higher one instead, that fraction of the way up the interval.  ``seen``: the
+    horizontal figures of legs already tested between these stations (:func:`_geometry`), by
+    ``(i, j)`` (:class:`_SeenGeometry`): the same at every altitude, so each pair's geometry is
+    computed once.
+    """
+    # The builder tests thousands of legs: array methods (not the np.max-style wrappers), cached
+    # horizontal figures and Python floats for the scalars keep the per-leg cost low; the
+    # arithmetic is unchanged.
+    geo = _geometry(xyz, i, j, lim) if seen is None else seen.get(xyz, i, j, lim)
+    if geo is None:
         return _Leg(ok=False)
+    length, horizontal, u, one_minus_u, kept, uu, one_minus_uu, t, one_minus_t = geo
     # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
     # never below the trajectory at the item itself.
     z_track = float(xyz[2, j])
@@ -242,18 +317,16 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
         lo = max(lo, z_i - lim.descent * run)
     if lo > hi + _SLACK_M:
         return _Leg(ok=False)
-    pos = u > 1e-12
-    if pos.any():
-        uu, zz = u[pos], inner[2, pos]
-        lo = max(lo, float(((zz - lim.tol_v - z_i * (1.0 - uu)) / uu).max()))
-        hi = min(hi, float(((zz + lim.tol_v - z_i * (1.0 - uu)) / uu).min()))
+    inner_z = xyz[2, i + 1 : j]
+    if uu.size:
+        zz = inner_z if kept is None else inner_z[kept]
+        lo = max(lo, float(((zz - lim.tol_v - z_i * one_minus_uu) / uu).max()))
+        hi = min(hi, float(((zz + lim.tol_v - z_i * one_minus_uu) / uu).min()))
         if lo > hi + _SLACK_M:
             return _Leg(ok=False)
     # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
     # and _REFINE - 1 more between each two (the terrain can kink between them).
-    n = max(2, math.ceil(length / lim.step_m) + 1)
-    t, one_minus_t = _fractions(n)
-    ground = _ground(terrain, a, b, t)
+    ground = _ground(terrain, xyz[:2, i], xyz[:2, j], t)
     if ground is None:
         return _Leg(ok=False)
     start_share = z_i * one_minus_t
@@ -272,7 +345,7 @@ def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limit
                 return _Leg(ok=False)
             z_j = min(floor, hi)
     clearance = float((start_share + z_j * t - ground).min())
-    vertical = float(np.abs(z_i * (1.0 - u) + z_j * u - inner[2]).max()) if has_inner else 0.0
+    vertical = float(np.abs(z_i * one_minus_u + z_j * u - inner_z).max()) if u.size else 0.0
     vertical = max(vertical, abs(z_j - z_track))
     return _Leg(ok=True, z_end=z_j, horizontal=horizontal, vertical=vertical, clearance=clearance)
 
@@ -335,8 +408,10 @@ def simplify_trajectory(
     pts = xyz[:, station]
     m = pts.shape[1]
 
+    seen = _seen_geometry(pts, lim)
+
     def test(i: int, j: int, z_i: float, lift: float = 0.0) -> _Leg:
-        return _leg(pts, i, j, z_i, terrain, lim, lift)
+        return _leg(pts, i, j, z_i, terrain, lim, lift, seen)
 
     reached: dict[tuple[int, float], tuple[int, _Leg]] = {}
 
