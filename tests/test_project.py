@@ -13,6 +13,7 @@ from pathlib import Path
 import gcsplan
 
 ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
 
 
 def _public_names(module) -> set[str]:
@@ -90,6 +91,20 @@ def test_import_gcsplan_loads_nothing_heavy():
             " print(sorted({m.split('.')[0] for m in sys.modules} & heavy))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_a_plan_of_the_seed_example_imports_only_what_it_uses(tmp_path):
+    # Issue 12: a plan imports what its stages use.  The seed's example (radial threats, the seed's
+    # terrain function, no DEM file, no site with line of sight, no plot, no link) needs neither the
+    # DEM reader (rasterio), the line-of-sight sites (scipy.ndimage), plotting nor MAVLink.
+    code = ("import sys; from gcsplan.cli import main;"
+            f" rc = main(['plan', {str(EXAMPLES / 'seed-example.toml')!r}, '--out', {str(tmp_path / 'out')!r}, '--quiet']);"
+            " loaded = {m for m in sys.modules};"
+            " unused = {'scipy.ndimage', 'gcsplan.site_threat', 'gcsplan.viewshed', 'gcsplan.rasters', 'gcsplan.plots',"
+            " 'gcsplan.link', 'rasterio', 'matplotlib', 'pymavlink', 'mavsdk', 'serial'};"
+            " print(rc, sorted(loaded & unused), 'scipy.integrate' in loaded)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split(" ", 1) == ["0", "[] True\n"]
 
 
 def test_py_typed_ships_so_users_type_checkers_read_the_annotations():
