@@ -24,6 +24,9 @@ each case:
   is a ``python`` process that imports the baseline and runs that same search.  Ratios are
   fast marching's time over gcsplan's, printed only where gcsplan itself is within ``rtol``.
 
+Processes run with a bytecode cache (``PYTHONDONTWRITEBYTECODE`` dropped, ``PYTHONPYCACHEPREFIX`` in
+the temporary directory), as an installed package has its ``.pyc`` files.
+
 Targets at 1e-4 (issue 12): 10-threat fields >= 3x as whole processes and >= 10x in-process; the
 100-threat field >= 1x and >= 2x; the seed's example >= 4x at 1e-5; the seed's example under
 0.7 s as a whole process; the 2D stage <= 0.1 s on 10 threats, <= 0.5 s on 100.
@@ -38,6 +41,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -90,10 +94,17 @@ def best_of(fn, repeats=3):
     return best, out
 
 
+# Processes run with a bytecode cache, as an installed package has (pip compiles .pyc files): a shell
+# with PYTHONDONTWRITEBYTECODE set would have every process compile gcsplan (and the baseline) from
+# source, ~0.05-0.1 s each.  The best of the repeats is a run from the warmed cache.
+_PROCESS_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+_PROCESS_ENV["PYTHONPYCACHEPREFIX"] = os.path.join(tempfile.gettempdir(), f"gcsplan-bench-pycache-{os.getuid()}")
+
+
 def process_seconds(argv, repeats=3) -> float:
     """Best wall-clock time of the command ``argv`` (it must succeed)."""
     def run():
-        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_PROCESS_ENV)
     return best_of(run, repeats)[0]
 
 
