@@ -65,6 +65,7 @@ __all__ = [
 ACCEPTED = 0
 ERROR = 1
 UNSUPPORTED_FRAME = 2
+UNSUPPORTED = 3
 NO_SPACE = 4
 INVALID_PARAM5_X = 10
 INVALID_PARAM6_Y = 11
@@ -139,6 +140,8 @@ class Profile:
     home: tuple = (-353632621, 1491652374, 584.0)  # lat, lon (1e-7 deg), alt m AMSL
     heartbeat_s: float = 1.0
     stores_unrequested: bool = False   # an item it did not request fills the place it waits for (MAVSDK before 2026-07)
+    clears_all_types: bool = True      # MISSION_CLEAR_ALL takes MAV_MISSION_TYPE_ALL (255), else UNSUPPORTED
+    packed_fence_rally: bool = False   # fence/rally read back with autocontinue 0, rally z whole metres, no return altitude
 
 
 # Measured on ArduPlane 4.7 SITL (../shared/sitl/README.md): capacity 655 items including home;
@@ -149,6 +152,8 @@ ARDUPILOT = Profile(
     deprecated_requests=True, reack_last_item=False, opaque_ids=False, altitude_cm=True, capacity_text=True,
     store_ready_s=2.0, boot_texts=((1.7, 6, "ArduPilot Ready"), (1.8, 4, "Throttle failsafe off"),
                                    (2.5, 6, "EKF3 IMU1 initialised")),
+    clears_all_types=False,  # ArduPlane 4.7 SITL answers MISSION_CLEAR_ALL(255) with MAV_MISSION_UNSUPPORTED
+    packed_fence_rally=True,  # AC_PolyFence_loader and AP_Rally's storage, measured on ArduPlane 4.7 SITL
 )
 ARDUPILOT_NO_TERRAIN = replace(ARDUPILOT, name="ardupilot-no-terrain", frames=frozenset({0, 3, 5, 6}))
 PX4 = Profile(
@@ -296,6 +301,12 @@ class FakeVehicle:
             item = replace(item, z=_f32(item.z + 5.0))
         if p.altitude_cm and item.frame in _GLOBAL and item.command in _POSITIONED:
             item = replace(item, z=_stored_cm_to_m(_m_to_stored_cm(item.z)))
+        if p.packed_fence_rally and mission_type == 1:
+            item = replace(item, autocontinue=0)
+            if item.command == 5000:  # the breach return point keeps its position only
+                item = replace(item, frame=0, z=0.0)
+        elif p.packed_fence_rally and mission_type == 2:
+            item = replace(item, autocontinue=0, z=float(math.trunc(item.z)) if math.isfinite(item.z) else item.z)
         return item
 
     def _read_count(self, mission_type: int) -> int:
@@ -686,6 +697,8 @@ class FakeVehicle:
         mission_type = int(msg.mission_type)
         if self._upload is not None or Fault.DENY_CLEAR in self.faults:
             return [self._ack(partner, ERROR, mission_type)]
+        if mission_type == 255 and not self.profile.clears_all_types:
+            return [self._ack(partner, UNSUPPORTED, mission_type)]
         for t in ((0, 1, 2) if mission_type == 255 else (mission_type,)):
             self._store[t], self._count[t], self._opaque[t] = {}, 0, 0
         self._last_completed = None

@@ -465,8 +465,17 @@ def test_clear(name):
     gcsplan.upload_mission(link, fence)
     result = gcsplan.clear_mission(link)
     assert result.mission_type == 0 and vehicle.holds(0) == () and len(vehicle.holds(1)) == 4
-    gcsplan.clear_mission(link, 255)
-    assert vehicle.holds(1) == ()
+    rally = sample_mission(3, _flavour(profile), mission_type=2)
+    gcsplan.upload_mission(link, rally)
+    gcsplan.upload_mission(link, sample_mission(5, _flavour(profile)))
+    link.sent.clear()
+    result = gcsplan.clear_mission(link, 255)
+    assert result.mission_type == 255
+    assert vehicle.holds(0) == () and vehicle.holds(1) == () and vehicle.holds(2) == ()
+    if profile.clears_all_types:
+        assert link.sent.count("MISSION_CLEAR_ALL") == 1
+    else:  # ArduPilot refuses type 255 (MAV_MISSION_UNSUPPORTED): each type is cleared in turn
+        assert link.sent.count("MISSION_CLEAR_ALL") == 4
 
 
 def test_clear_refused_is_named():

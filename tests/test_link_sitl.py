@@ -14,6 +14,7 @@ import dataclasses
 import json
 import random
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -156,6 +157,64 @@ def test_cli_checks_the_vehicle_home_before_a_relative_mission(sitl, link, tmp_p
                                     f"--allow-home-mismatch uploads anyway\n")
         else:
             assert json.loads(captured.out)["vehicle_home"]["amsl_m"] == home_m
+
+
+def test_the_python_api_checks_the_vehicle_home_position(link):
+    home_m = _home_set(link)
+    home = read_home(link, OPTIONS)
+    assert home is not None
+    mission = _mission(8, seed=6)
+    planned = dataclasses.replace(mission, home_lat_deg=home.lat_deg, home_lon_deg=home.lon_deg, home_amsl_m=home_m)
+    result = gcsplan.upload_mission(link, planned, OPTIONS)
+    assert result.vehicle_home is not None and result.vehicle_home.source == "HOME_POSITION"
+    elsewhere = dataclasses.replace(planned, home_lat_deg=home.lat_deg + 0.003)  # about 333 m from the vehicle's
+    with pytest.raises(gcsplan.link.HomeMismatchError, match=r"^upload: home: the vehicle's home at -35\.[0-9]{7}, "
+                                                             r"149\.[0-9]{7} is 33[0-9]\.[0-9] m from the planned home"):
+        gcsplan.upload_mission(link, elsewhere, OPTIONS)
+
+
+def _near_sitl_home(source: Path, target: Path) -> None:
+    """``source`` (.plan) moved so that its planned home is the SITL's: every latitude and longitude shifted alike."""
+    plan = json.loads(source.read_text())
+    lat_home, lon_home, _ = plan["mission"]["plannedHomePosition"]
+    dlat, dlon = LAT0 - lat_home, LON0 - lon_home
+
+    def moved(lat, lon):
+        return [round(lat + dlat, 7), round(lon + dlon, 7)]
+
+    plan["mission"]["plannedHomePosition"] = [LAT0, LON0, 584.0]
+    for item in plan["mission"]["items"]:
+        if item["params"][4] or item["params"][5]:
+            item["params"][4:6] = moved(item["params"][4], item["params"][5])
+    fence = plan["geoFence"]
+    fence["breachReturn"][:2] = moved(*fence["breachReturn"][:2])
+    for polygon in fence["polygons"]:
+        polygon["polygon"] = [moved(*vertex) for vertex in polygon["polygon"]]
+    for circle in fence["circles"]:
+        circle["circle"]["center"] = moved(*circle["circle"]["center"])
+    plan["rallyPoints"]["points"] = [moved(*point[:2]) + point[2:] for point in plan["rallyPoints"]["points"]]
+    target.write_text(json.dumps(plan, indent=2))
+
+
+def test_cli_fence_and_rally_round_trip_then_clear_all(sitl, link, tmp_path, capsys):
+    _home_set(link)
+    link.close()  # the command line opens its own
+    source = tmp_path / "fenced.plan"
+    _near_sitl_home(Path(__file__).resolve().parent / "golden" / "fenced.plan", source)
+    planned = read_mission(source)
+    assert main(["upload", str(source), "--connect", sitl.url, "--verify", "--quiet"]) == 0, capsys.readouterr().err
+    back = tmp_path / "back.plan"
+    assert main(["download", "--connect", sitl.url, "-o", str(back), "--type", "all", "--quiet"]) == 0
+    got = read_mission(back)
+    assert got.geofence.polygons == planned.geofence.polygons and got.geofence.circles == planned.geofence.circles
+    assert [(p.lat_deg, p.lon_deg) for p in got.rally_points] == [(p.lat_deg, p.lon_deg) for p in planned.rally_points]
+    assert main(["validate", str(back), "--quiet"]) == 0, capsys.readouterr().out
+    # ArduPlane refuses MISSION_CLEAR_ALL for all types (MAV_MISSION_UNSUPPORTED): each is cleared in turn
+    assert main(["upload", "--clear", "--type", "all", "--connect", sitl.url, "--quiet"]) == 0, capsys.readouterr().err
+    with gcsplan.open_connection(sitl.url, OPTIONS) as again:
+        assert [len(gcsplan.download_mission(again, t, OPTIONS).items) for t in (1, 2)] == [0, 0]
+        left = gcsplan.download_mission(again, 0, OPTIONS).items
+        assert len(left) <= 1 and all(it.seq == 0 and it.command == 16 for it in left)  # at most home, once it is set
 
 
 def test_clear_leaves_only_home(link):

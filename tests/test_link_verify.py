@@ -121,6 +121,47 @@ def test_ardupilot_compares_truncated_centimetres_and_skips_home():
     assert {m.seq for m in mismatches} == {0, 2}
 
 
+def _item(seq, command, frame, lat, lon, z, mission_type, param1=0.0, autocontinue=1):
+    return MissionItem(seq=seq, frame=frame, command=command, lat_deg=lat, lon_deg=lon, z_m=z, param1=param1,
+                       autocontinue=autocontinue, mission_type=mission_type)
+
+
+def test_ardupilot_fence_and_rally_points_are_compared_as_arduplane_sitl_stores_them():
+    # Read back from ArduPlane 4.7 SITL: autocontinue 0 everywhere, the breach return point in frame 0
+    # without its altitude, a circle's radius exact, a rally point's altitude in whole metres (truncated).
+    fence_up = (_item(0, 5001, 0, -35.3743732, 149.1452374, 0.0, 1, 4.0), _item(1, 5003, 0, -35.36, 149.16, 0.0, 1, 4500.25),
+                _item(2, 5000, 3, -35.3622621, 149.1662374, 60.5, 1))
+    fence_back = tuple(dataclasses.replace(it, autocontinue=0) for it in fence_up[:2]) + (
+        dataclasses.replace(fence_up[2], frame=0, z_m=0.0, autocontinue=0),)
+    rally_up = (_item(0, 5100, 3, -35.359, 149.171, 50.0, 2), _item(1, 5100, 3, -35.349, 149.186, 75.125, 2))
+    rally_back = (dataclasses.replace(rally_up[0], autocontinue=0), dataclasses.replace(rally_up[1], z_m=75.0, autocontinue=0))
+
+    def compare(up, back, autopilot="ardupilot"):
+        kind = up[0].mission_type
+        return compare_missions(Mission(items=up, autopilot=autopilot, mission_type=kind),
+                                Mission(items=back, autopilot=autopilot, mission_type=kind))[0]
+
+    assert compare(fence_up, fence_back) == () and compare(rally_up, rally_back) == ()
+    # what ArduPilot does store is still compared
+    moved = (fence_back[0], dataclasses.replace(fence_back[1], param1=4500.0), fence_back[2])
+    assert [(m.seq, m.field) for m in compare(fence_up, moved)] == [(1, "param1")]
+    low = (rally_back[0], dataclasses.replace(rally_back[1], z_m=74.0))
+    assert [(m.seq, m.field, m.uploaded, m.on_board) for m in compare(rally_up, low)] == [(1, "z_m", 75.125, 74.0)]
+    # other autopilots keep every field
+    assert {m.field for m in compare(rally_up, rally_back, "px4")} == {"autocontinue", "z_m"}
+
+
+def test_verify_of_fence_and_rally_on_the_fake_ardupilot_passes():
+    link = SimulatedLink(FakeVehicle(ARDUPILOT, uptime_s=60.0))
+    for up in ((_item(0, 5001, 0, -35.37, 149.14, 0.0, 1, 3.0), _item(1, 5001, 0, -35.33, 149.14, 0.0, 1, 3.0),
+                _item(2, 5001, 0, -35.33, 149.20, 0.0, 1, 3.0), _item(3, 5000, 3, -35.36, 149.16, 60.5, 1)),
+               (_item(0, 5100, 3, -35.349, 149.186, 75.125, 2),)):
+        mission = Mission(items=up, autopilot="ardupilot", mission_type=up[0].mission_type)
+        gcsplan.upload_mission(link, mission)
+        check = gcsplan.verify_mission(link, mission)
+        assert check.ok, check.message
+
+
 @pytest.mark.parametrize(("z_m", "stored_cm"), [
     (65.70, 6569), (65.699, 6569), (65.705, 6570), (-3.337, -333), (0.004, 0), (-0.004, 0), (123.456789, 12345),
     (1000.019, 100001), (30.0, 3000), (2.675, 267), (600.017, 60001), (30.019, 3001), (80.01, 8001),

@@ -21,11 +21,12 @@ from typing import Union
 from ..errors import InputError, LinkError
 from ..mission.items import Mission, MissionItem, MissionType, canonical_frame, is_position_command
 from ..scenario import Autopilot
-from .codec import GLOBAL_FRAMES
+from .codec import GLOBAL_FRAMES, MissionResult
 from .connection import Connection
 from .home import DEFAULT_HOME_CHECK, HomeCheck, check_vehicle_home
 from .options import LinkOptions
 from .protocol import (
+    ClearMachine,
     ClearResult,
     UploadMachine,
     UploadResult,
@@ -239,10 +240,27 @@ def download_mission(connection_or_url: ConnectionOrUrl, mission_type: int = Mis
 
 def clear_mission(connection_or_url: ConnectionOrUrl, mission_type: int = MissionType.MISSION,
                   options: LinkOptions = LinkOptions()) -> ClearResult:
-    """Clear the vehicle's items of ``mission_type`` (255: all types) with ``MISSION_CLEAR_ALL``."""
+    """Clear the vehicle's items of ``mission_type`` (255: all types) with ``MISSION_CLEAR_ALL``.
+
+    ArduPilot answers ``MISSION_CLEAR_ALL`` for all types (255) with ``MAV_MISSION_UNSUPPORTED``
+    (measured on ArduPlane 4.7 SITL): the mission, fence and rally points are then cleared one
+    type after the other, and the result's ``elapsed_s`` and ``resends`` are their sums.
+    """
     mission_type = _check_type("clear", mission_type, (0, 1, 2, 255))
     with _connected(connection_or_url, options) as link:
-        return run_clear(link, mission_type, options)
+        if mission_type != MissionType.ALL:
+            return run_clear(link, mission_type, options)
+        machine = ClearMachine(mav=link.mav, target_system=link.target_system, target_component=link.target_component,
+                               mission_type=mission_type, options=options, progress=None)
+        try:
+            return drive(link, machine)
+        except LinkError:
+            if machine.refused_with != MissionResult.UNSUPPORTED:
+                raise
+        each = [run_clear(link, t, options) for t in (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY)]
+        return ClearResult(mission_type=mission_type, target_system=link.target_system,
+                           target_component=link.target_component, elapsed_s=machine.finished_at - machine.started_at
+                           + sum(r.elapsed_s for r in each), resends=machine.resends + sum(r.resends for r in each))
 
 
 def verify_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options: LinkOptions = LinkOptions(),

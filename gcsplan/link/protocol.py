@@ -46,6 +46,7 @@ Downloads wait for each item as long as the measured round trip suggests (not a 
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import re
@@ -81,6 +82,8 @@ __all__ = [
 Progress = Callable[[int, int], None]
 
 _MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+_FENCE_RETURN_POINT = 5000  # MAV_CMD_NAV_FENCE_RETURN_POINT
+_FRAME_RELATIVE_ALT = 3     # MAV_FRAME_GLOBAL_RELATIVE_ALT
 
 _TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally", 255: "all"}
 
@@ -752,6 +755,11 @@ class DownloadMachine(_Machine[DownloadResult]):
         self.finished_at = now
         self.deadline = float("inf")
         items = tuple(self.items)
+        if self.autopilot is Autopilot.ARDUPILOT and self.mission_type == MissionType.FENCE:
+            # ArduPilot keeps a fence return point's position only (its altitude is the FENCE_RET_ALT
+            # parameter) and sends it back in frame 0 with altitude 0: read as what it was, frame 3
+            items = tuple(dataclasses.replace(it, frame=_FRAME_RELATIVE_ALT)
+                          if it.command == _FENCE_RETURN_POINT and it.frame == 0 else it for it in items)
         home_lat_deg = home_lon_deg = home_amsl_m = math.nan  # no home item: the Mission's "unknown"
         if self.autopilot is Autopilot.ARDUPILOT and self.mission_type == MissionType.MISSION and items and items[0].frame == 0:
             home_lat_deg, home_lon_deg, home_amsl_m = items[0].lat_deg, items[0].lon_deg, items[0].z_m
@@ -865,7 +873,12 @@ class DownloadMachine(_Machine[DownloadResult]):
 
 
 class ClearMachine(_Machine[ClearResult]):
-    """Clear the target's items of ``mission_type`` (255: every type) with ``MISSION_CLEAR_ALL``."""
+    """Clear the target's items of ``mission_type`` (255: every type) with ``MISSION_CLEAR_ALL``.
+
+    ``refused_with``: the MAV_MISSION_RESULT of the vehicle's refusal, None unless it refused.
+    """
+
+    refused_with: int | None = None
 
     @property
     def _what(self) -> str:
@@ -896,6 +909,7 @@ class ClearMachine(_Machine[ClearResult]):
             return []
         if result == MissionResult.INVALID_SEQUENCE:
             return []  # left over from an upload
+        self.refused_with = result
         return self._refuse(now, f"vehicle refused MISSION_CLEAR_ALL: {result_name(result)}")
 
     def _on_timeout(self, now: float) -> list[Any]:

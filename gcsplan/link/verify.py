@@ -10,6 +10,11 @@ is compared with what the autopilot in hand makes of it, not within a tolerance:
   truncated toward zero (65.70 comes back as 65.69, -3.337 as -3.33), so the on-board value
   must be exactly that many centimetres; the home item (seq 0, replaced by the vehicle's
   home) is not compared;
+* ArduPilot's fence and rally points (``AC_PolyFence_loader``, ``AP_Rally``; measured on
+  ArduPlane 4.7 SITL) keep no ``autocontinue`` (read back 0); the fence's breach return
+  point keeps its latitude and longitude only (its altitude is the FENCE_RET_ALT parameter;
+  read back as frame 0, altitude 0), vertices and circles have no altitude; a rally point's
+  altitude is stored in whole metres, ``int16(z)``, truncated toward zero (75.125 -> 75);
 * ArduPlane (ArduPilot with a fixed-wing heartbeat, MAV_TYPE 1) packs some params
   (:data:`ARDUPLANE_PARAMS`): a waypoint keeps its acceptance and pass radii as bytes and
   drops its hold time and yaw; takeoff pitch and loiter radius are whole numbers.
@@ -155,9 +160,11 @@ def compare_items(uploaded: MissionItem, on_board: MissionItem, *, autopilot: Au
         return out
     positioned = _has_position(uploaded)
     frame_a, frame_b = canonical_frame(uploaded.frame), canonical_frame(on_board.frame)
-    if positioned and frame_a != frame_b:
+    fence = ardupilot and uploaded.mission_type == MissionType.FENCE
+    rally = ardupilot and uploaded.mission_type == MissionType.RALLY
+    if positioned and frame_a != frame_b and not fence:
         differ("frame", frame_a, frame_b)
-    if uploaded.autocontinue != on_board.autocontinue:
+    if uploaded.autocontinue != on_board.autocontinue and not (fence or rally):
         differ("autocontinue", uploaded.autocontinue, on_board.autocontinue)
     if uploaded.mission_type != on_board.mission_type:
         differ("mission_type", uploaded.mission_type, on_board.mission_type)
@@ -171,7 +178,12 @@ def compare_items(uploaded: MissionItem, on_board: MissionItem, *, autopilot: Au
         a, b = getattr(uploaded, name), getattr(on_board, name)
         if abs(_xy(a, frame_a) - _xy(b, frame_b)) > slack:
             differ(name, a, b)
-    if ardupilot and positioned and frame_a in GLOBAL_FRAMES:
+    if fence:
+        pass  # no altitude on board (see the module docstring)
+    elif rally:
+        if not _same_float(_whole(float32(uploaded.z_m)), on_board.z_m):
+            differ("z_m", float32(uploaded.z_m), float32(on_board.z_m))
+    elif ardupilot and positioned and frame_a in GLOBAL_FRAMES:
         if _on_board_cm(on_board.z_m) not in ardupilot_stored_cm(uploaded.z_m):
             differ("z_m", float32(uploaded.z_m), float32(on_board.z_m))
     elif not _same_float(uploaded.z_m, on_board.z_m):
