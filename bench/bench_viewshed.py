@@ -21,7 +21,9 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   same laws unmasked, without the sweep (``sweep_points = 0``, what ``gcsplan plan`` does
   without ``--plot``) and with it (8, the default): wall-clock seconds of
   :func:`gcsplan.planner.plan_path` for each, their ratio, their risks, and both paths' risk
-  under the masked field.  Target: masked within 2x of unmasked.  ``--variants`` also plans on
+  under the masked field.  Target: masked within 2x of unmasked.  The same laws as sites that
+  see everywhere (judged 10 km above the terrain) separate the cost of the representation from
+  that of the shadows.  ``--variants`` also plans on
   smoother (softening 120, 240 m) and coarser (60, 120, 240 m grid) site fields and prints how
   much riskier each path is under the exact field than the exact field's own optimum.
 
@@ -185,10 +187,10 @@ def _site_laws() -> list[RationalSmoothThreat]:
 
 
 def _sites(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], every: int = 1,
-           softening_m: float | None = None) -> ThreatField:
+           softening_m: float | None = None, target_height_m: float = 50.0, max_range_m: float = 15_000.0) -> ThreatField:
     """The three sites masked, on every ``every``-th node of the relief, softened by ``softening_m`` (default 2 steps)."""
     return ThreatField(tuple(
-        SiteThreat(x_m=sx, y_m=sy, law=law, sensor_height_m=10.0, target_height_m=50.0, max_range_m=15_000.0,
+        SiteThreat(x_m=sx, y_m=sy, law=law, sensor_height_m=10.0, target_height_m=target_height_m, max_range_m=max_range_m,
                    grid_x_m=x[::every], grid_y_m=y[::every], grid_heights_m=h[::every, ::every], softening_m=softening_m)
         for (sx, sy), law in zip(_SITES_M, _site_laws(), strict=True)))
 
@@ -240,6 +242,16 @@ def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
             print(f"  sweep {sweep}  {name:9s} {seconds:6.2f} s, length {plan.path_length_m / 1000:.2f} km, risk {plan.risk:.4g}"
                   f" (under the masked field {exact_risk(plan):.4g})")
         print(f"  sweep {sweep}  masked / unmasked: {times['masked'] / times['unmasked']:.1f}x (target: 2x)")
+    # The same laws through the site machinery (viewshed, softening, spline) with nothing hidden:
+    # what the representation costs apart from the shadows.
+    for label, fld in (("seen everywhere (judged 10 km up), 15 km range", _sites(x, y, h, target_height_m=10_000.0)),
+                       ("seen everywhere, 30 km range (no edge in the area)",
+                        _sites(x, y, h, target_height_m=10_000.0, max_range_m=30_000.0))):
+        seconds, plan = _timed_plan(fld, 0, repeats)
+        if isinstance(plan, str):
+            print(f"  sweep 0  {label}: failed: {plan}")
+            continue
+        print(f"  sweep 0  sites {label}: {seconds:.2f} s, risk {plan.risk:.4g}")
     if not variants:
         return
     print("  planning fields smoother than the exact one (sweep 0): time, risk under the exact field, change vs the exact optimum")
