@@ -166,7 +166,9 @@ def test_lost_final_ack_on_px4_is_answered_by_a_repeated_ack():
 
     link._put = lose_first_ack
     result = gcsplan.upload_mission(link, mission)
-    assert dropped and result.attempts == 1 and result.resends == 1
+    # the last item sent again a few round trips after it (not after the 1.5 s timeout): PX4 ACKs again
+    assert dropped and result.attempts == 1 and result.elapsed_s < LinkOptions().timeout_s
+    assert link.sent.count("MISSION_ITEM_INT") == 9
     _assert_holds_exactly(vehicle, mission)
 
 

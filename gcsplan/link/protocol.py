@@ -369,6 +369,7 @@ class UploadMachine(_Machine[UploadResult]):
         self._nudge_at: float | None = None
         self._nudged: Counter[int] = Counter()
         self._pushed: set[int] = set()
+        self._final_pushed = False  # the last item sent again unasked while the final ACK was awaited
         self._sent_at: float | None = None
         self.rto = RetransmitTimer(initial_s=options.timeout_s / 2, floor_s=_MIN_NUDGE_S, ceiling_s=options.timeout_s / 2)
         self.requests = 0
@@ -414,6 +415,7 @@ class UploadMachine(_Machine[UploadResult]):
         self._nudge_at, self._sent_at = None, None
         self._nudged.clear()
         self._pushed.clear()
+        self._final_pushed = False
         self._silent_since = now
         self._wait(now, self.options.timeout_s)
         if self.progress is not None:
@@ -487,6 +489,9 @@ class UploadMachine(_Machine[UploadResult]):
         if self.nudge and self.phase is _Phase.ITEMS and seq + 1 < self.count and self._nudged[seq] < _MAX_PUSHES:
             self._nudge_at = now + self._nudge_wait() * (1 + self._nudged[seq])
             self.deadline = min(self.deadline, self._nudge_at)
+        elif self.nudge and self.phase is _Phase.FINAL_ACK and not self._final_pushed:
+            self._nudge_at = now + 2.0 * self._nudge_wait()
+            self.deadline = min(self.deadline, self._nudge_at)
         return [self._item_msgs[seq]]
 
     def _nudge_wait(self) -> float:
@@ -510,6 +515,17 @@ class UploadMachine(_Machine[UploadResult]):
         self._nudge_at = None
         self.tries -= 1  # not a timeout of the vehicle: the regular wait goes on
         self._wait(self._silent_since, self.options.timeout_s)
+        if self.phase is _Phase.FINAL_ACK and self._pending is not None:
+            return []  # the vehicle answered the last item with an error: that answer stands
+        if k is not None and self.phase is _Phase.FINAL_ACK:
+            # No final ACK within a few round trips: the last item or the ACK was lost.  The item again:
+            # a vehicle still waiting for it takes it and ACKs; ArduPilot, done already, answers
+            # MAV_MISSION_ERROR (settled by a read-back at once), PX4 repeats its ACK, MAVSDK ignores it
+            self._final_pushed = True
+            self._solicited = False
+            self._sent_at = None
+            self.unasked_items += 1
+            return [self._item_msgs[k]]
         if k is None or k + 1 >= self.count:
             return []
         self._nudged[k] += 1
@@ -626,7 +642,7 @@ class UploadMachine(_Machine[UploadResult]):
         return []
 
     def _on_timeout(self, now: float) -> list[Any]:
-        if self._nudge_at is not None and now >= self._nudge_at and self.phase is _Phase.ITEMS:
+        if self._nudge_at is not None and now >= self._nudge_at and self.phase in (_Phase.ITEMS, _Phase.FINAL_ACK):
             return self._push(now)
         self._nudge_at = None
         if self._no_space_at is not None:
@@ -655,7 +671,8 @@ class UploadMachine(_Machine[UploadResult]):
             self._wait(now, self.options.timeout_s)
             return [self._count_msg]
         silent = now - self._silent_since
-        if self.phase is _Phase.FINAL_ACK and self.tries > min(retries, _SETTLE_AFTER_TIMEOUTS) and self._refusal is None:
+        settle_after = 0 if self._final_pushed else min(retries, _SETTLE_AFTER_TIMEOUTS)
+        if self.phase is _Phase.FINAL_ACK and self.tries > settle_after and self._refusal is None:
             return self._unsettle(now, f"no final MISSION_ACK within {silent:.1f} s after all {self.count} items were sent")
         if self.phase is _Phase.ITEMS and self.tries > min(retries, _ABANDONED_AFTER_TIMEOUTS) and self._refusal is None:
             # MAVSDK abandons a transfer silently after 5 unanswered requests 0.5 s apart; PX4 after 5 s.
