@@ -225,6 +225,18 @@ def _lossy_runs(peer: str, link, holds, n: int, runs: int, loss: float, options:
         print(f"{'':<23}failed after {failure[:200]}", flush=True)
 
 
+def peer_timer_floor_s(n: int, loss: float, rerequest_s: float) -> float:
+    """Expected seconds an ``n``-item upload spends on the vehicle's re-request timer when nothing is pushed.
+
+    With ``loss`` each way an item's round trip (item out, next request back) fails with
+    probability ``q = 1 - (1 - loss)**2``; the attempts per item are geometric, so an item
+    costs ``q / (1 - q)`` failures on average, each one ``rerequest_s`` (MAVSDK's server:
+    0.5 s, ``mavlink_mission_transfer_server.cpp``; ArduPilot: about 1 s).
+    """
+    q = 1.0 - (1.0 - loss) ** 2
+    return n * q / (1.0 - q) * rerequest_s
+
+
 def bench_lossy_mavsdk(n: int, runs: int, loss: float, options: LinkOptions = OPTIONS, progress: bool = False) -> None:
     """MAVSDK's mission server behind the lossy proxy (gcsplan upload with verify)."""
     reason = mavsdk_unavailable_reason()
@@ -284,6 +296,10 @@ def main() -> None:
     if args.only in ("all", "lossy"):
         bench_lossy_mavsdk(200, args.lossy_runs, args.loss)
         bench_lossy_sitl(200, args.lossy_runs, args.loss)
+    if args.only in ("all", "lossy"):
+        for peer, timer_s in (("MAVSDK", 0.5), ("ArduPilot", 1.0)):
+            print(f"{peer}'s own re-request timer ({timer_s:g} s) alone: 200 items at {args.loss:.0%} loss each way "
+                  f"wait {peer_timer_floor_s(200, args.loss, timer_s):.1f} s on average (uploads that push nothing)")
     print("spec minimum: 1.00 request and 2.00 messages per item (+ MISSION_COUNT and MISSION_ACK); "
           "target: 1000 items uploaded and verified over loopback in under 2 s without loss")
 
