@@ -48,8 +48,9 @@ class LinkOptions:
     ``MISSION_CLEAR_ALL``, for the vehicle's next request during an upload (a repeated item
     is never sent sooner than 1.5 s after the last, so as not to reset the vehicle's own
     re-request timer) and for its final ``MISSION_ACK``; ``item_timeout_s`` (0.25 s) is the
-    longest wait for an item during a download (after three items the wait follows the
-    measured round trip, 3x the slowest of the last 20, at least 0.05 s); each wait is
+    wait for the first item of a download; then the wait follows the measured round trips
+    (RFC 6298's ``srtt + 4 rttvar``, within [0.03 s, max(item_timeout_s, timeout_s)], doubled
+    for each repeat of a request: :class:`gcsplan.link.timing.RetransmitTimer`); each wait is
     repeated ``retries`` (5) times, resending what was last sent, before the transfer fails.
     ``push_items`` (True): when the vehicle's next request does not come within a few measured
     round trips (RFC 6298's ``srtt + 4 rttvar``, at least 0.05 s), send the last item and the

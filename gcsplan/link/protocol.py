@@ -40,8 +40,17 @@ What the upload survives, and how it fails:
   then reads the mission back and calls it a success only if the vehicle holds it
   (:meth:`UploadMachine.settle`), else uploads again.
 
-Downloads wait for each item as long as the measured round trip suggests (not a fixed
-250 ms), and a run of losses on one item gets more rounds of requests before failing.
+Items are pushed (:attr:`LinkOptions.push_items`): when the vehicle's next request does not
+come within the retransmission timeout of the measured round trips
+(:class:`~gcsplan.link.timing.RetransmitTimer`), items k and k + 1 are sent unasked (a
+sequence-checking vehicle takes whichever it waits for and ignores the other), and the last
+item again while the final ACK is awaited.  :func:`gcsplan.link.upload_mission` confirms an
+upload with unasked items by a read-back unless the vehicle is ArduPilot or PX4.
+
+Downloads wait for each item as long as the measured round trips suggest (RFC 6298, not a
+fixed 250 ms), and a run of losses on one item gets more rounds of requests before failing:
+the same item again (ArduPilot), or the download from ``MISSION_REQUEST_LIST`` again (other
+vehicles: MAVSDK's server leaves a download after sending one item 5 times).
 """
 
 from __future__ import annotations
@@ -103,7 +112,7 @@ _SETTLE_AFTER_TIMEOUTS = 1
 _ABANDONED_AFTER_TIMEOUTS = 2
 # A repeated item is never sent sooner than this after the last one (seconds).
 _MIN_ITEM_RESEND_S = 1.5
-# Download: item waits follow the measured round trip once this many were seen, over the last window.
+# Floors of the retransmission timeouts (s): a download item's wait, an upload's wait before pushing.
 _MIN_ITEM_WAIT_S = 0.03
 _MIN_NUDGE_S = 0.05
 _MAX_PUSHES = 3  # per item
