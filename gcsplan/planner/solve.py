@@ -97,6 +97,11 @@ _POLISH_SEGMENTS = 400
 _COARSE_FTOL = 1e-8
 # Coarsely polished classes within this factor of the best known value are polished finely.
 _POLISH_KEEP = 1.02
+# L-BFGS-B's relative reduction tolerance of a fine polish whose polyline only starts the BVP (issue 15:
+# on bench_viewshed's three masked sites the default 1e-10 there costs 2.1 s of 2.8 s, and the BVP's
+# optimum from the 1e-6 polyline is the same to 8 digits).  A polyline that is the class's answer (on
+# the area's edge, or the BVP failed from it) is polished at the default tolerance.
+_FINE_FTOL = 1e-6
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
 
@@ -805,9 +810,10 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         sig = winding_signature(done.path_m, centres)
         if any(o.signature == sig for o in out):
             continue
+        held = area is not None and touches_area(done.path_m, area)
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS)
+                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, **({} if held else {"ftol": _FINE_FTOL}))
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
@@ -817,6 +823,13 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
                                   multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
                                   signature=winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)))
             continue
+        if not held:
+            # The loose polyline is the class's answer: finish its last level at the default tolerance.
+            tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
+                                multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
+                                coarsest_segments=_POLISH_SEGMENTS)
+            if tight.length_violation_m <= tol:
+                fine, product = tight, line_integral_of_polyline(field, tight.path_m)
         out.append(_ClassBest(state=None, polished=fine, product=product,
                               length_m=fine.length_m, multiplier_per_s=fine.multiplier_per_s, miss_m=0.0,
                               guess=guess, signature=winding_signature(fine.path_m, centres)))
