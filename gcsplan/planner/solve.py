@@ -102,6 +102,8 @@ _POLISH_KEEP = 1.02
 # optimum from the 1e-6 polyline is the same to 8 digits).  A polyline that is the class's answer (on
 # the area's edge, or the BVP failed from it) is polished at the default tolerance.
 _FINE_FTOL = 1e-6
+# polish_path's own default, for the polylines that are a class's answer.
+_DEFAULT_FTOL = 1e-10
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
 
@@ -813,7 +815,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         held = area is not None and touches_area(done.path_m, area)
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, **({} if held else {"ftol": _FINE_FTOL}))
+                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, ftol=_DEFAULT_FTOL if held else _FINE_FTOL)
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
