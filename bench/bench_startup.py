@@ -8,9 +8,10 @@ plan of ``examples/seed-example.toml`` under 0.7 s as a whole process; ``gcsplan
 Printed, each as its own process (``python -m gcsplan`` is the console script's code path):
 
 * ``python -c pass``: the interpreter alone;
-* the scipy floor: ``from scipy.integrate import solve_bvp`` and the three scipy packages a plan
-  needs (``scipy.integrate`` for the BVP, ``scipy.optimize`` for the polish, ``scipy.sparse.csgraph``
-  for the grid geodesics), imported together;
+* the scipy floor: ``from scipy.integrate import solve_bvp`` (the issue's), and the scipy packages a
+  plan needs imported together: ``scipy.integrate`` for the BVP (whose first solve imports
+  ``scipy.interpolate`` for its solution spline, ``PPoly``; the trajectory's smoothing spline uses it
+  too), ``scipy.optimize`` for the polish (L-BFGS-B), ``scipy.sparse.csgraph`` for the grid geodesics;
 * ``import gcsplan``, ``python -m gcsplan plan --help``;
 * the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
 * the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
@@ -35,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "examples" / "seed-example.toml"
 FLOOR_BVP = "from scipy.integrate import solve_bvp"
-FLOOR_PLAN = "import scipy.integrate, scipy.optimize, scipy.sparse.csgraph"
+FLOOR_PLAN = "import scipy.integrate, scipy.interpolate, scipy.optimize, scipy.sparse.csgraph"
 
 
 def seconds(argv: list[str], env: dict[str, str]) -> float:
