@@ -203,6 +203,8 @@ class Fault(Enum):
     OPAQUE_ID_CHANGED = "download reports another opaque_id than the upload's ACK"
     DENY_CLEAR = "MISSION_CLEAR_ALL refused (ArduPilot in AUTO)"
     ABANDON_ONCE_AFTER_ITEM_4 = "leave the first upload silently after item 4 (MAVSDK after 5 lost requests)"
+    ABANDON_DOWNLOAD_ONCE_AT_ITEM_5 = ("leave the first download silently at item 5 and serve no request until the next "
+                                       "MISSION_REQUEST_LIST (MAVSDK's server after sending one item 5 times)")
 
 
 _MOCKLINK_INDEX_FAULTS = frozenset({Fault.FIRST_REQUEST_WRONG_SEQ, Fault.SECOND_REQUEST_WRONG_SEQ})
@@ -271,6 +273,7 @@ class FakeVehicle:
         self._upload: _Upload | None = None
         self._last_completed: tuple | None = None
         self._used: set = set()
+        self._download_abandoned = False  # Fault.ABANDON_DOWNLOAD_ONCE_AT_ITEM_5 struck: silent until a new list request
         self._next_heartbeat = start_s
         self.booted_at = start_s - uptime_s
         self._texts_due = sorted((self.booted_at + at, severity, text) for at, severity, text in profile.boot_texts
@@ -660,6 +663,7 @@ class FakeVehicle:
         mission_type = int(msg.mission_type)
         if self._upload is not None:
             return [self._ack(partner, DENIED, mission_type)]
+        self._download_abandoned = False
         opaque = self._opaque[mission_type] if self.profile.opaque_ids else None
         if opaque is not None and Fault.OPAQUE_ID_CHANGED in self.faults:
             opaque ^= 0x5A5A
@@ -670,6 +674,11 @@ class FakeVehicle:
         seq, mission_type = int(msg.seq), int(msg.mission_type)
         if self._upload is not None:
             return [self._ack(partner, DENIED, mission_type)]
+        if seq == 5 and self._once(Fault.ABANDON_DOWNLOAD_ONCE_AT_ITEM_5):
+            self._download_abandoned = True
+            self.log.append("download abandoned at item 5 (fault)")
+        if self._download_abandoned:
+            return []
         if (Fault.NO_RESPONSE_TO_REQUEST_0 in self.faults and seq == 0) or (Fault.NO_RESPONSE_TO_REQUEST_1 in self.faults and seq == 1):
             return []
         if seq == 1 and Fault.FIRST_REQUEST_1_IGNORED in self.faults and Fault.FIRST_REQUEST_1_IGNORED not in self._used:

@@ -426,6 +426,23 @@ def test_download_of_empty_ardupilot_mission_is_home_only():
     assert len(back.items) == 1 and back.items[0].command == 16
 
 
+@pytest.mark.parametrize("name", PROFILES)
+def test_a_download_the_vehicle_abandoned_is_started_again_from_the_list_unless_it_is_ardupilot(name):
+    # MAVSDK's server leaves a download after sending one item 5 times and answers nothing until a new
+    # MISSION_REQUEST_LIST.  What gcsplan does follows the vehicle's heartbeat, whatever the mission's flavour.
+    profile = dataclasses.replace(PROFILES[name], autopilot=0) if name == "px4" else PROFILES[name]
+    vehicle, mission = _loaded(profile, Fault.ABANDON_DOWNLOAD_ONCE_AT_ITEM_5)
+    link = SimulatedLink(vehicle)
+    if name == "px4":  # a generic autopilot, read as an ArduPilot-flavoured mission
+        back = gcsplan.download_mission(link, autopilot="ardupilot")
+        assert link.sent.count("MISSION_REQUEST_LIST") == 2
+        assert [it.seq for it in back.items] == list(range(len(mission.items)))
+    else:  # ArduPilot never leaves a download like that: the same item is asked for again, no new list
+        with pytest.raises(LinkTimeoutError, match=r"^download: vehicle did not send item 5 of 10 after 18 requests$"):
+            gcsplan.download_mission(link)
+        assert link.sent.count("MISSION_REQUEST_LIST") == 1
+
+
 DOWNLOAD_FAILURES = {
     Fault.NO_RESPONSE_TO_REQUEST_LIST: (LinkTimeoutError, "download: no MISSION_COUNT in reply to MISSION_REQUEST_LIST after 6 tries (9.0 s)"),
     Fault.NO_RESPONSE_TO_REQUEST_0: (LinkTimeoutError, "download: vehicle did not send item 0 of 10 after 18 requests"),

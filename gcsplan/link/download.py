@@ -27,14 +27,22 @@ _MIN_ITEM_WAIT_S = 0.03
 
 
 class DownloadMachine(_Machine[DownloadResult]):
-    """Download the target's items of ``mission_type``, one request at a time."""
+    """Download the target's items of ``mission_type``, one request at a time.
+
+    ``autopilot``: the flavour of the mission returned (ArduPilot: item 0 is home);
+    ``vehicle``: the autopilot on the link, by its heartbeat (default ``autopilot``), whose
+    behaviour the recovery follows: ArduPilot serves any item it is asked for at any time, so
+    a run of losses asks again for the same item; other vehicles (MAVSDK's server) get the
+    download again from ``MISSION_REQUEST_LIST``.
+    """
 
     def __init__(self, *, mav: Any, target_system: int, target_component: int, mission_type: int,
                  options: LinkOptions = LinkOptions(), progress: Progress | None = None,
-                 autopilot: Autopilot = Autopilot.PX4):
+                 autopilot: Autopilot = Autopilot.PX4, vehicle: Autopilot | None = None):
         super().__init__(mav=mav, target_system=target_system, target_component=target_component,
                          mission_type=mission_type, options=options, progress=progress)
         self.autopilot = Autopilot(autopilot)
+        self.vehicle = self.autopilot if vehicle is None else Autopilot(vehicle)
         self.count = -1
         self.opaque_id = 0
         self.requests = 0
@@ -88,7 +96,7 @@ class DownloadMachine(_Machine[DownloadResult]):
         self.finished_at = now
         self.deadline = float("inf")
         items = tuple(self.items)
-        if self.autopilot is Autopilot.ARDUPILOT and self.mission_type == MissionType.FENCE:
+        if self.vehicle is Autopilot.ARDUPILOT and self.mission_type == MissionType.FENCE:
             # ArduPilot keeps a fence return point's position only (its altitude is the FENCE_RET_ALT
             # parameter) and sends it back in frame 0 with altitude 0: read as what it was, frame 3
             items = tuple(dataclasses.replace(it, frame=_FRAME_RELATIVE_ALT)
@@ -177,7 +185,7 @@ class DownloadMachine(_Machine[DownloadResult]):
             self.resumes += 1
             self.tries = 0
             self.resends += 1
-            if self.autopilot is Autopilot.ARDUPILOT:
+            if self.vehicle is Autopilot.ARDUPILOT:
                 # a run of losses, not a vehicle that refuses: ArduPilot serves any item it is asked
                 # for, so ask again for the same one, paced at the full timeout
                 self._wait(now, self.options.timeout_s)

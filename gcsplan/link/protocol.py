@@ -143,11 +143,16 @@ def autopilot_of(connection: Connection) -> Autopilot:
 
 def run_download(connection: Connection, mission_type: int = MissionType.MISSION, options: LinkOptions = LinkOptions(),
                  progress: Progress | None = None, autopilot: Autopilot | None = None) -> DownloadResult:
-    """Download the items of ``mission_type`` over an open connection."""
+    """Download the items of ``mission_type`` over an open connection.
+
+    ``autopilot``: the flavour of the returned mission (default: the vehicle's, by its
+    heartbeat); the recovery from losses always follows the vehicle's heartbeat.
+    """
+    vehicle = autopilot_of(connection)
     machine = DownloadMachine(mav=connection.mav, target_system=connection.target_system,
                               target_component=connection.target_component, mission_type=mission_type,
                               options=options, progress=progress,
-                              autopilot=autopilot if autopilot is not None else autopilot_of(connection))
+                              autopilot=autopilot if autopilot is not None else vehicle, vehicle=vehicle)
     return drive(connection, machine)
 
 
