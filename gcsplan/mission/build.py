@@ -74,8 +74,8 @@ _FRACTIONS_MAX = 4096
 _FRACTIONS: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
 
 # Horizontal figures of candidate legs (see _seen_geometry), by station set; bounded.
-_GEOMETRY_SETS = 4
-_GEOMETRY_FLOATS = 4_000_000
+_GEOMETRY_SETS = 3
+_GEOMETRY_FLOATS = 2_000_000
 _GEOMETRY: dict[tuple[bytes, float, float], _SeenGeometry] = {}
 
 # Stations of a long candidate leg looked at first for a quick rejection (see _leg).
