@@ -459,6 +459,11 @@ DOWNLOAD_FAILURES = {
 def test_download_fails_naming_the_cause(name, fault):
     vehicle, _ = _loaded(PROFILES[name], fault)
     cls, message = DOWNLOAD_FAILURES[fault]
+    if name == "px4" and fault in (Fault.NO_RESPONSE_TO_REQUEST_0, Fault.NO_RESPONSE_TO_REQUEST_1):
+        # a vehicle other than ArduPilot gets two rounds of 6 requests per item, then the download again from
+        # MISSION_REQUEST_LIST (twice): item 0 is asked for 4 x 6 times; item 1 6 x 6 (item 0 arrives each time)
+        message = message.replace("after 18 requests", "after 24 requests" if fault is Fault.NO_RESPONSE_TO_REQUEST_0
+                                  else "after 36 requests")
     with pytest.raises(cls) as err:
         gcsplan.download_mission(SimulatedLink(vehicle))
     assert str(err.value) == message

@@ -65,6 +65,7 @@ def _check_type(where: str, mission_type: object, allowed: tuple[int, ...]) -> i
 
 _FLOAT32_MAX = 3.4028234663852886e38
 _CHECKS_SEQUENCE = frozenset({3, 12})  # MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4
+_DIFFERS = "the mission read back differs"
 _INT32 = (-(2**31), 2**31 - 1)
 _UINT_FIELDS = (("frame", 255), ("command", 65535), ("current", 255), ("autocontinue", 255))
 
@@ -152,16 +153,23 @@ def upload_mission(connection_or_url: ConnectionOrUrl, mission: Mission, options
     return dataclasses.replace(result, vehicle_home=home, notes=(note,) + result.notes if note else result.notes)
 
 
-def _read_back(link: Connection, mission: Mission, options: LinkOptions) -> tuple[int | None, str]:
-    """``(opaque_id, "")`` if the vehicle holds ``mission`` as it stores it, else ``(None, why not)``."""
-    try:
-        download = run_download(link, mission.mission_type, options, None, mission.autopilot)
-    except LinkError as exc:
-        return None, str(exc)
+def _read_back(link: Connection, mission: Mission, options: LinkOptions,
+               tries: int = 1) -> tuple[int | None, str]:
+    """``(opaque_id, "")`` if the vehicle holds ``mission`` as it stores it, else ``(None, why not)``.
+
+    A download that fails (a link error, not a difference) is tried again, ``tries`` times in all.
+    """
+    for attempt in range(1, tries + 1):
+        try:
+            download = run_download(link, mission.mission_type, options, None, mission.autopilot)
+            break
+        except LinkError as exc:
+            if attempt == tries:
+                return None, str(exc)
     mismatches, _ = compare_missions(mission, download.mission, autopilot=autopilot_of(link),
                                      vehicle_type=int(getattr(link, "target_type", 0)))
     if mismatches:
-        return None, f"the mission read back differs ({mismatches[0]})"
+        return None, f"{_DIFFERS} ({mismatches[0]})"
     return download.opaque_id, ""
 
 
@@ -190,7 +198,7 @@ def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
                 return dataclasses.replace(result, notes=notes + result.notes) if notes else result
             # Items went unasked (pushed, or repeated after a timeout) to a vehicle that may store an
             # item it did not request in the wrong place: success only if it holds exactly the mission.
-            opaque_id, why = _read_back(link, mission, options)
+            opaque_id, why = _read_back(link, mission, options, tries=1 + options.restarts)
             if opaque_id is not None:
                 note = f"{machine.unasked_items} items sent unasked; the mission read back is the one uploaded"
                 return dataclasses.replace(result, notes=notes + result.notes + (note,),
@@ -199,9 +207,10 @@ def _upload_settled(link: Connection, mission: Mission, options: LinkOptions,
                 of = f" (attempt {machine.attempt} of {options.restarts + 1})" if machine.attempt > 1 else ""
                 raise LinkError(f"upload: {machine.unasked_items} items were sent unasked and the read-back failed: "
                                 f"{why}{of}")
+            differs = why.startswith(_DIFFERS)
             notes += (f"attempt {machine.attempt}: items were sent unasked and the read-back failed "
-                      f"({why}); uploading again without pushing"),
-            push = False
+                      f"({why}); uploading again{' without pushing' if differs else ''}"),
+            push = push and not differs  # a vehicle that stored an unasked item wrongly gets none again
             first_attempt = machine.attempt + 1
         except LinkError as exc:
             if not machine.unsettled:

@@ -24,6 +24,8 @@ _FENCE_RETURN_POINT = 5000  # MAV_CMD_NAV_FENCE_RETURN_POINT
 _FRAME_RELATIVE_ALT = 3     # MAV_FRAME_GLOBAL_RELATIVE_ALT
 # Floor of the wait (RFC 6298 timeout) for a requested item (seconds).
 _MIN_ITEM_WAIT_S = 0.03
+# Longest repeat interval to a vehicle other than ArduPilot: under MAVSDK's server's 0.5 s timer.
+_GENERIC_MAX_BACKOFF_S = 0.4
 
 
 class DownloadMachine(_Machine[DownloadResult]):
@@ -66,8 +68,14 @@ class DownloadMachine(_Machine[DownloadResult]):
         50 Hz loop) instead of the spec's fixed 250 ms costs far less per loss.  Until a round
         trip is measured it is ``item_timeout_s``; then ``srtt + 4 rttvar`` within
         [0.03 s, max(item_timeout_s, timeout_s)], doubled for each repeat of the same request.
+        To vehicles other than ArduPilot the doubling stops at 0.4 s (or the timeout, if longer):
+        MAVSDK's server counts each 0.5 s without a request, like each item it sends again,
+        against its 5 tries before it leaves the download.
         """
-        return self.rto.backoff(self.tries)
+        wait = self.rto.backoff(self.tries)
+        if self.vehicle is Autopilot.ARDUPILOT:
+            return wait
+        return min(wait, max(self.rto.timeout_s, _GENERIC_MAX_BACKOFF_S))
 
     @property
     def _what(self) -> str:
@@ -95,6 +103,12 @@ class DownloadMachine(_Machine[DownloadResult]):
         self.phase = _Phase.DONE
         self.finished_at = now
         self.deadline = float("inf")
+        if self.vehicle is not Autopilot.ARDUPILOT and self.count > 0:
+            # MAVSDK's server keeps a download open until it hears gcsplan's ACK (or for 5 x 0.5 s) and
+            # queues a newer MISSION_REQUEST_LIST behind it: a lost ACK leaves a transfer that answers the
+            # next download's requests.  The ACK is sent again a few round trips later, once.
+            self.phase = _Phase.CLOSING
+            self._wait(now, 2.0 * self.rto.timeout_s)
         items = tuple(self.items)
         if self.vehicle is Autopilot.ARDUPILOT and self.mission_type == MissionType.FENCE:
             # ArduPilot keeps a fence return point's position only (its altitude is the FENCE_RET_ALT
@@ -111,9 +125,15 @@ class DownloadMachine(_Machine[DownloadResult]):
             target_component=self.target_component, elapsed_s=now - self.started_at, requests=self.requests,
             resends=self.resends, messages_sent=self.messages_sent + 1, messages_received=self.messages_received,
         )
-        return [self.mav.mission_ack_encode(self.target_system, self.target_component, MissionResult.ACCEPTED, self.mission_type)]
+        return [self._ack()]
+
+    def _ack(self) -> Any:
+        return self.mav.mission_ack_encode(self.target_system, self.target_component, MissionResult.ACCEPTED,
+                                           self.mission_type)
 
     def _on_mission_message(self, kind: str, msg: Any, now: float) -> list[Any]:
+        if self.phase is _Phase.CLOSING:
+            return []
         if kind == "MISSION_COUNT":
             if self.phase is not _Phase.LIST_SENT:
                 return []  # a duplicate, answering a repeated MISSION_REQUEST_LIST
@@ -141,6 +161,7 @@ class DownloadMachine(_Machine[DownloadResult]):
                 return []  # out of sequence: dropped, the expected item is requested again
             self.items.append(message_to_item(msg))
             self._stale_error = None
+            self.resumes = 0  # rounds of requests are counted per item
             if self._asks == 1:  # answered at the first request: a clean round trip (Karn's rule)
                 self.rto.sample(now - self._asked_at)
             if self.progress is not None:
@@ -170,6 +191,11 @@ class DownloadMachine(_Machine[DownloadResult]):
         return []
 
     def _on_timeout(self, now: float) -> list[Any]:
+        if self.phase is _Phase.CLOSING:
+            self.phase = _Phase.DONE
+            self.deadline = float("inf")
+            self.messages_sent += 1
+            return [self._ack()]
         retries = self.options.retries
         if self.tries > retries and self._stale_error is not None:
             return self._fail(now, self._stale_error)
@@ -181,17 +207,21 @@ class DownloadMachine(_Machine[DownloadResult]):
             self._wait(now, self.options.timeout_s)
             return [self._request_list()]
         seq = len(self.items)
-        if self.tries > retries and self.resumes < self.options.restarts and self._wrong is None:
+        ardupilot = self.vehicle is Autopilot.ARDUPILOT
+        if self.tries > retries and self._wrong is None and self.resumes < (self.options.restarts if ardupilot else 1):
+            # A run of losses, not a vehicle that refuses: another round of requests for the same item,
+            # the first paced at the full timeout.  ArduPilot serves any item it is asked for at any
+            # time; MAVSDK's server, unless it has left the download (next branch).
             self.resumes += 1
             self.tries = 0
             self.resends += 1
-            if self.vehicle is Autopilot.ARDUPILOT:
-                # a run of losses, not a vehicle that refuses: ArduPilot serves any item it is asked
-                # for, so ask again for the same one, paced at the full timeout
-                self._wait(now, self.options.timeout_s)
-                return [self._request(seq)]
-            # MAVSDK's server leaves a download after sending one item 5 times and then serves
-            # no request until a new MISSION_REQUEST_LIST, which starts again from item 0
+            self._wait(now, self.options.timeout_s)
+            return [self._request(seq)]
+        if self.tries > retries and self._wrong is None and not ardupilot and self.relists < self.options.restarts:
+            # MAVSDK's server leaves a download after sending one item 5 times and then serves no
+            # request until a new MISSION_REQUEST_LIST, which starts again from item 0
+            self.tries = 0
+            self.resends += 1
             return self._relist(now)
         if self.tries > retries:
             instead = f" (it sent item {self._wrong} instead)" if self._wrong is not None else ""

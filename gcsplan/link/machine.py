@@ -131,6 +131,7 @@ class _Phase(enum.Enum):
     LIST_SENT = "request list sent"
     RECEIVING = "receiving items"
     CLEAR_SENT = "clear sent"
+    CLOSING = "acknowledging again"
     DONE = "done"
     FAILED = "failed"
 
