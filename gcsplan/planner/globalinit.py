@@ -170,13 +170,13 @@ class _Search:
             order, indices = full.order[kept], full.indices[kept]
             indptr = np.concatenate(([0], np.cumsum(np.bincount(full.rows[kept], minlength=full.n))))
             indptr = indptr.astype(full.indptr.dtype)
-        self.order = order
         self.matrix = csr_matrix((np.zeros(order.size), indices, indptr), shape=(full.n, full.n))
-        self.lengths, self.rate_lengths = full.lengths, full.rate_lengths
+        # Per stored entry, in the matrix's order: each λ's weights are then one multiply-add.
+        self.lengths, self.rate_lengths = full.lengths[order], full.rate_lengths[order]
         self.src, self.dst = graph.nearest_node(self.start_m), graph.nearest_node(self.goal_m)
 
     def path(self, multiplier: float) -> GridPath | None:
-        self.matrix.data = (self.rate_lengths + multiplier * self.lengths)[self.order]
+        self.matrix.data = self.rate_lengths + multiplier * self.lengths
         # scipy-stubs type ``indices`` as an N-d array only; a scalar index (scipy documents
         # "array_like or int") gives 1-d distances and predecessors.
         dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)  # type: ignore[call-overload]
