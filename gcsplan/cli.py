@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import dataclasses
 import errno
+import gc
 import json
 import math
 import os
@@ -919,6 +920,9 @@ def run() -> None:
     status = main()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, signal.SIG_IGN)
+    # The outputs are in place: the interpreter's last collections would walk every object numpy and
+    # scipy made (~0.07 s of a 0.9 s plan); frozen, they are skipped (finalizers and atexit still run).
+    gc.freeze()
     sys.exit(status)
 
 

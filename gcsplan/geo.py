@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pyproj import CRS, Geod, Transformer
+from pyproj import Geod, Transformer
 
 __all__ = ["LocalFrame", "geodesic_distance_m"]
 
@@ -48,12 +48,13 @@ class LocalFrame:
             raise ValueError(f"origin_lon_deg: must be within [-180, 180] degrees, got {self.origin_lon_deg!r}")
         object.__setattr__(self, "origin_lat_deg", lat)
         object.__setattr__(self, "origin_lon_deg", lon)
-        local = CRS.from_proj4(
-            f"+proj=tmerc +lat_0={lat!r} +lon_0={lon!r} +k_0=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-        )
-        wgs84 = CRS.from_epsg(4326)
-        object.__setattr__(self, "_to_enu", Transformer.from_crs(wgs84, local, always_xy=True))
-        object.__setattr__(self, "_to_geodetic", Transformer.from_crs(local, wgs84, always_xy=True))
+        tmerc = f"+proj=tmerc +lat_0={lat!r} +lon_0={lon!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84"
+        # The operations that Transformer.from_crs(EPSG:4326 <-> this tmerc, always_xy=True) resolves
+        # to, given directly: the same numbers (tests/test_geo.py) without its ~20 ms database search.
+        object.__setattr__(self, "_to_enu", Transformer.from_pipeline(
+            f"+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step {tmerc}"))
+        object.__setattr__(self, "_to_geodetic", Transformer.from_pipeline(
+            f"+proj=pipeline +step +inv {tmerc} +step +proj=unitconvert +xy_in=rad +xy_out=deg"))
 
     def geodetic_to_enu(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Project WGS84 ``lat_deg``, ``lon_deg`` (degrees, any equal shapes) to ``(x_m, y_m)`` east/north metres."""

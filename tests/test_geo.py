@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from pyproj import Geod
+from pyproj import CRS, Geod, Transformer
 
 from gcsplan.geo import LocalFrame, geodesic_distance_m
 
@@ -21,6 +21,25 @@ def test_round_trip_within_100_km_is_below_a_millimetre(lat0, lon0):
     lat, lon = frame.enu_to_geodetic(x, y)
     x2, y2 = frame.geodetic_to_enu(lat, lon)
     assert np.max(np.hypot(x2 - x, y2 - y)) < 1e-3
+
+
+@pytest.mark.parametrize("lat0, lon0", ORIGINS)
+def test_frame_equals_pyprojs_transformation_between_the_two_crs(lat0, lon0):
+    # LocalFrame gives PROJ its pipelines directly; they must be the operation that pyproj
+    # resolves between EPSG:4326 and the frame's transverse Mercator (same numbers, both ways).
+    frame = LocalFrame(origin_lat_deg=lat0, origin_lon_deg=lon0)
+    local = CRS.from_proj4(f"+proj=tmerc +lat_0={lat0!r} +lon_0={lon0!r} +k_0=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m")
+    wgs84 = CRS.from_epsg(4326)
+    forward = Transformer.from_crs(wgs84, local, always_xy=True)
+    inverse = Transformer.from_crs(local, wgs84, always_xy=True)
+    rng = np.random.default_rng(11)
+    x, y = rng.uniform(-150e3, 150e3, size=(2, 5000))
+    lon_ref, lat_ref = inverse.transform(x, y)
+    lat, lon = frame.enu_to_geodetic(x, y)
+    assert np.max(np.abs(lat - lat_ref)) <= 1e-12 and np.max(np.abs(lon - lon_ref)) <= 1e-12
+    x_ref, y_ref = forward.transform(lon_ref, lat_ref)
+    x2, y2 = frame.geodetic_to_enu(lat_ref, lon_ref)
+    assert np.max(np.hypot(x2 - x_ref, y2 - y_ref)) <= 1e-9
 
 
 @pytest.mark.parametrize("lat0, lon0", ORIGINS)
