@@ -15,7 +15,7 @@ Points are ``(2, n)`` arrays in metres; boxes are ``(x_min, x_max, y_min, y_max)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -176,23 +176,30 @@ class _Search:
         self.src, self.dst = graph.nearest_node(self.start_m), graph.nearest_node(self.goal_m)
 
     def path(self, multiplier: float) -> GridPath | None:
+        return self.path_and_cost(multiplier)[0]
+
+    def path_and_cost(self, multiplier: float) -> tuple[GridPath | None, float, float]:
+        """The geodesic at ``multiplier`` (``None``: B unreachable), its length along the grid (m,
+        from node A' to node B') and its grid cost ``∫ (f + multiplier) dl`` there."""
         self.matrix.data = self.rate_lengths + multiplier * self.lengths
         # scipy-stubs type ``indices`` as an N-d array only; a scalar index (scipy documents
         # "array_like or int") gives 1-d distances and predecessors.
         dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)  # type: ignore[call-overload]
-        if not math.isfinite(dist[self.dst]):
-            return None
+        cost = float(dist[self.dst])
+        if not math.isfinite(cost):
+            return None, math.inf, cost
         nodes = [self.dst]
         while nodes[-1] != self.src:
             nodes.append(int(pred[nodes[-1]]))
         xy = self.graph.node_xy(np.array(nodes[::-1]))
         graph_length = float(np.hypot(*np.diff(xy, axis=1)).sum())
-        integral = float(dist[self.dst]) - multiplier * graph_length
+        integral = cost - multiplier * graph_length
         xy[:, 0] = self.start_m
         xy[:, -1] = self.goal_m
         xy.setflags(write=False)
         length = float(np.hypot(*np.diff(xy, axis=1)).sum())
-        return GridPath(path_m=xy, length_m=length, line_integral=max(integral, 0.0), multiplier_per_s=multiplier)
+        grid_path = GridPath(path_m=xy, length_m=length, line_integral=max(integral, 0.0), multiplier_per_s=multiplier)
+        return grid_path, graph_length, cost
 
 
 def grid_shortest_path(
@@ -214,10 +221,15 @@ def length_constrained_grid_path(
     """The grid geodesic of ``(f + λ)|dx|`` with the least ``λ >= 0`` whose length is ``<= max_length_m``.
 
     Lagrangian relaxation of the length-constrained problem: ``λ = 0`` if the free optimum is
-    short enough, else a geometric bracket and bisection on ``λ`` (``iterations`` steps).  The
-    bracket grows by factors of 4 from ``1e-2`` times the largest edge rate, or by factors of 2
-    from ``multiplier_hint`` (per second; e.g. the ``λ`` of a neighbouring homotopy class).
-    Returns the shortest path found if no ``λ`` meets the bound (grid too coarse for it).
+    short enough, else a bracket ``[lo, hi]`` (a too-long path at ``lo``, starting at ``λ = 0``;
+    a short enough one at ``hi``) narrowed in ``iterations`` steps.  ``hi`` starts at
+    ``multiplier_hint`` (per second; e.g. the ``λ`` of a neighbouring homotopy class), else at
+    ``1e-2`` times the largest edge rate, and grows by factors of 2 (4 without a hint) while its
+    path is too long.  Each step tries the ``λ`` where the two paths' costs ``I + λ L`` (grid
+    integral ``I``, grid length ``L``) are equal, the geometric mean when that is not inside the
+    bracket; it stops there when no path is cheaper at that ``λ``: the two paths are then
+    neighbours on the grid's lower envelope and that ``λ`` is exact.  Returns the shortest path
+    found if no ``λ`` meets the bound (grid too coarse for it).
     """
     return _bracketed_grid_paths(graph, start_m, goal_m, max_length_m, blocked, iterations, multiplier_hint)[0]
 
@@ -236,49 +248,51 @@ def _bracketed_grid_paths(
     the 30 km bound, lies in the too-long class; the shorter class's best is 1984).
     """
     search = _Search(graph, start_m, goal_m, blocked, pattern)
-    free = search.path(0.0)
+    free, free_graph_length, free_cost = search.path_and_cost(0.0)
     if free is None or free.length_m <= max_length_m:
         return free, None
 
-    def path(multiplier: float) -> GridPath:
+    def path(multiplier: float) -> tuple[GridPath, tuple[float, float]]:
         # B was reached at λ = 0, so it is reachable at every λ unless a weight overflows.
-        p = search.path(multiplier)
+        p, graph_length, cost = search.path_and_cost(multiplier)
         if p is None:
             raise PlanningError(
                 f"planner: the grid search's path costs overflow a double at the length multiplier"
                 f" {multiplier:.3g} /s (peak mean rate {float(np.max(graph.mean_rate)):.3g} /s on the grid):"
                 " the threat rates are too large")
-        return p
+        # The line (grid length, ∫ f dl on the grid) of this path's cost as a function of λ.
+        return p, (graph_length, cost - multiplier * graph_length)
 
-    over = free
+    over, over_line = free, (free_graph_length, free_cost)
     hint = multiplier_hint if multiplier_hint is not None and math.isfinite(multiplier_hint) and multiplier_hint > 0.0 else None
     factor = 2.0 if hint is not None else 4.0
     lo = 0.0
     hi = float(hint) if hint is not None else 1e-2 * max(float(np.max(graph.mean_rate)), 1e-300)
-    best = path(hi)
-    if best.length_m <= max_length_m:
+    best, best_line = path(hi)
+    if best.length_m > max_length_m:
         for _ in range(40):
-            p = path(hi / factor)
-            if p.length_m > max_length_m:
-                lo, over = hi / factor, p
-                break
-            hi, best = hi / factor, p
-    else:
-        for _ in range(40):
-            lo, hi, over = hi, hi * factor, best
-            best = path(hi)
+            lo, hi, over, over_line = hi, hi * factor, best, best_line
+            best, best_line = path(hi)
             if best.length_m <= max_length_m:
                 break
         else:
             return best, over
     for _ in range(iterations):
-        # sqrt(lo) sqrt(hi), not sqrt(lo hi): the product overflows for rates above ~1e154 /s.
-        mid = math.sqrt(lo) * math.sqrt(hi) if lo > 0.0 else 0.5 * hi
-        p = path(mid)
+        # The λ where the too-long path's cost line meets the short one's (a Newton step on the
+        # concave dual): if no path is cheaper there, the two are neighbours on the lower envelope
+        # and that λ is the least one at which a short enough path is a geodesic.
+        (long_l, long_i), (short_l, short_i) = over_line, best_line
+        cross = (short_i - long_i) / (long_l - short_l) if long_l > short_l else math.nan
+        # Else the geometric mean: sqrt(lo) sqrt(hi), not sqrt(lo hi), which overflows for rates above ~1e154 /s.
+        geometric = math.sqrt(lo) * math.sqrt(hi) if lo > 0.0 else 0.5 * hi
+        mid = cross if lo < cross < hi else geometric
+        p, line = path(mid)
+        if mid == cross and line[1] + mid * line[0] >= (short_i + mid * short_l) * (1.0 - 1e-12):
+            return replace(best, multiplier_per_s=mid), over
         if p.length_m <= max_length_m:
-            hi, best = mid, p
+            hi, best, best_line = mid, p, line
         else:
-            lo, over = mid, p
+            lo, over, over_line = mid, p, line
     return best, over
 
 
@@ -375,9 +389,11 @@ def homotopy_grid_paths(
     class the bound does not admit on this grid) are left out, but for one: the free class's
     path just above the bound where the ``λ`` search jumped to another class (a duality gap,
     see :func:`_bracketed_grid_paths`), last, when it is at most ``_OVERLONG`` times the bound.  ``iterations`` and
-    ``forced_iterations``: bisection steps on ``λ`` of the free class and of the forced ones
-    (measured on the seed's example and on 10- and 100-threat fields: 8 and 5 find the same
-    classes and optima with 25 % more Dijkstra runs).
+    ``forced_iterations``: the most narrowing steps on ``λ`` (:func:`length_constrained_grid_path`)
+    of the free class and of the forced ones (measured on the seed's example and on 10- and
+    100-threat fields: 8 and 5 bisection steps found the same classes and optima with 25 % more
+    Dijkstra runs).  A forced class's bracket is ``[0, λ of the free class]`` when that ``λ``'s
+    path is short enough: the seed's grid stage runs 52 Dijkstra searches instead of 67.
     """
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])

@@ -1,0 +1,66 @@
+"""The grid stage's length-constrained search (gcsplan.planner.globalinit): the λ it returns is the
+least one whose geodesic meets the bound, found by crossing the cost lines of a bracket's paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcsplan.planner.globalinit import (
+    build_grid_graph,
+    grid_shortest_path,
+    length_constrained_grid_path,
+    reachable_box,
+)
+from gcsplan.threats import RationalSmoothThreat, ThreatField
+
+A, B = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+
+
+def _field() -> ThreatField:
+    # Two threats either side of AB's middle: the free geodesic detours round them, a bound pulls it in.
+    return ThreatField((RationalSmoothThreat(x_m=4.0, y_m=0.3, a=4.0, b=1.0, c=1.0, d=1.0, n=1),
+                        RationalSmoothThreat(x_m=6.5, y_m=-0.4, a=3.0, b=1.0, c=1.0, d=1.0, n=1)))
+
+
+@pytest.mark.parametrize("bound_m", [10.4, 10.8, 11.2])
+def test_the_multiplier_is_the_least_one_whose_geodesic_meets_the_bound(bound_m: float) -> None:
+    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
+    free = grid_shortest_path(graph, A, B, 0.0)
+    assert free is not None and free.length_m > bound_m  # the bound binds
+    found = length_constrained_grid_path(graph, A, B, bound_m, iterations=60)
+    assert found is not None and found.length_m <= bound_m
+    lam = found.multiplier_per_s
+    assert lam > 0.0
+    # A slightly smaller λ's geodesic is too long: no λ below it meets the bound.
+    below = grid_shortest_path(graph, A, B, lam * (1.0 - 1e-9))
+    assert below is not None and below.length_m > bound_m
+
+
+def test_the_search_stops_when_the_bracket_paths_are_neighbours(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With 60 steps allowed, the crossing of the bracket's cost lines ends the search far sooner
+    (bisection would use all 60)."""
+    from gcsplan.planner import globalinit
+
+    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
+    runs: list[float] = []
+    original = globalinit._Search.path_and_cost
+
+    def counted(self: globalinit._Search, multiplier: float) -> tuple[object, float, float]:
+        runs.append(multiplier)
+        return original(self, multiplier)
+
+    monkeypatch.setattr(globalinit._Search, "path_and_cost", counted)
+    found = length_constrained_grid_path(graph, A, B, 10.8, iterations=60)
+    assert found is not None
+    assert len(runs) < 30
+    assert found.multiplier_per_s == runs[-1]
+
+
+def test_few_steps_still_give_a_path_within_the_bound() -> None:
+    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
+    exact = length_constrained_grid_path(graph, A, B, 10.4, iterations=60)
+    rough = length_constrained_grid_path(graph, A, B, 10.4, iterations=1)
+    assert exact is not None and rough is not None
+    assert rough.length_m <= 10.4
+    assert rough.multiplier_per_s >= exact.multiplier_per_s * (1.0 - 1e-12)
