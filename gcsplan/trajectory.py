@@ -658,13 +658,48 @@ def _fit(
 ) -> NDArray[np.float64]:
     """The smooth fit of ``data`` (m,) at ``s`` (m,) metres, evaluated at ``s_eval`` (n,)."""
     if method is ProfileSmoothing.SPLINE:
-        from scipy.interpolate import make_smoothing_spline  # scipy.interpolate only where a spline is fitted
-
         h = (s[-1] - s[0]) / (s.size - 1)
-        spline = make_smoothing_spline(s, data, lam=smoothing_length_m**4 / h)
-        return spline(s_eval)
+        return _smoothing_spline(s, data, smoothing_length_m**4 / h, s_eval)
     deg = min(degree, s.size - 1)
     return Chebyshev.fit(s, data, deg, domain=[s[0], s[-1]])(s_eval)
+
+
+def _smoothing_spline(
+    x: NDArray[np.float64], y: NDArray[np.float64], lam: float, x_eval: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The cubic smoothing spline of ``y`` (n,) at knots ``x`` (n,, strictly increasing, n >= 3),
+    evaluated at ``x_eval`` (k,): the ``g`` minimising ``sum (y_i - g(x_i))^2 + lam * integral g''^2``
+    (``lam`` in units of ``x^3``; what ``scipy.interpolate.make_smoothing_spline(x, y, lam=lam)``
+    fits; tests/test_trajectory_spline.py compares them), beyond the end knots the end pieces'
+    cubics.
+
+    Reinsch's form (Green & Silverman, *Nonparametric regression and generalized linear models*,
+    ch. 2): with ``h_i = x_{i+1} - x_i``, ``Q`` (n, n-2) the second divided differences and ``R``
+    (n-2, n-2) the tridiagonal ``(h_{i-1} + h_i) / 3``, ``h_i / 6``, the second derivatives at the
+    inner knots solve ``(R + lam Q^T Q) gamma = Q^T y`` (banded, positive definite) and the values
+    at the knots are ``g = y - lam Q gamma``.  O(n), no Python loop over the knots.
+    """
+    from scipy.linalg import solveh_banded  # loaded with scipy.integrate already
+
+    n = x.size
+    h = np.diff(x)
+    inv = 1.0 / h
+    # Column j of Q (inner knot j + 1): q0[j], q1[j], q2[j] in rows j, j + 1, j + 2.
+    q0, q1, q2 = inv[:-1], -(inv[:-1] + inv[1:]), inv[1:]
+    bands = np.zeros((3, n - 2))  # upper form: bands[2] the diagonal, bands[1, 1:] and bands[0, 2:] above it
+    bands[2] = (h[:-1] + h[1:]) / 3.0 + lam * (q0 * q0 + q1 * q1 + q2 * q2)
+    bands[1, 1:] = h[1:-1] / 6.0 + lam * (q1[:-1] * q0[1:] + q2[:-1] * q1[1:])
+    bands[0, 2:] = lam * (q2[:-2] * q0[2:])
+    gamma = solveh_banded(bands, q0 * y[:-2] + q1 * y[1:-1] + q2 * y[2:])
+    q_gamma = np.zeros(n)
+    q_gamma[:-2] += q0 * gamma
+    q_gamma[1:-1] += q1 * gamma
+    q_gamma[2:] += q2 * gamma
+    g = y - lam * q_gamma
+    second = np.concatenate(([0.0], gamma, [0.0]))
+    i = np.clip(np.searchsorted(x, x_eval, side="right") - 1, 0, n - 2)
+    a, b, hi = x_eval - x[i], x[i + 1] - x_eval, h[i]
+    return (a * g[i + 1] + b * g[i]) / hi - a * b / 6.0 * ((1.0 + a / hi) * second[i + 1] + (1.0 + b / hi) * second[i])
 
 
 def _running_max(x: NDArray[np.float64], size: int) -> NDArray[np.float64]:
