@@ -173,6 +173,7 @@ class OutputSet:
     def __init__(self, directory: str | os.PathLike[str]) -> None:
         self.directory = Path(directory)
         self._names: list[str] = []
+        self._synced: set[str] = set()  # staged by write_bytes and fsynced there since
         self._staging: Path | None = None
         self._created: list[Path] = []  # parents this set created, innermost last
         self._done = False
@@ -234,6 +235,7 @@ class OutputSet:
         staging = self._staging_dir()
         if name not in self._names:
             self._names.append(name)
+        self._synced.discard(name)
         return staging / name
 
     def path(self, name: str) -> Path:
@@ -256,6 +258,7 @@ class OutputSet:
                 os.close(fd)
         except OSError as exc:
             raise _naming(exc, self.final_path(name)) from None
+        self._synced.add(name)
         return self.final_path(name)
 
     def write_text(self, name: str, text: str) -> Path:
@@ -273,7 +276,8 @@ class OutputSet:
         staging = self._staging_dir()
         try:  # the slow part (fsync), before signals are held
             for name in self._names:  # a writer of its own may also have failed to write its file
-                self._fsync_file(staging, name)
+                if name not in self._synced:  # write_bytes's own files are on disk already
+                    self._fsync_file(staging, name)
             _fsync_dir(staging)
         except BaseException:
             self.discard()
