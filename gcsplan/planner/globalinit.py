@@ -237,7 +237,7 @@ def length_constrained_grid_path(
 def _bracketed_grid_paths(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
     blocked: NDArray[np.bool_] | None, iterations: int, multiplier_hint: float | None,
-    pattern: _Pattern | None = None,
+    pattern: _Pattern | None = None, give_up_above: float = math.inf,
 ) -> tuple[GridPath | None, GridPath | None]:
     """:func:`length_constrained_grid_path` and the path at the largest ``λ`` tried that was too long.
 
@@ -246,9 +246,13 @@ def _bracketed_grid_paths(
     all too long on the grid to a shorter, costlier class, and the too-long one may hold the
     optimum of the bounded problem (measured: a 10-threat field whose optimum, 1836 hazard·m at
     the 30 km bound, lies in the too-long class; the shorter class's best is 1984).
+    ``(None, None)`` when the ``λ = 0`` geodesic's line integral exceeds ``give_up_above``
+    (hazard·m): every path of the graph, so the bounded one too, has at least that integral.
     """
     search = _Search(graph, start_m, goal_m, blocked, pattern)
     free, free_graph_length, free_cost = search.path_and_cost(0.0)
+    if free is not None and free.line_integral > give_up_above:
+        return None, None
     if free is None or free.length_m <= max_length_m:
         return free, None
 
@@ -378,7 +382,7 @@ def cut_edges(graph: GridGraph, origin_m: NDArray[np.float64], direction: NDArra
 
 def homotopy_grid_paths(
     graph: GridGraph, start_m: NDArray[np.float64], goal_m: NDArray[np.float64], max_length_m: float,
-    centres_m: NDArray[np.float64], iterations: int = 6, forced_iterations: int = 3,
+    centres_m: NDArray[np.float64], iterations: int = 6, forced_iterations: int = 3, drop_above: float = math.inf,
 ) -> tuple[tuple[GridPath, tuple[int, ...]], ...]:
     """Length-constrained grid paths, one per distinct homotopy class, best (grid cost) first.
 
@@ -393,7 +397,10 @@ def homotopy_grid_paths(
     of the free class and of the forced ones (measured on the seed's example and on 10- and
     100-threat fields: 8 and 5 bisection steps found the same classes and optima with 25 % more
     Dijkstra runs).  A forced class's bracket is ``[0, λ of the free class]`` when that ``λ``'s
-    path is short enough: the seed's grid stage runs 52 Dijkstra searches instead of 67.
+    path is short enough.  ``drop_above``: a forced class whose cheapest path (``λ = 0``) has a
+    line integral above ``drop_above`` times the free class's bounded one is left out after that
+    one search (its bounded path costs at least as much; the planner drops classes above
+    ``class_cost_ratio`` times the best).  The seed's grid stage: 28 Dijkstra searches instead of 67.
     """
     d = np.asarray(goal_m, float) - np.asarray(start_m, float)
     normal = np.array([-d[1], d[0]])
@@ -404,6 +411,8 @@ def homotopy_grid_paths(
     # The forced classes start their λ search at the free class's λ, with fewer bisection steps:
     # the BVP meets the bound exactly, the grid only has to find the class's basin.
     hint = trials[0].multiplier_per_s if trials[0] is not None else None
+    admissible = first is not None and first.length_m <= max_length_m * (1.0 + 1e-9)
+    give_up = drop_above * first.line_integral if first is not None and admissible else math.inf
     k = centres_m.shape[1]
     cuts = [[cut_edges(graph, centres_m[:, i], sign * normal) for sign in (1.0, -1.0)] for i in range(k)]
     for choice in range(2**k if k else 0):
@@ -412,7 +421,7 @@ def homotopy_grid_paths(
             blocked |= cuts[i][(choice >> i) & 1]
         # A start or goal sitting on a cut disconnects them: that class is left out.
         trials.append(_bracketed_grid_paths(graph, start_m, goal_m, max_length_m, blocked, forced_iterations, hint,
-                                            pattern)[0])
+                                            pattern, give_up)[0])
     for p in trials:
         if p is None or p.length_m > max_length_m * (1.0 + 1e-9):
             continue

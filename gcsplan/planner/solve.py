@@ -941,7 +941,9 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[
         centres = centres[:, (da > 3.0 * cell) & (db > 3.0 * cell)]
     # Grid paths are longer than the smooth paths near them (up to a few per cent on a
     # 16-connected grid): the grid gets that much slack, the BVP then holds the exact bound.
-    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi * (1.0 + _GRID_SLACK), centres)
+    # Classes the loops below would skip (grid integral above the cutoff or the polish's keep) need no λ search.
+    classes = homotopy_grid_paths(graph, problem.start_m, problem.goal_m, hi * (1.0 + _GRID_SLACK), centres,
+                                  drop_above=max(options.class_cost_ratio, _POLISH_KEEP))
 
     tried: list[_State] = []
     optima: list[_ClassBest] = []
