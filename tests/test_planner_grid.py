@@ -64,3 +64,21 @@ def test_few_steps_still_give_a_path_within_the_bound() -> None:
     assert exact is not None and rough is not None
     assert rough.length_m <= 10.4
     assert rough.multiplier_per_s >= exact.multiplier_per_s * (1.0 - 1e-12)
+
+
+def test_classes_dropped_for_their_cost_are_only_the_costly_ones() -> None:
+    """``drop_above`` leaves out, after one search, only classes the planner would skip: the rest
+    are the same paths."""
+    from gcsplan.planner.globalinit import homotopy_grid_paths
+
+    field = ThreatField((RationalSmoothThreat(x_m=3.0, y_m=0.2, a=30.0, b=1.0, c=0.2, d=1.0, n=1),
+                         RationalSmoothThreat(x_m=5.0, y_m=-0.3, a=10.0, b=1.0, c=0.2, d=1.0, n=1),
+                         RationalSmoothThreat(x_m=7.0, y_m=0.1, a=30.0, b=1.0, c=0.2, d=1.0, n=1)))
+    centres = np.array([[3.0, 5.0, 7.0], [0.2, -0.3, 0.1]])
+    graph = build_grid_graph(field, reachable_box(A, B, 12.0), 60)
+    every = homotopy_grid_paths(graph, A, B, 11.0, centres)
+    kept = homotopy_grid_paths(graph, A, B, 11.0, centres, drop_above=1.5)
+    free = min(p.line_integral for p, _ in every)
+    assert len(kept) < len(every)  # the case drops some
+    cheap = [(sig, p.line_integral, p.length_m) for p, sig in every if p.line_integral <= 1.5 * free]
+    assert [(sig, p.line_integral, p.length_m) for p, sig in kept if p.line_integral <= 1.5 * free] == cheap
