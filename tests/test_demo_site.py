@@ -3,7 +3,8 @@
 A radar in a valley of the demo terrain, 1.4 km from the ridge south-west of it, and a route
 along the valley past it.  Planned with the terrain's shadows the path crosses that ridge and
 flies behind it; planned as if the radar saw everywhere (the same site judged 10 km above the
-terrain, where nothing is hidden) it swings around the radar inside the valley.  The figures
+terrain, where nothing is hidden) it swings around the radar, on either side (the two are mirror
+images of equal risk: the radar lies on the route's line).  The figures
 pinned below were measured on this scenario (2 cores, numpy 2, scipy 1.1x) and hold with the
 tolerances given; the comparisons between the two plans are the point and have wide margins.
 """
@@ -66,25 +67,46 @@ def test_the_embedded_scenario_holds_one_radar_that_the_ridges_hide_in_part():
     assert (site.value(ends) > 0).all()
 
 
+def _mirror(path_m: np.ndarray) -> np.ndarray:
+    """``path_m`` reflected in the line x + y = 0, on which the route's ends and the radar lie."""
+    return np.vstack((-path_m[1], -path_m[0]))
+
+
 def test_the_masked_plan_hides_behind_the_ridge_and_is_much_safer(plans):
     masked, unmasked = plans["masked"], plans["unmasked"]
-    truth = masked.scenario.threats
+    truth, seen_everywhere = masked.scenario.threats, unmasked.scenario.threats
     site = _site(masked)
-    risk = {name: line_integral_of_polyline(truth, r.plan.path_m) / r.plan.speed_m_s for name, r in plans.items()}
-    # Measured: 0.00962 for the masked optimum, 0.110 for the unmasked one, both under the masked field.
-    assert risk["masked"] == pytest.approx(0.00962, rel=0.25)
-    assert risk["unmasked"] == pytest.approx(0.110, rel=0.25)
-    assert risk["masked"] < 0.2 * risk["unmasked"], risk
-    assert masked.plan.risk == pytest.approx(risk["masked"], rel=1e-3)
+    speed = unmasked.plan.speed_m_s
+
+    def risk(field, path_m):
+        return line_integral_of_polyline(field, path_m) / speed
+
+    # Seen everywhere, the field is radial about the radar, which lies on the route's line: the
+    # unmasked optimum has a mirror image of the same risk, around the radar's other side, and the
+    # planner may return either.  Both stand for "planned as if the radar saw everywhere".
+    around = {"unmasked": unmasked.plan.path_m, "mirror": _mirror(unmasked.plan.path_m)}
+    assert risk(seen_everywhere, around["mirror"]) == pytest.approx(risk(seen_everywhere, around["unmasked"]), rel=1e-9)
+    side = {name: float(np.mean(p[0] + p[1])) for name, p in around.items()}
+    north_east = max(around, key=side.__getitem__)
+    south_west = min(around, key=side.__getitem__)
+    assert side[north_east] > 1000.0 > -1000.0 > side[south_west], side  # measured +-4980 m
+    masked_risk = risk(truth, masked.plan.path_m)
+    # Measured under the masked field: 0.00962 for the masked optimum; 0.110 for the unmasked one
+    # north-east of the radar, 0.041 for its mirror south-west (partly behind the same ridge).
+    assert masked_risk == pytest.approx(0.00962, rel=0.25)
+    assert risk(truth, around[north_east]) == pytest.approx(0.110, rel=0.25)
+    assert risk(truth, around[south_west]) == pytest.approx(0.041, rel=0.25)
+    assert masked_risk < 0.4 * min(risk(truth, p) for p in around.values())
+    assert masked.plan.risk == pytest.approx(masked_risk, rel=1e-3)
     # The site changes the path: the masked one crosses to the ridge's far side (south-west of
-    # the valley's line x + y = 0) and spends most of its length in the shadow.
-    side = {name: float(np.mean(r.plan.path_m[0] + r.plan.path_m[1])) for name, r in plans.items()}
-    assert side["masked"] < -1000.0 and side["unmasked"] > 1000.0, side  # measured -2530 and 4980 m
-    shadowed = {name: _shadowed_fraction(site, r.plan.path_m) for name, r in plans.items()}
-    assert shadowed["masked"] > 0.6 and shadowed["masked"] > shadowed["unmasked"] + 0.15, shadowed  # 0.74, 0.49
+    # the valley's line x + y = 0), nearer the valley than the mirror optimum, and spends most of
+    # its length in the shadow.
+    masked_side = float(np.mean(masked.plan.path_m[0] + masked.plan.path_m[1]))
+    assert side[south_west] + 1000.0 < masked_side < -1000.0, masked_side  # measured -2530 m
+    shadowed = _shadowed_fraction(site, masked.plan.path_m)
+    assert shadowed > 0.6 and shadowed > _shadowed_fraction(site, around[north_east]) + 0.15, shadowed  # 0.74, 0.49
     # The same path under the unmasked law is much riskier: the shadows are what it uses.
-    seen_everywhere = unmasked.scenario.threats
-    assert line_integral_of_polyline(seen_everywhere, masked.plan.path_m) / masked.plan.speed_m_s > 5 * risk["masked"]
+    assert risk(seen_everywhere, masked.plan.path_m) > 5 * masked_risk
 
 
 def test_the_flights_risk_judged_at_the_altitude_flown(plans):
@@ -96,11 +118,19 @@ def test_the_flights_risk_judged_at_the_altitude_flown(plans):
     risk_m, seen_m, time_m = flown["masked"]
     risk_u, seen_u, time_u = flown["unmasked"]
     assert plans["masked"].trajectory.risk_3d == pytest.approx(risk_m, rel=1e-12)  # the only threat
-    # Measured: masked flight 0.0356, seen 186 s of 704 s; the unmasked plan flown 0.122, seen 398 s.
+    # Measured: the masked flight 0.0356, seen 186 s of 704 s.  The unmasked plan (either side of
+    # the radar, see above) flown: north-east 0.122, seen 398 s; south-west 0.042, seen 140 s.
+    # Above the planning height over the ridge the masked flight is seen longer than its plan
+    # says, so flown it is only slightly safer than the south-western unmasked path.
     assert risk_m == pytest.approx(0.0356, rel=0.25)
     assert seen_m == pytest.approx(186.0, rel=0.2)
-    assert risk_u == pytest.approx(0.122, rel=0.25)
-    assert risk_m < 0.5 * risk_u and seen_m < 0.7 * seen_u, flown
+    path = plans["unmasked"].plan.path_m
+    if float(np.mean(path[0] + path[1])) > 0.0:
+        assert risk_u == pytest.approx(0.122, rel=0.25) and seen_u == pytest.approx(398.0, rel=0.2)
+        assert risk_m < 0.5 * risk_u and seen_m < 0.7 * seen_u, flown
+    else:
+        assert risk_u == pytest.approx(0.042, rel=0.25) and seen_u == pytest.approx(140.0, rel=0.2)
+        assert risk_m < risk_u, flown
     assert seen_m < time_m and seen_u < time_u
     # Above the planning height the vehicle is seen more: the 3D risk exceeds the plan's.
     assert risk_m > plans["masked"].plan.risk
