@@ -15,7 +15,9 @@ Printed, each as its own process (``python -m gcsplan`` is the console script's 
 * ``import gcsplan``, ``python -m gcsplan plan --help``;
 * the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
 * the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
-  from ``--verbose`` (one run), so that what is left above the floor can be read off.
+  from ``--verbose`` (one run), so that what is left above the floor can be read off;
+* the command's own work: ``gcsplan.cli.main`` of the seed's plan run again in one process (best of
+  N), and what is left of the process above the floor and that work.
 
 Bytecode: a process started with ``PYTHONDONTWRITEBYTECODE`` set (as in some CI shells) compiles
 every gcsplan module from source on each start (~0.05-0.1 s).  An installed package has its
@@ -71,6 +73,28 @@ def import_seconds(argv: list[str], env: dict[str, str]) -> float:
     return total_us / 1e6
 
 
+WARM = """
+import contextlib, io, sys, time
+from gcsplan.cli import main
+argv, runs = sys.argv[2:], int(sys.argv[1])
+best = float("inf")
+for k in range(runs + 1):
+    with contextlib.redirect_stdout(io.StringIO()):
+        t0 = time.perf_counter()
+        main(argv)
+        if k:  # the first run pays the imports and first calls
+            best = min(best, time.perf_counter() - t0)
+print(best)
+"""
+
+
+def warm_seconds(argv: list[str], env: dict[str, str], repeats: int) -> float:
+    """The least wall time (s) of ``gcsplan.cli.main(argv)`` run again in one process: the command's own work."""
+    out = subprocess.run([sys.executable, "-c", WARM, str(repeats), *argv], check=True, env=env, cwd=tempfile.gettempdir(),
+                         stdout=subprocess.PIPE, text=True).stdout
+    return float(out.split()[-1])
+
+
 def stage_lines(out: Path, env: dict[str, str]) -> list[str]:
     """The ``--verbose`` stage timings of one run of the seed's plan."""
     err = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(SEED), "--out", str(out), "--quiet", "--verbose"],
@@ -110,6 +134,9 @@ def main() -> None:
                   " (gcsplan compiled each run)")
         print(f"seed plan {seed:.3f} s: target < 0.7 s {'met' if seed < 0.7 else 'NOT met'};"
               f" {seed - floor:.3f} s above the scipy floor of a plan ({floor:.3f} s)")
+        work = warm_seconds(plan[3:], env, repeats)
+        print(f"  of which the command's own work {work:.3f} s (cli.main run again in one process, best of {repeats});"
+              f" the rest, {seed - floor - work:.3f} s: gcsplan's and pyproj's imports, first calls, teardown")
         help_s = figures["gcsplan plan --help"]
         print(f"plan --help {help_s:.3f} s, import gcsplan {figures['import gcsplan']:.3f} s"
               f" (target: within 0.1 s of the scipy floor {figures[f'scipy floor: {FLOOR_BVP}']:.3f} s)")
