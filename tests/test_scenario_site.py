@@ -229,3 +229,27 @@ def test_sites_of_one_scenario_share_a_lattice_and_sum_into_one_spline(tmp_path)
     assert len(combine_splines(tuple(s.spline for s in sc.threats.sites))) == 1
     p = np.stack([np.linspace(-3000.0, 3000.0, 50), np.linspace(-4000.0, 1000.0, 50)])
     np.testing.assert_allclose(sc.threats.value(p), sum(s.value(p) for s in sc.threats.sites), rtol=1e-12, atol=1e-18)
+
+
+def test_a_site_field_finer_than_the_mesh_limit_is_polished_before_its_bvp(tmp_path, monkeypatch):
+    # The short ridge's masked field crosses about 330 spline cells of 30 m along the route: with
+    # a mesh limit under twice that, the BVP from the grid geodesic is bound to fail, so the
+    # planner skips it and starts the BVP from the polished polyline.  The optimum is the one
+    # the default mesh limit finds (measured: the same to 9 digits).
+    import gcsplan.planner.solve as solve
+    from gcsplan.planner import PlannerOptions, plan_path, problem_from_scenario
+
+    short_ridge_asc(tmp_path)
+    text = on_the_ridge().replace("ridge.asc", "short.asc").replace("y = -2000.0", "y = -2500.0")
+    text = text.replace("flight_time_s = [0.0, 900.0]", "flight_time_s = [0.0, 400.0]").replace("max_range = 5000.0", "max_range = 7000.0")
+    problem = problem_from_scenario(parse(text, tmp_path))
+    searches: list[int] = []
+    search = solve._optimum_of_class
+    monkeypatch.setattr(solve, "_optimum_of_class", lambda *a: (searches.append(1), search(*a))[1])
+    full = plan_path(problem, PlannerOptions(sweep_points=0))
+    assert len(searches) >= 1
+    searches.clear()
+    fine = plan_path(problem, PlannerOptions(sweep_points=0, max_nodes=500))
+    assert searches == []
+    assert fine.risk == pytest.approx(full.risk, rel=1e-6)
+    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-6)

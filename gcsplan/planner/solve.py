@@ -29,7 +29,10 @@ settle:
   class's best path rides along the area's edge its BVP solutions leave the area and are
   rejected.  A class whose grid geodesic already runs along the edge is not given to the BVP
   at all; one whose solves left the area is polished as well;
-* a class none of whose solves converged (a field finer than the mesh limit resolves);
+* a class none of whose solves converged (a field finer than the mesh limit resolves); a class
+  whose grid geodesic crosses more cells of the line-of-sight sites' spline than half the mesh
+  limit is not given to the BVP from the grid at all (it would hit the limit: see
+  :func:`_finer_than_mesh`), only from its polished polyline;
 * a check on the BVP: the classes within 2 % of the best grid value are polished coarsely, and
   when such a polyline (a path: its exact line integral is achievable) is cheaper than every
   BVP optimum, the BVP has left the global basin and that class is refined too.
@@ -583,6 +586,30 @@ def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> _State
     return _finish_at(ctx, st, lo * (1 + 1e-3) if lo <= ctx.problem.chord_m else lo, tried)
 
 
+def _finer_than_mesh(ctx: _Context, guess: GridPath) -> bool:
+    """Whether the grid path ``guess`` crosses more spline cells of the field's sites than half the mesh limit.
+
+    A site's field (:mod:`gcsplan.site_threat`) is a bicubic B-spline on the terrain's grid whose
+    third derivatives jump at every knot; the BVP's collocation needs about one node per cell the
+    path crosses inside a site's range (measured: 1992 nodes for 1600 cells of 30 m on
+    bench_viewshed's 48 km path, started from a polished polyline), and more from a grid
+    geodesic, which is far from the extremal.  So above ``max_nodes / 2`` cells the BVP from
+    the grid path is bound to hit the mesh limit.  Radial threats count no cells.
+    """
+    sites = ctx.problem.threats.sites
+    if not sites:
+        return False
+    path = guess.path_m
+    seg = np.hypot(*np.diff(path, axis=1))
+    mid = 0.5 * (path[:, 1:] + path[:, :-1])
+    near = np.zeros(seg.size, dtype=bool)
+    for site in sites:
+        near |= np.hypot(mid[0] - site.x_m, mid[1] - site.y_m) <= site.max_range_m
+    step = min(min(site.spline.dx_m, site.spline.dy_m) for site in sites)
+    cells = float(seg[near].sum()) / step
+    return cells > 0.5 * ctx.options.max_nodes
+
+
 def _finish_at(ctx: _Context, start: _State, target: float, tried: list[_State]) -> _State | None:
     st = _continue(ctx, start, target, tried)
     return st if st.converged else None
@@ -959,6 +986,12 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[
         if problem.area_m is not None and touches_area(guess.path_m, problem.area_m):
             # The grid geodesic runs along the area's edge: the class's extremals would leave the
             # area (measured: most of the planning time of such cases), so it is polished only.
+            todo.append((guess, None, None))
+            continue
+        if exact_end and _finer_than_mesh(ctx, guess):
+            # A field finer than the mesh limit resolves along this path: the BVP from the grid
+            # geodesic cannot converge (measured on bench_viewshed's three sites: 0.3 s of failed
+            # solves); the polish refines the class and its polyline starts the BVP.
             todo.append((guess, None, None))
             continue
         first = len(tried)
