@@ -40,6 +40,7 @@ gradients ``(2, n)``, Hessians ``(2, 2, n)``, as in :class:`gcsplan.threats.Thre
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from typing import ClassVar, cast
@@ -144,6 +145,14 @@ _BSPLINE = np.array([
 _BSPLINE.setflags(write=False)
 
 
+@functools.lru_cache(maxsize=8)
+def _offsets(nx: int) -> NDArray[np.intp]:
+    """The flat offsets ``(16, 1)`` of a point's 4 x 4 coefficients in a row-major lattice ``nx`` wide (read-only)."""
+    out = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
+    out.setflags(write=False)
+    return out
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class BicubicField:
     """A uniform bicubic B-spline ``f(x, y) = sum_ij c_ij B((x - x_i) / dx) B((y - y_j) / dy)``, zero off its support.
@@ -179,39 +188,66 @@ class BicubicField:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
         """``(f (n,), grad (2, n) or None, Hessian (2, 2, n) or None)`` at ``xy_m`` ``(2, n)`` up to ``order``."""
         n = xy_m.shape[1]
-        f = np.zeros(n)
-        grad = np.zeros((2, n)) if order >= 1 else None
-        hess = np.zeros((2, 2, n)) if order >= 2 else None
         ny, nx = self.coef.shape
         u = (xy_m[0] - self.x0_m) / self.dx_m + _PAD
         v = (xy_m[1] - self.y0_m) / self.dy_m + _PAD
         # Outside [1, n - 2) every coefficient a point touches is padding (and NaN is outside).
-        inside = np.flatnonzero((u >= 1.0) & (u < nx - 2.0) & (v >= 1.0) & (v < ny - 2.0))
-        offsets = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
-        flat = self.coef.reshape(-1)
-        poly = _BSPLINE[: order + 1].reshape(-1, 4)
+        ok = (u >= 1.0) & (u < nx - 2.0) & (v >= 1.0) & (v < ny - 2.0)
+        if 0 < n <= _CHUNK_POINTS and ok.all():
+            # Every point inside, one chunk (the planner's calls along a path): no gather, no scatter.
+            return self._pieces(u, v, order)
+        f = np.zeros(n)
+        grad = np.zeros((2, n)) if order >= 1 else None
+        hess = np.zeros((2, 2, n)) if order >= 2 else None
+        inside = np.flatnonzero(ok)
         for lo in range(0, inside.size, _CHUNK_POINTS):
             idx = inside[lo : lo + _CHUNK_POINTS]
-            uu, vv = u[idx], v[idx]
-            i = uu.astype(np.intp)
-            j = vv.astype(np.intp)
-            c = flat[(j - 1) * nx + (i - 1) + offsets].reshape(4, 4, idx.size)  # (row a in y, column b in x, n)
-            tu, tv = uu - i, vv - j
-            powers = np.stack([np.ones_like(tu), tu, tu * tu, tu * tu * tu, np.ones_like(tv), tv, tv * tv, tv * tv * tv])
-            w = np.matmul(poly, powers.reshape(2, 4, -1)).reshape(2, order + 1, 4, -1)  # (axis, derivative, node, n)
-            rows = (w[0][:, None, :, :] * c[None, :, :, :]).sum(axis=2)  # (d/dx order, a, n)
-            # out[e, d]: the e-th derivative in y of the d-th in x, per step^(e + d).
-            out = (w[1][:, None, :, :] * rows[None, :, :, :]).sum(axis=2)
-            f[idx] = out[0, 0]
-            if grad is not None:
-                grad[0, idx] = out[0, 1] / self.dx_m
-                grad[1, idx] = out[1, 0] / self.dy_m
-            if hess is not None:
-                hxy = out[1, 1] / (self.dx_m * self.dy_m)
-                hess[0, 0, idx] = out[0, 2] / (self.dx_m * self.dx_m)
-                hess[0, 1, idx] = hxy
-                hess[1, 0, idx] = hxy
-                hess[1, 1, idx] = out[2, 0] / (self.dy_m * self.dy_m)
+            fc, gc, hc = self._pieces(u[idx], v[idx], order)
+            f[idx] = fc
+            if grad is not None and gc is not None:
+                grad[:, idx] = gc
+            if hess is not None and hc is not None:
+                hess[:, :, idx] = hc
+        return f, grad, hess
+
+    def _pieces(
+        self, uu: NDArray[np.float64], vv: NDArray[np.float64], order: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
+        """:meth:`evaluate` at points ``(uu, vv)`` ``(m,)`` in padded node units, each inside ``[1, n - 2)``."""
+        m = uu.size
+        nx = self.coef.shape[1]
+        i = uu.astype(np.intp)
+        j = vv.astype(np.intp)
+        base = (j - 1) * nx + (i - 1)
+        c = self.coef.reshape(-1)[base + _offsets(nx)].reshape(4, 4, m)  # (row a in y, column b in x, m)
+        powers = np.empty((8, m))
+        tu, tv = powers[1], powers[5]
+        np.subtract(uu, i, out=tu)
+        np.subtract(vv, j, out=tv)
+        powers[0] = 1.0
+        powers[4] = 1.0
+        np.multiply(tu, tu, out=powers[2])
+        np.multiply(powers[2], tu, out=powers[3])
+        np.multiply(tv, tv, out=powers[6])
+        np.multiply(powers[6], tv, out=powers[7])
+        poly = _BSPLINE[: order + 1].reshape(-1, 4)
+        w = np.matmul(poly, powers.reshape(2, 4, -1)).reshape(2, order + 1, 4, -1)  # (axis, derivative, node, m)
+        rows = (w[0][:, None, :, :] * c[None, :, :, :]).sum(axis=2)  # (d/dx order, a, m)
+        # out[e, d]: the e-th derivative in y of the d-th in x, per step^(e + d).
+        out = (w[1][:, None, :, :] * rows[None, :, :, :]).sum(axis=2)
+        f = out[0, 0]
+        if order < 1:
+            return f, None, None
+        grad = np.empty((2, m))
+        np.divide(out[0, 1], self.dx_m, out=grad[0])
+        np.divide(out[1, 0], self.dy_m, out=grad[1])
+        if order < 2:
+            return f, grad, None
+        hess = np.empty((2, 2, m))
+        np.divide(out[0, 2], self.dx_m * self.dx_m, out=hess[0, 0])
+        np.divide(out[1, 1], self.dx_m * self.dy_m, out=hess[0, 1])
+        hess[1, 0] = hess[0, 1]
+        np.divide(out[2, 0], self.dy_m * self.dy_m, out=hess[1, 1])
         return f, grad, hess
 
     def scaled(self, factor: float) -> BicubicField:
