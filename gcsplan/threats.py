@@ -420,7 +420,7 @@ class ThreatField:
         hess = np.zeros((2, 2, n)) if order >= 2 else None
         m = max(1, self._gauss.shape[1] + self._rational.shape[1])
         step = max(1, _CHUNK_ELEMENTS // m)
-        for lo in range(0, n, step):
+        for lo in range(0, n if self._gauss.shape[1] + self._rational.shape[1] else 0, step):
             sl = slice(lo, min(n, lo + step))
             x = xy[0, sl]
             y = xy[1, sl]

@@ -84,13 +84,15 @@ class PolishedPath:
 
 
 @functools.lru_cache(maxsize=16)
-def _gauss_legendre(points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Nodes ``t`` in ``[0, 1]`` and weights (summing to 1) of ``points``-point Gauss-Legendre (read-only, cached)."""
+def _gauss_legendre(points: int) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Nodes ``t`` in ``[0, 1]``, weights ``w`` (summing to 1), ``w (1 - t)`` and ``w t`` of ``points``-point
+    Gauss-Legendre (read-only, cached)."""
     t, w = np.polynomial.legendre.leggauss(points)
     t, w = 0.5 * (t + 1.0), 0.5 * w
-    t.setflags(write=False)
-    w.setflags(write=False)
-    return t, w
+    out = (t, w, w * (1.0 - t), w * t)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def polyline_integral_and_gradient(
@@ -106,8 +108,18 @@ def polyline_integral_and_gradient(
     p = np.asarray(path_m, dtype=float)
     if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
         raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
-    t, w = _gauss_legendre(points)
-    a, d = p[:, :-1], np.diff(p, axis=1)
+    value, grad, _seg, _e = _integral_parts(field, p, points)
+    return value, grad
+
+
+def _integral_parts(
+    field: ThreatField, p: NDArray[np.float64], points: int,
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`polyline_integral_and_gradient` of a checked ``p`` ``(2, n)``, with the segments' lengths ``(n - 1,)``
+    and unit directions ``(2, n - 1)`` (the polish's objective needs them too)."""
+    t, w, w_tail, w_head = _gauss_legendre(points)
+    a = p[:, :-1]
+    d = p[:, 1:] - a
     m = d.shape[1]
     pts = a[:, :, None] + d[:, :, None] * t[None, None, :]
     f, g = field.value_and_gradient(pts.reshape(2, -1))
@@ -117,9 +129,9 @@ def polyline_integral_and_gradient(
     mean = f @ w
     e = d / np.where(seg > 0.0, seg, 1.0)
     grad = np.zeros_like(p)
-    grad[:, :-1] += seg * (g @ (w * (1.0 - t))) - mean * e
-    grad[:, 1:] += seg * (g @ (w * t)) + mean * e
-    return float(np.dot(mean, seg)), grad
+    grad[:, :-1] += seg * (g @ w_tail) - mean * e
+    grad[:, 1:] += seg * (g @ w_head) + mean * e
+    return float(np.dot(mean, seg)), grad, seg, e
 
 
 def resample_polyline(path_m: NDArray[np.float64], segments: int) -> NDArray[np.float64]:
@@ -168,8 +180,12 @@ class _Level:
 
 
 def _vertices(level: _Level, u: NDArray[np.float64]) -> NDArray[np.float64]:
-    inner = level.origin_m[:, None] + level.scale_m * u.reshape(2, -1)
-    return np.hstack((level.start_m[:, None], inner, level.goal_m[:, None]))
+    inner = u.reshape(2, -1)
+    out = np.empty((2, inner.shape[1] + 2))
+    out[:, 0], out[:, -1] = level.start_m, level.goal_m
+    np.multiply(level.scale_m, inner, out=out[:, 1:-1])
+    out[:, 1:-1] += level.origin_m[:, None]
+    return out
 
 
 def _length(path_m: NDArray[np.float64]) -> float:
@@ -179,10 +195,7 @@ def _length(path_m: NDArray[np.float64]) -> float:
 def _objective(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float):
     """``Φ / value_scale`` and its gradient in ``u`` (module docstring)."""
     p = _vertices(level, u)
-    value, grad = polyline_integral_and_gradient(level.field, p, level.gauss_points)
-    d = np.diff(p, axis=1)
-    seg = np.hypot(d[0], d[1])
-    e = d / np.where(seg > 0.0, seg, 1.0)
+    value, grad, seg, e = _integral_parts(level.field, p, level.gauss_points)
     length = float(seg.sum())
     mean = length / seg.size
     # R = Σ (|d_k| - L/M)²: dR/dd_k = 2 (|d_k| - L/M) e_k (the L/M terms cancel in the sum).
