@@ -234,8 +234,8 @@ def test_sites_of_one_scenario_share_a_lattice_and_sum_into_one_spline(tmp_path)
 def test_a_site_field_finer_than_the_mesh_limit_is_polished_before_its_bvp(tmp_path, monkeypatch):
     # The short ridge's masked field crosses about 330 spline cells of 30 m along the route: with
     # a mesh limit under twice that, the BVP from the grid geodesic is bound to fail, so the
-    # planner skips it and starts the BVP from the polished polyline.  The optimum is the one
-    # the default mesh limit finds (measured: the same to 9 digits).
+    # planner skips it and goes to the polish (whose polyline starts the BVP).  The optimum is the
+    # one the default mesh limit finds (measured: the risk the same to 1e-8).
     import gcsplan.planner.solve as solve
     from gcsplan.planner import PlannerOptions, plan_path, problem_from_scenario
 
@@ -252,4 +252,7 @@ def test_a_site_field_finer_than_the_mesh_limit_is_polished_before_its_bvp(tmp_p
     fine = plan_path(problem, PlannerOptions(sweep_points=0, max_nodes=500))
     assert searches == []
     assert fine.risk == pytest.approx(full.risk, rel=1e-6)
-    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-6)
+    # A free-length optimum (no bound binds): the risk is stationary in the length, which the
+    # polished polyline (the BVP does not converge under 500 nodes) pins less tightly.
+    assert fine.active_bound == full.active_bound == "none"
+    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-3)

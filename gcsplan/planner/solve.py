@@ -107,6 +107,11 @@ _POLISH_KEEP = 1.02
 _FINE_FTOL = 1e-6
 # polish_path's own default, for the polylines that are a class's answer.
 _DEFAULT_FTOL = 1e-10
+# ... and for those of a field finer than the mesh (:func:`_finer_than_mesh`), where L-BFGS-B crawls on the
+# spline's cells.  Measured on bench_viewshed's three sites over reliefs of other seeds, where the BVP fails
+# from the polyline and it is the answer: 3.3-3.5 -> 2.4-2.5 s and 1.8-2.0 -> 1.4-1.6 s, risks within 2e-6
+# relative (1e-8 saves more but moved the short ridge's polyline by 1e-6).
+_ROUGH_FTOL = 1e-9
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
 
@@ -854,9 +859,10 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             continue
         if not held:
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
+            rough = _finer_than_mesh(ctx, guess)
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                                coarsest_segments=_POLISH_SEGMENTS)
+                                coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else _DEFAULT_FTOL)
             if tight.length_violation_m <= tol:
                 fine, product = tight, line_integral_of_polyline(field, tight.path_m)
         out.append(_ClassBest(state=None, polished=fine, product=product,
