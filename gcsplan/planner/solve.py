@@ -591,8 +591,8 @@ def _class_search(ctx: _Context, guess: GridPath, tried: list[_State]) -> _State
     return _finish_at(ctx, st, lo * (1 + 1e-3) if lo <= ctx.problem.chord_m else lo, tried)
 
 
-def _finer_than_mesh(ctx: _Context, guess: GridPath) -> bool:
-    """Whether the grid path ``guess`` crosses more spline cells of the field's sites than half the mesh limit.
+def _finer_than_mesh(ctx: _Context, path_m: NDArray[np.float64]) -> bool:
+    """Whether the path ``path_m`` ``(2, n)`` crosses more spline cells of the field's sites than half the mesh limit.
 
     A site's field (:mod:`gcsplan.site_threat`) is a bicubic B-spline on the terrain's grid whose
     third derivatives jump at every knot; the BVP's collocation needs about one node per cell the
@@ -604,7 +604,7 @@ def _finer_than_mesh(ctx: _Context, guess: GridPath) -> bool:
     sites = ctx.problem.threats.sites
     if not sites:
         return False
-    path = guess.path_m
+    path = path_m
     seg = np.hypot(*np.diff(path, axis=1))
     mid = 0.5 * (path[:, 1:] + path[:, :-1])
     near = np.zeros(seg.size, dtype=bool)
@@ -645,6 +645,10 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
     # At least half again the mesh the class's optimum needed (measured: a 100-threat field's
     # optima need ~1500 nodes, and every sample failed on a fixed limit of 1000).
     nodes = min(ctx.options.max_nodes, max(1000, 3 * start.sol.s.size // 2))
+    # On a field finer than the mesh limit a step that fails does so on the mesh limit, and so do
+    # the shorter steps of its halvings (measured on bench_viewshed's sites: 7 entries, 14 solves,
+    # none converged, 0.7 s): one attempt per entry, the sample a failed halving would report.
+    halvings = 0 if _finer_than_mesh(ctx, start.sol.path_m(np.linspace(0.0, 1.0, 801))) else 3
     out: list[_State] = []
     tol = 1e-9 * start.length_m
     above = [v for v in lengths if v > start.length_m + tol]
@@ -653,7 +657,7 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
         prev = start
         for v in branch:
             scratch: list[_State] = []
-            st = _continue(ctx, prev, v, scratch, nodes, halvings=3, stretch=True)
+            st = _continue(ctx, prev, v, scratch, nodes, halvings=halvings, stretch=True)
             tried.extend(scratch)
             out.append(st)
             if progress is not None:
@@ -859,7 +863,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             continue
         if not held:
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
-            rough = _finer_than_mesh(ctx, guess)
+            rough = _finer_than_mesh(ctx, guess.path_m)
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
                                 coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else _DEFAULT_FTOL)
@@ -994,7 +998,7 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[
             # area (measured: most of the planning time of such cases), so it is polished only.
             todo.append((guess, None, None))
             continue
-        if exact_end and _finer_than_mesh(ctx, guess):
+        if exact_end and _finer_than_mesh(ctx, guess.path_m):
             # A field finer than the mesh limit resolves along this path: the BVP from the grid
             # geodesic cannot converge (measured on bench_viewshed's three sites: 0.3 s of failed
             # solves); the polish refines the class and its polyline starts the BVP.
