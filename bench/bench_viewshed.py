@@ -23,7 +23,8 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   :func:`gcsplan.planner.plan_path` for each, their ratio, their risks, and both paths' risk
   under the masked field.  Target: masked within 2x of unmasked.  The same laws as sites that
   see everywhere (judged 10 km above the terrain) separate the cost of the representation from
-  that of the shadows.  ``--variants`` also plans on
+  that of the shadows.  Then where each plan's time goes (global stage, polish with its
+  objective evaluations, BVP solves, the field's value+gradient calls).  ``--variants`` also plans on
   smoother (softening 120, 240 m) and coarser (60, 120, 240 m grid) site fields and prints how
   much riskier each path is under the exact field than the exact field's own optimum.
 
@@ -40,7 +41,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RectBivariateSpline, RegularGridInterpolator
 
 from gcsplan.errors import GcsplanError
@@ -252,6 +253,7 @@ def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
             print(f"  sweep 0  {label}: failed: {plan}")
             continue
         print(f"  sweep 0  sites {label}: {seconds:.2f} s, risk {plan.risk:.4g}")
+    breakdown(truth, unmasked)
     if not variants:
         return
     print("  planning fields smoother than the exact one (sweep 0): time, risk under the exact field, change vs the exact optimum")
@@ -263,6 +265,76 @@ def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
             continue
         r = exact_risk(plan)
         print(f"    {label:16s} {seconds:6.2f} s, risk {r:.4g} ({100.0 * (r / exact - 1.0):+.0f} %)")
+
+
+def breakdown(masked: ThreatField, unmasked: ThreatField) -> None:
+    """Print where the time of a plan (sweep 0) goes, masked and unmasked: the global stage, the polish, the BVP.
+
+    Wall-clock seconds of the planner's stages (its module functions wrapped for the run):
+    the grid graph and homotopy classes, the polish (calls, objective evaluations and the
+    points each evaluation samples), the BVP solves (how many converged), the field's
+    evaluations of order 1 (what the polish asks for) and the rest.
+    """
+    import gcsplan.planner.polish as polish
+    import gcsplan.planner.solve as solve
+
+    names = [(solve, "build_grid_graph"), (solve, "homotopy_grid_paths"), (solve, "polish_path"), (polish, "_objective"),
+             (solve, "_fixed"), (solve, "_free")]
+    saved = [(mod, name, getattr(mod, name)) for mod, name in names]
+    saved_eval = ThreatField._evaluate
+    acc: dict[str, list[float]] = {}
+
+    def wrapped(key: str, fn: Callable[..., object]) -> Callable[..., object]:
+        def call(*args: object, **kwargs: object) -> object:
+            t0 = time.perf_counter()
+            out = fn(*args, **kwargs)
+            slot = acc.setdefault(key, [0, 0.0, 0])
+            slot[0] += 1
+            slot[1] += time.perf_counter() - t0
+            slot[2] += int(getattr(out, "converged", 0))
+            return out
+        return call
+
+    def evaluate(self: ThreatField, xy_m: ArrayLike, order: int):
+        t0 = time.perf_counter()
+        out = saved_eval(self, xy_m, order)
+        slot = acc.setdefault(f"eval{order}", [0, 0.0, 0])
+        slot[0] += 1
+        slot[1] += time.perf_counter() - t0
+        slot[2] += np.shape(xy_m)[1]
+        return out
+
+    print("  where the time goes (sweep 0, best of 3): seconds")
+    try:
+        for mod, name, fn in saved:
+            setattr(mod, name, wrapped(name, fn))
+        ThreatField._evaluate = evaluate  # type: ignore[method-assign]
+        for label, fld in (("unmasked", unmasked), ("masked", masked)):
+            best_run: tuple[float, dict[str, list[float]]] | None = None
+            for _ in range(3):
+                acc.clear()
+                t0 = time.perf_counter()
+                plan_path(_problem(fld), PlannerOptions(sweep_points=0))
+                total = time.perf_counter() - t0
+                if best_run is None or total < best_run[0]:
+                    best_run = (total, {k: list(v) for k, v in acc.items()})
+            assert best_run is not None
+            total, a = best_run
+            z = [0, 0.0, 0]
+            glob = a.get("build_grid_graph", z)[1] + a.get("homotopy_grid_paths", z)[1]
+            pol, obj = a.get("polish_path", z), a.get("_objective", z)
+            fixed, free = a.get("_fixed", z), a.get("_free", z)
+            ev1 = a.get("eval1", z)
+            bvp = fixed[1] + free[1]
+            print(f"    {label:8s} total {total:.3f}: global stage {glob:.3f}; polish {pol[1]:.3f} ({pol[0]:.0f} polishes,"
+                  f" {obj[0]:.0f} objective evaluations, {obj[1]:.3f} in them); BVP {bvp:.3f} ({fixed[0] + free[0]:.0f} solves,"
+                  f" {fixed[2] + free[2]:.0f} converged); rest {total - glob - pol[1] - bvp:.3f}")
+            print(f"    {'':8s} field value+gradient: {ev1[0]:.0f} calls, {ev1[2]:.0f} points, {ev1[1]:.3f} s"
+                  f" ({1e9 * ev1[1] / max(ev1[2], 1):.0f} ns/point)")
+    finally:
+        for mod, name, fn in saved:
+            setattr(mod, name, fn)
+        ThreatField._evaluate = saved_eval  # type: ignore[method-assign]
 
 
 def radar_law_nodes(law: RadarLaw, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
