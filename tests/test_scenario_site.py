@@ -231,28 +231,23 @@ def test_sites_of_one_scenario_share_a_lattice_and_sum_into_one_spline(tmp_path)
     np.testing.assert_allclose(sc.threats.value(p), sum(s.value(p) for s in sc.threats.sites), rtol=1e-12, atol=1e-18)
 
 
-def test_a_site_field_finer_than_the_mesh_limit_is_polished_before_its_bvp(tmp_path, monkeypatch):
+def test_a_site_field_finer_than_the_mesh_limit_plans_the_same_optimum(tmp_path):
     # The short ridge's masked field crosses about 330 spline cells of 30 m along the route: with
-    # a mesh limit under twice that, the BVP from the grid geodesic is bound to fail, so the
-    # planner skips it and goes to the polish (whose polyline starts the BVP).  The optimum is the
-    # one the default mesh limit finds (measured: the risk the same to 1e-8).
-    import gcsplan.planner.solve as solve
+    # a mesh limit of 500 nodes (under twice that) the BVP does not converge from the polished
+    # polyline, which then stands for the class (finished at the looser tolerance of such
+    # fields).  The optimum is the one the default mesh limit finds (measured: the risk the same
+    # to 1e-8).
     from gcsplan.planner import PlannerOptions, plan_path, problem_from_scenario
 
     short_ridge_asc(tmp_path)
     text = on_the_ridge().replace("ridge.asc", "short.asc").replace("y = -2000.0", "y = -2500.0")
     text = text.replace("flight_time_s = [0.0, 900.0]", "flight_time_s = [0.0, 400.0]").replace("max_range = 5000.0", "max_range = 7000.0")
     problem = problem_from_scenario(parse(text, tmp_path))
-    searches: list[int] = []
-    search = solve._optimum_of_class
-    monkeypatch.setattr(solve, "_optimum_of_class", lambda *a: (searches.append(1), search(*a))[1])
     full = plan_path(problem, PlannerOptions(sweep_points=0))
-    assert len(searches) >= 1
-    searches.clear()
     fine = plan_path(problem, PlannerOptions(sweep_points=0, max_nodes=500))
-    assert searches == []
+    assert fine.candidates[0].terminal_miss_m == 0.0  # the polished polyline (the BVP's has a miss)
     assert fine.risk == pytest.approx(full.risk, rel=1e-6)
     # A free-length optimum (no bound binds): the risk is stationary in the length, which the
-    # polished polyline (the BVP does not converge under 500 nodes) pins less tightly.
+    # polished polyline pins less tightly.
     assert fine.active_bound == full.active_bound == "none"
     assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-3)

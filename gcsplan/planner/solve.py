@@ -29,10 +29,7 @@ settle:
   class's best path rides along the area's edge its BVP solutions leave the area and are
   rejected.  A class whose grid geodesic already runs along the edge is not given to the BVP
   at all; one whose solves left the area is polished as well;
-* a class none of whose solves converged (a field finer than the mesh limit resolves); a class
-  whose grid geodesic crosses more cells of the line-of-sight sites' spline than half the mesh
-  limit is not given to the BVP from the grid at all (it would hit the limit: see
-  :func:`_finer_than_mesh`), only from its polished polyline;
+* a class none of whose solves converged (a field finer than the mesh limit resolves);
 * a check on the BVP: the classes within 2 % of the best grid value are polished coarsely, and
   when such a polyline (a path: its exact line integral is achievable) is cheaper than every
   BVP optimum, the BVP has left the global basin and that class is refined too.
@@ -597,9 +594,11 @@ def _finer_than_mesh(ctx: _Context, path_m: NDArray[np.float64]) -> bool:
     A site's field (:mod:`gcsplan.site_threat`) is a bicubic B-spline on the terrain's grid whose
     third derivatives jump at every knot; the BVP's collocation needs about one node per cell the
     path crosses inside a site's range (measured: 1992 nodes for 1600 cells of 30 m on
-    bench_viewshed's 48 km path, started from a polished polyline), and more from a grid
-    geodesic, which is far from the extremal.  So above ``max_nodes / 2`` cells the BVP from
-    the grid path is bound to hit the mesh limit.  Radial threats count no cells.
+    bench_viewshed's 48 km path, from a polished polyline).  Above ``max_nodes / 2`` cells its
+    solves run close to the mesh limit, and most that fail do so on it.  (They do not all fail:
+    on bench_viewshed's sites over the relief of seed 2, two classes converge from their grid
+    geodesics with 1596 and 1907 nodes, so the BVP is still tried from them.)  Radial threats
+    count no cells.
     """
     sites = ctx.problem.threats.sites
     if not sites:
@@ -996,12 +995,6 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[
         if problem.area_m is not None and touches_area(guess.path_m, problem.area_m):
             # The grid geodesic runs along the area's edge: the class's extremals would leave the
             # area (measured: most of the planning time of such cases), so it is polished only.
-            todo.append((guess, None, None))
-            continue
-        if exact_end and _finer_than_mesh(ctx, guess.path_m):
-            # A field finer than the mesh limit resolves along this path: the BVP from the grid
-            # geodesic cannot converge (measured on bench_viewshed's three sites: 0.3 s of failed
-            # solves); the polish refines the class and its polyline starts the BVP.
             todo.append((guess, None, None))
             continue
         first = len(tried)
