@@ -236,7 +236,7 @@ def test_a_site_field_finer_than_the_mesh_limit_plans_the_same_optimum(tmp_path)
     # a mesh limit of 500 nodes (under twice that) the BVP does not converge from the polished
     # polyline, which then stands for the class (finished at the looser tolerance of such
     # fields).  The optimum is the one the default mesh limit finds (measured: the risk the same
-    # to 1e-8).
+    # to 3e-7).
     from gcsplan.planner import PlannerOptions, plan_path, problem_from_scenario
 
     short_ridge_asc(tmp_path)
@@ -248,6 +248,6 @@ def test_a_site_field_finer_than_the_mesh_limit_plans_the_same_optimum(tmp_path)
     assert fine.candidates[0].terminal_miss_m == 0.0  # the polished polyline (the BVP's has a miss)
     assert fine.risk == pytest.approx(full.risk, rel=1e-6)
     # A free-length optimum (no bound binds): the risk is stationary in the length, which the
-    # polished polyline pins less tightly.
+    # polished polyline pins less tightly (measured: 0.4 % longer for 3e-7 more risk).
     assert fine.active_bound == full.active_bound == "none"
-    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-3)
+    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-2)

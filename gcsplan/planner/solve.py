@@ -853,9 +853,14 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         if any(o.signature == sig for o in out):
             continue
         held = area is not None and touches_area(done.path_m, area)
+        rough = _finer_than_mesh(ctx, guess.path_m)
+        # A field finer than the mesh: its polyline goes from the coarse polish to the last level at
+        # once (the levels between only alias the spline's cells; measured on bench_viewshed's sites
+        # over 5 reliefs: 0.1-0.4 s less on 4, the same optima, polylines within 2e-6).
+        first_level = _POLISH_SEGMENTS if rough and not held else 2 * _POLISH_COARSE_SEGMENTS
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                           coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, ftol=_DEFAULT_FTOL if held else _FINE_FTOL)
+                           coarsest_segments=first_level, ftol=_DEFAULT_FTOL if held else _FINE_FTOL)
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
@@ -867,7 +872,6 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             continue
         if not held:
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
-            rough = _finer_than_mesh(ctx, guess.path_m)
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
                                 coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else _DEFAULT_FTOL)
