@@ -40,7 +40,13 @@ its length sits on, else free), whose extremal replaces it when it is no worse; 
 polished path stands for its class, and, when chosen, is reported as its own polyline (its
 ``line_integral_of_polyline``, terminal miss 0).  With the seed's penalised end condition
 (``terminal_weight``) only the area's classes are polished: the planner is the seed's method.  The sweep
-table stays BVP-only.  Points are ``(2, n)`` arrays in metres.
+table stays BVP-only.
+
+A field finer than the mesh limit (line-of-sight sites whose spline cells along a path outnumber
+half ``max_nodes``, :func:`_finer_than_mesh`) runs the BVP at that limit: there a grid guess's
+solve that stops on it is not retried as free-length, the class's polyline goes to the finest
+polish level at once and, when it stands for the class, stops at ``_ROUGH_FTOL``, and the sweep
+tries each entry once.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
