@@ -13,9 +13,9 @@ behind it are implementation detail.
 from __future__ import annotations
 
 import importlib
-import importlib.metadata as _metadata
 from typing import TYPE_CHECKING, Any
 
+from ._version import __version__
 from .errors import (
     GcsplanError,
     InfeasibleError,
@@ -263,10 +263,6 @@ def __dir__() -> list[str]:
     return sorted(set(__all__) | loaded)
 
 
-try:
-    __version__ = _metadata.version("gcsplan")
-except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
 
 __all__ = [
     "__version__",
