@@ -11,7 +11,8 @@ Every error gcsplan raises on purpose derives from :class:`GcsplanError`::
     ├── PlanningError                         no admissible, converged plan
     │   └── InfeasibleError (also ValueError) limits that no path can meet
     ├── LinkError                             a MAVLink transfer that failed
-    │   └── LinkTimeoutError (also TimeoutError)
+    │   ├── LinkTimeoutError (also TimeoutError)
+    │   └── HomeMismatchError                 the vehicle's home is not the planned one (gcsplan.link.home)
     └── RehearsalError                        a SITL rehearsal that could not start or fly
         └── RehearsalTimeoutError (also TimeoutError)
 
