@@ -60,6 +60,8 @@ _SPACING_WEIGHT = 0.1
 _OUTER = 25
 # L-BFGS-B's relative reduction tolerance on the levels that only start the next one.
 _LEVEL_FTOL = 1e-8
+# ... and on the final level, by default.
+FINAL_FTOL = 1e-10
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -230,7 +232,7 @@ def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, 
 
 
 def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None, multiplier: float,
-                 max_iterations: int, ftol: float = 1e-10) -> tuple[NDArray[np.float64], float, float, bool, str]:
+                 max_iterations: int, ftol: float = FINAL_FTOL) -> tuple[NDArray[np.float64], float, float, bool, str]:
     """One level: the augmented Lagrangian over L-BFGS-B; returns path, multiplier, violation, ok, message."""
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
@@ -274,7 +276,7 @@ def polish_path(
     field: ThreatField, path_m: NDArray[np.float64], *, area_m: Box | None,
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
     segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
-    ftol: float = 1e-10,
+    ftol: float = FINAL_FTOL,
 ) -> PolishedPath:
     """The best polyline near ``path_m`` ``(2, n)`` (A first, B last) inside ``area_m`` (module docstring).
 

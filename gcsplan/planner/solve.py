@@ -71,7 +71,7 @@ from .globalinit import (
     strong_threat_centres,
     winding_signature,
 )
-from .polish import PolishedPath, polish_path, touches_area
+from .polish import FINAL_FTOL, PolishedPath, polish_path, touches_area
 from .problem import PlanningProblem, admissible_speed_range, fastest_speed, length_bounds
 
 __all__ = [
@@ -106,10 +106,8 @@ _POLISH_KEEP = 1.02
 # L-BFGS-B's relative reduction tolerance of a fine polish whose polyline only starts the BVP (issue 15:
 # on bench_viewshed's three masked sites the default 1e-10 there costs 2.1 s of 2.8 s, and the BVP's
 # optimum from the 1e-6 polyline is the same to 8 digits).  A polyline that is the class's answer (on
-# the area's edge, or the BVP failed from it) is polished at the default tolerance.
+# the area's edge, or the BVP failed from it) is polished at polish.FINAL_FTOL.
 _FINE_FTOL = 1e-6
-# polish_path's own default, for the polylines that are a class's answer.
-_DEFAULT_FTOL = 1e-10
 # ... and for those of a field finer than the mesh (:func:`_finer_than_mesh`), where L-BFGS-B crawls on the
 # spline's cells.  Measured on bench_viewshed's three sites over reliefs of other seeds, where the BVP fails
 # from the polyline and it is the answer: 3.3-3.5 -> 2.4-2.5 s and 1.8-2.0 -> 1.4-1.6 s, risks within 2e-6
@@ -866,7 +864,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         first_level = _POLISH_SEGMENTS if rough and not held else 2 * _POLISH_COARSE_SEGMENTS
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                           coarsest_segments=first_level, ftol=_DEFAULT_FTOL if held else _FINE_FTOL)
+                           coarsest_segments=first_level, ftol=FINAL_FTOL if held else _FINE_FTOL)
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
@@ -880,7 +878,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                                coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else _DEFAULT_FTOL)
+                                coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else FINAL_FTOL)
             if tight.length_violation_m <= tol:
                 fine, product = tight, line_integral_of_polyline(field, tight.path_m)
         out.append(_ClassBest(state=None, polished=fine, product=product,
