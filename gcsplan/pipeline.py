@@ -135,6 +135,15 @@ class MissionPlan:
     flown: FlownClearance | None = None
 
 
+# How far below the 3D length limit (relative) a re-plan for the 3D length aims.  The 2D bound is
+# scaled by the 3D/2D length ratio of the path that was too long, and the re-planned path's ratio
+# differs a little: measured on the demo, the site demo and the ridge-valley example, its 3D length
+# came out 1.2-1.5e-5 above the aim.  With an aim 1e-5 below the limit each re-planned once more
+# (the demo's step 6 round: ~0.4 s; the site demo's: ~1.4 s); 5e-5 leaves room for three times
+# that spread, at a path 5e-5 shorter than the time budget allows.
+_REPLAN_MARGIN = 5e-5
+
+
 def _length_limit_3d(scenario: Scenario, speed_m_s: float) -> float:
     """The longest 3D trajectory the scenario allows at ``speed_m_s``: ``min(max_length, V T2)``, metres."""
     limit = math.inf if scenario.max_length_m is None else scenario.max_length_m
@@ -405,7 +414,7 @@ class _Run:
             if traj.length_3d_m <= limit * (1.0 + 1e-6) or attempt == self.max_replans:
                 return _Flight(plan=flown, problem=problem, stations=stations, trajectory=traj, speed=choice)
             # The 3D/2D length ratio barely changes with the bound: one step usually suffices.
-            bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - 1e-5)
+            bound = limit * plan.path_length_m / traj.length_3d_m * (1.0 - _REPLAN_MARGIN)
             self.notes.append(
                 f"the 3D trajectory ({traj.length_3d_m:.6g} m, {traj.flight_time_s:.6g} s) exceeded the length or time"
                 f" limit; 2D length bound tightened to {bound:.6g} m and the path planned again"
