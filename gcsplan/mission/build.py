@@ -156,17 +156,6 @@ class _Limits:
     small_descent_m: float | None = None
 
 
-@dataclass(frozen=True, slots=True)
-class _Leg:
-    """Outcome of one leg test: feasible, the end altitude chosen, deviations, clearance."""
-
-    ok: bool
-    z_end: float = math.nan
-    horizontal: float = 0.0
-    vertical: float = 0.0
-    clearance: float = math.inf
-
-
 def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.float64] | None:
     """Terrain heights at ``a + t (b - a)`` (None when a sample is outside the data), cached."""
     key = (id(terrain), a.tobytes() + b.tobytes(), t.size)
@@ -285,69 +274,115 @@ def _seen_geometry(pts: NDArray, lim: _Limits) -> _SeenGeometry:
     return seen
 
 
-def _leg(xyz: NDArray, i: int, j: int, z_i: float, terrain: Terrain, lim: _Limits, lift: float = 0.0,
-         seen: _SeenGeometry | None = None) -> _Leg:
-    """Test the leg from station ``i`` (altitude ``z_i``) to station ``j`` of ``xyz`` (3, m).
+class _LegTests:
+    """The leg tests of one build over the stations ``pts`` (3, m) at ``lim`` (see :meth:`end_altitude`).
 
-    The end altitude ``z_j`` is the lowest in the interval every constraint leaves, each one
-    linear in ``z_j``: the band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical
-    band at every station in between, the clearance (and ceiling) at the terrain samples, and
-    the gradient limits over the leg's horizontal length less ``shrink_m``; ``lift`` in
-    [0, 1] picks a higher one instead, that fraction of the way up the interval.  ``seen``: the
-    horizontal figures of legs already tested between these stations (:func:`_geometry`), by
-    ``(i, j)`` (:class:`_SeenGeometry`): the same at every altitude, so each pair's geometry is
-    computed once.
+    Holds what the tests share: the horizontal figures of each station pair (:class:`_SeenGeometry`,
+    kept across builds of the same stations), the terrain under each pair tested with the clearance
+    and the ceiling already added (this build's), the stations' vertical band ends as arrays and
+    their altitudes as Python floats.  A build tests each pair at several start altitudes and
+    thousands of pairs in all: each test is a dozen array operations on these, and the deviations
+    and clearance of a leg are worked out only for the legs kept (:meth:`figures`).
     """
-    # The builder tests thousands of legs: array methods (not the np.max-style wrappers), cached
-    # horizontal figures and Python floats for the scalars keep the per-leg cost low; the
-    # arithmetic is unchanged.
-    geo = _geometry(xyz, i, j, lim) if seen is None else seen.get(xyz, i, j, lim)
-    if geo is None:
-        return _Leg(ok=False)
-    length, horizontal, u, one_minus_u, kept, uu, one_minus_uu, t, one_minus_t = geo
-    # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
-    # never below the trajectory at the item itself.
-    z_track = float(xyz[2, j])
-    lo, hi = z_track, z_track + lim.tol_v
-    # Gradients over the length the leg may have once its ends are rounded.
-    run = max(0.0, length - lim.shrink_m)
-    if lim.climb is not None:
-        hi = min(hi, z_i + lim.climb * run)
-    if lim.descent is not None:
-        lo = max(lo, z_i - lim.descent * run)
-    if lo > hi + _SLACK_M:
-        return _Leg(ok=False)
-    inner_z = xyz[2, i + 1 : j]
-    if uu.size:
-        zz = inner_z if kept is None else inner_z[kept]
-        lo = max(lo, float(((zz - lim.tol_v - z_i * one_minus_uu) / uu).max()))
-        hi = min(hi, float(((zz + lim.tol_v - z_i * one_minus_uu) / uu).min()))
+
+    __slots__ = ("grounds", "lim", "pts", "seen", "terrain", "z", "z_high", "z_low")
+
+    def __init__(self, pts: NDArray[np.float64], terrain: Terrain, lim: _Limits) -> None:
+        self.pts = pts
+        self.terrain = terrain
+        self.lim = lim
+        self.seen = _seen_geometry(pts, lim)
+        self.z: list[float] = pts[2].tolist()
+        self.z_low = pts[2] - lim.tol_v
+        self.z_high = pts[2] + lim.tol_v
+        # (ground, ground + clearance, ground + ceiling or None) by station pair; None off the terrain data.
+        self.grounds: dict[tuple[int, int], tuple[NDArray[np.float64], NDArray[np.float64],
+                                                  NDArray[np.float64] | None] | None] = {}
+
+    def _ground(self, i: int, j: int, t: NDArray[np.float64]) -> tuple[
+            NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None] | None:
+        key = (i, j)
+        grounds = self.grounds
+        if key in grounds:
+            return grounds[key]
+        ground = _ground(self.terrain, self.pts[:2, i], self.pts[:2, j], t)
+        lim = self.lim
+        got = None if ground is None else (
+            ground, ground + lim.clearance_m, None if lim.ceiling_m is None else ground + lim.ceiling_m)
+        grounds[key] = got
+        return got
+
+    def end_altitude(self, i: int, j: int, z_i: float, lift: float = 0.0) -> float | None:
+        """The end altitude (m AMSL) of the leg from station ``i`` at ``z_i`` to station ``j``, None when
+        no altitude makes it feasible.
+
+        It is the lowest in the interval every constraint leaves, each one linear in ``z_j``: the
+        band ``[z, z + tol_v]`` of the trajectory at ``j``, the vertical band at every station in
+        between, the clearance (and ceiling) at the terrain samples, and the gradient limits over
+        the leg's horizontal length less ``shrink_m``; ``lift`` in [0, 1] picks a higher one
+        instead, that fraction of the way up the interval.
+        """
+        lim = self.lim
+        geo = self.seen.get(self.pts, i, j, lim)
+        if geo is None:
+            return None
+        length, _, _, _, kept, uu, one_minus_uu, t, one_minus_t = geo
+        # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
+        # never below the trajectory at the item itself.
+        z_track = self.z[j]
+        lo, hi = z_track, z_track + lim.tol_v
+        # Gradients over the length the leg may have once its ends are rounded.
+        run = max(0.0, length - lim.shrink_m)
+        if lim.climb is not None:
+            hi = min(hi, z_i + lim.climb * run)
+        if lim.descent is not None:
+            lo = max(lo, z_i - lim.descent * run)
         if lo > hi + _SLACK_M:
-            return _Leg(ok=False)
-    # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
-    # and _REFINE - 1 more between each two (the terrain can kink between them).
-    ground = _ground(terrain, xyz[:2, i], xyz[:2, j], t)
-    if ground is None:
-        return _Leg(ok=False)
-    start_share = z_i * one_minus_t
-    lo = max(lo, float(((ground + lim.clearance_m - start_share) / t).max()))
-    if lim.ceiling_m is not None:
-        hi = min(hi, float(((ground + lim.ceiling_m - start_share) / t).min()))
-    if lo > hi + _SLACK_M:
-        return _Leg(ok=False)
-    z_j = min(lo, hi) + lift * max(0.0, hi - lo)
-    if lim.small_descent_m is not None and z_i - lim.small_descent_m < z_j < z_i:
-        # A descent under GLIDE_SLOPE_MIN is flown at the leg's start: its end altitude must keep the
-        # clearance over the whole leg.
-        floor = float(ground.max()) + lim.clearance_m
-        if floor > z_j:
-            if floor > hi + _SLACK_M:
-                return _Leg(ok=False)
-            z_j = min(floor, hi)
-    clearance = float((start_share + z_j * t - ground).min())
-    vertical = float(np.abs(z_i * one_minus_u + z_j * u - inner_z).max()) if u.size else 0.0
-    vertical = max(vertical, abs(z_j - z_track))
-    return _Leg(ok=True, z_end=z_j, horizontal=horizontal, vertical=vertical, clearance=clearance)
+            return None
+        if uu.size:
+            low, high = self.z_low[i + 1 : j], self.z_high[i + 1 : j]
+            if kept is not None:
+                low, high = low[kept], high[kept]
+            share = z_i * one_minus_uu
+            lo = max(lo, float(((low - share) / uu).max()))
+            hi = min(hi, float(((high - share) / uu).min()))
+            if lo > hi + _SLACK_M:
+                return None
+        # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
+        # and _REFINE - 1 more between each two (the terrain can kink between them).
+        got = self._ground(i, j, t)
+        if got is None:
+            return None
+        ground, ground_clear, ground_ceiling = got
+        start_share = z_i * one_minus_t
+        lo = max(lo, float(((ground_clear - start_share) / t).max()))
+        if ground_ceiling is not None:
+            hi = min(hi, float(((ground_ceiling - start_share) / t).min()))
+        if lo > hi + _SLACK_M:
+            return None
+        z_j = min(lo, hi) + lift * max(0.0, hi - lo)
+        if lim.small_descent_m is not None and z_i - lim.small_descent_m < z_j < z_i:
+            # A descent under GLIDE_SLOPE_MIN is flown at the leg's start: its end altitude must keep the
+            # clearance over the whole leg.
+            floor = float(ground.max()) + lim.clearance_m
+            if floor > z_j:
+                if floor > hi + _SLACK_M:
+                    return None
+                z_j = min(floor, hi)
+        return z_j
+
+    def figures(self, i: int, j: int, z_i: float, z_j: float) -> tuple[float, float, float]:
+        """``(horizontal deviation, vertical deviation, least clearance)`` (m) of the leg from station
+        ``i`` at ``z_i`` to ``j`` at ``z_j``, one :meth:`end_altitude` found feasible."""
+        geo = self.seen.get(self.pts, i, j, self.lim)
+        got = self._ground(i, j, geo[7]) if geo is not None else None
+        if geo is None or got is None:
+            raise RuntimeError(f"mission: the leg from station {i} to {j} was kept but is not feasible")
+        _, horizontal, u, one_minus_u, _, _, _, t, one_minus_t = geo
+        clearance = float((z_i * one_minus_t + z_j * t - got[0]).min())
+        inner_z = self.pts[2, i + 1 : j]
+        vertical = float(np.abs(z_i * one_minus_u + z_j * u - inner_z).max()) if u.size else 0.0
+        return horizontal, max(vertical, abs(z_j - self.z[j])), clearance
 
 
 def simplify_trajectory(
@@ -408,14 +443,12 @@ def simplify_trajectory(
     pts = xyz[:, station]
     m = pts.shape[1]
 
-    seen = _seen_geometry(pts, lim)
+    tests = _LegTests(pts, terrain, lim)
+    test = tests.end_altitude
 
-    def test(i: int, j: int, z_i: float, lift: float = 0.0) -> _Leg:
-        return _leg(pts, i, j, z_i, terrain, lim, lift, seen)
+    reached: dict[tuple[int, float], tuple[int, float | None]] = {}
 
-    reached: dict[tuple[int, float], tuple[int, _Leg]] = {}
-
-    def reach(i: int, z_i: float) -> tuple[int, _Leg]:
+    def reach(i: int, z_i: float) -> tuple[int, float | None]:
         """The farthest station a leg from station ``i`` at ``z_i`` reaches, and that leg."""
         key = (i, z_i)
         if key in reached:
@@ -424,10 +457,10 @@ def simplify_trajectory(
         # stations; a few more are tried for one that does not quite (rounding, short steps).
         best_j, best = i + 1, test(i, i + 1, z_i)
         for j in range(i + 2, min(i + 1 + _SCAN, m)):
-            if best.ok:
+            if best is not None:
                 break
             best_j, best = j, test(i, j, z_i)
-        if not best.ok:
+        if best is None:
             reached[key] = (i, best)
             return reached[key]
         # Exponential search for an infeasible reach, then binary search for the farthest feasible one.
@@ -438,7 +471,7 @@ def simplify_trajectory(
             span *= 2
             j = min(lo_j + span, m - 1)
             r = test(i, j, z_i)
-            if r.ok:
+            if r is not None:
                 lo_j, best_j, best = j, j, r
             else:
                 hi_j = j
@@ -447,19 +480,19 @@ def simplify_trajectory(
             while hi_j - lo_j > 1:
                 mid = (lo_j + hi_j) // 2
                 r = test(i, mid, z_i)
-                if r.ok:
+                if r is not None:
                     lo_j, best_j, best = mid, mid, r
                 else:
                     hi_j = mid
         reached[key] = (best_j, best)
         return reached[key]
 
-    def on_track(j: int, r: _Leg) -> bool:
-        return r.ok and r.z_end <= pts[2, j] + 1e-9
+    def on_track(j: int, r: float | None) -> bool:
+        return r is not None and r <= pts[2, j] + 1e-9
 
-    def reach_on_track(i: int, z_i: float) -> tuple[int, _Leg]:
+    def reach_on_track(i: int, z_i: float) -> tuple[int, float | None]:
         """The farthest station a leg from ``i`` reaches ending on the trajectory itself (not raised)."""
-        best_j, best = i, _Leg(ok=False)
+        best_j, best = i, None
         r = test(i, i + 1, z_i)
         if not on_track(i + 1, r):
             return best_j, best
@@ -486,7 +519,6 @@ def simplify_trajectory(
 
     chosen = [0]
     zs = [float(pts[2, 0])]
-    legs: list[_Leg] = []
     i = 0
     # Up to this station legs must end on the trajectory: set after a dead end (below).
     on_track_until = -1
@@ -494,7 +526,7 @@ def simplify_trajectory(
     while i < m - 1:
         z_i = zs[-1]
         best_j, best = reach_on_track(i, z_i) if i < on_track_until else reach(i, z_i)
-        if best_j == i:
+        if best is None:  # best_j == i
             # A dead end: an item raised above the trajectory (to let a long leg clear the
             # terrain) where the band leaves no room to come back down within the gradient.
             # Back to the last item on the trajectory, and on from there with legs that end on it.
@@ -511,7 +543,7 @@ def simplify_trajectory(
             retried.add(i)
             on_track_until = max(on_track_until, i + 1)
             k = back[-1]
-            del chosen[k + 1:], zs[k + 1:], legs[k:]
+            del chosen[k + 1:], zs[k + 1:]
             i = chosen[-1]
             continue
         if lookahead and best_j < m - 1 and i >= on_track_until:
@@ -524,17 +556,19 @@ def simplify_trajectory(
             for j in sorted({best_j - span // 8, best_j - span // 4} - {best_j, i}, reverse=True):
                 options.append(test(i, j, z_i))
                 ends.append(j)
-            score = [reach(j, r.z_end)[0] if r.ok else -1 for j, r in zip(ends, options, strict=True)]
+            score = [reach(j, r)[0] if r is not None else -1 for j, r in zip(ends, options, strict=True)]
             k = int(np.argmax(score))
-            best_j, best = ends[k], options[k]
+            pick = options[k]
+            if pick is not None:  # always: the farthest leg scores at least its end, a failed option -1
+                best_j, best = ends[k], pick
         chosen.append(best_j)
-        zs.append(best.z_end)
-        legs.append(best)
+        zs.append(best)
         i = best_j
-    h_dev = max((leg.horizontal for leg in legs), default=0.0)
-    v_dev = max((leg.vertical for leg in legs), default=0.0)
+    legs = [tests.figures(chosen[k], chosen[k + 1], zs[k], zs[k + 1]) for k in range(len(chosen) - 1)]
+    h_dev = max((leg[0] for leg in legs), default=0.0)
+    v_dev = max((leg[1] for leg in legs), default=0.0)
     item_clear = [float(z - terrain.height_m(pts[:2, c])) for c, z in zip(chosen[:-1], zs[:-1], strict=True)]
-    min_clear = min([leg.clearance for leg in legs] + item_clear, default=math.inf)
+    min_clear = min([leg[2] for leg in legs] + item_clear, default=math.inf)
     idx = station[np.array(chosen)]
     out = np.vstack((pts[:2, chosen], np.array(zs)))
     idx.setflags(write=False)
