@@ -279,7 +279,7 @@ def breakdown(masked: ThreatField, unmasked: ThreatField) -> None:
     import gcsplan.planner.solve as solve
 
     names = [(solve, "build_grid_graph"), (solve, "homotopy_grid_paths"), (solve, "polish_path"), (polish, "_objective"),
-             (solve, "_fixed"), (solve, "_free")]
+             (polish, "_objective_hessian"), (solve, "_fixed"), (solve, "_free")]
     saved = [(mod, name, getattr(mod, name)) for mod, name in names]
     saved_eval = ThreatField._evaluate
     acc: dict[str, list[float]] = {}
@@ -322,15 +322,18 @@ def breakdown(masked: ThreatField, unmasked: ThreatField) -> None:
             total, a = best_run
             z = [0, 0.0, 0]
             glob = a.get("build_grid_graph", z)[1] + a.get("homotopy_grid_paths", z)[1]
-            pol, obj = a.get("polish_path", z), a.get("_objective", z)
+            pol, obj, newton = a.get("polish_path", z), a.get("_objective", z), a.get("_objective_hessian", z)
             fixed, free = a.get("_fixed", z), a.get("_free", z)
             ev1 = a.get("eval1", z)
             bvp = fixed[1] + free[1]
             print(f"    {label:8s} total {total:.3f}: global stage {glob:.3f}; polish {pol[1]:.3f} ({pol[0]:.0f} polishes,"
-                  f" {obj[0]:.0f} objective evaluations, {obj[1]:.3f} in them); BVP {bvp:.3f} ({fixed[0] + free[0]:.0f} solves,"
+                  f" {obj[0]:.0f} L-BFGS-B evaluations, {obj[1]:.3f} in them; {newton[0]:.0f} Newton evaluations with"
+                  f" the Hessian, {newton[1]:.3f} in them); BVP {bvp:.3f} ({fixed[0] + free[0]:.0f} solves,"
                   f" {fixed[2] + free[2]:.0f} converged); rest {total - glob - pol[1] - bvp:.3f}")
+            ev2 = a.get("eval2", z)
             print(f"    {'':8s} field value+gradient: {ev1[0]:.0f} calls, {ev1[2]:.0f} points, {ev1[1]:.3f} s"
-                  f" ({1e9 * ev1[1] / max(ev1[2], 1):.0f} ns/point)")
+                  f" ({1e9 * ev1[1] / max(ev1[2], 1):.0f} ns/point); with the Hessian: {ev2[0]:.0f} calls,"
+                  f" {ev2[2]:.0f} points, {ev2[1]:.3f} s")
     finally:
         for mod, name, fn in saved:
             setattr(mod, name, fn)

@@ -40,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+from scipy.linalg.lapack import dgbtrf, dgbtrs
 from scipy.optimize import minimize
 
 from ..threats import ThreatField
@@ -231,14 +233,245 @@ def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, 
     return [bx] * inner + [by] * inner
 
 
+# --------------------------------------------------------------------------- Newton's method
+
+
+# Newton iterations per inner solve before it hands the level to L-BFGS-B.
+_NEWTON_ITERATIONS = 60
+# The stop: half the Newton decrement λ² (the predicted reduction of Φ) below this fraction of
+# ftol |Φ| (L-BFGS-B stops on the reduction it achieved, ftol relative; Newton, quadratically
+# convergent, gets the tenth for about one more iteration).
+_NEWTON_STOP = 0.1
+
+
+def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float):
+    """``Φ / value_scale`` at ``u``, its gradient and its exact Hessian in ``u``, all in the interleaved order.
+
+    Returns ``(value, grad (2n,), band (4, 2n), v (2n,), c)``: the variables ordered
+    ``(x_1, y_1, x_2, y_2, ...)`` so the Hessian is ``B + c v vᵀ`` with ``B`` block-tridiagonal
+    (each vertex couples to its neighbours only), stored as LAPACK's upper band (``band[3]`` the
+    diagonal, :func:`scipy.linalg.cholesky_banded`'s layout), and ``v = ∇L`` the gradient of the
+    length, whose dense rank-one part collects R's mean term (``-2μ/M``) and the active length
+    bounds' ``ρ``.  For a segment ``a -> b`` (``s = |d|``, ``e = d / s``, ``P = I - e eᵀ``,
+    ``G_a = Σ_q w_q (1 - t_q) ∇f_q``, ``G_b = Σ_q w_q t_q ∇f_q``, ``H_q`` the field's Hessian)::
+
+        ∂²J/∂a² = s Σ w (1-t)² H_q - G_a eᵀ - e G_aᵀ + F P / s
+        ∂²J/∂b² = s Σ w t² H_q + G_b eᵀ + e G_bᵀ + F P / s
+        ∂²J/∂a∂b = s Σ w t (1-t) H_q + G_a eᵀ - e G_bᵀ - F P / s
+
+    and a term ``α(s)`` of the segment's length adds ``α' P / s + α'' e eᵀ`` with the signs of
+    ``F P / s``.
+    """
+    t, w, w_tail, w_head = _gauss_legendre(level.gauss_points)
+    p = _vertices(level, u)
+    a = p[:, :-1]
+    d = p[:, 1:] - a
+    m = d.shape[1]
+    q = t.size
+    pts = a[:, :, None] + d[:, :, None] * t[None, None, :]
+    f, g, hq = level.field.derivatives(pts.reshape(2, -1))
+    f = f.reshape(m, q)
+    g = g.reshape(2, m, q)
+    hq = hq.reshape(2, 2, m, q)
+    seg = np.hypot(d[0], d[1])
+    big = f @ w
+    e = d / np.where(seg > 0.0, seg, 1.0)
+    ga, gb = g @ w_tail, g @ w_head
+    value = float(np.dot(big, seg))
+    grad = np.zeros_like(p)
+    grad[:, :-1] += seg * ga - big * e
+    grad[:, 1:] += seg * gb + big * e
+    length = float(seg.sum())
+    mu = level.spacing_weight
+    dev = seg - length / m
+    value += mu * float(dev @ dev)
+    coef = 2.0 * mu * dev
+    c = -2.0 * mu / m
+    lo, hi = level.length_range_m
+    if math.isfinite(hi):
+        s = max(0.0, y_hi + rho * (length - hi))
+        value += (s * s - y_hi * y_hi) / (2.0 * rho)
+        coef = coef + s
+        c += rho if s > 0.0 else 0.0
+    if lo > 0.0:
+        s = max(0.0, y_lo + rho * (lo - length))
+        value += (s * s - y_lo * y_lo) / (2.0 * rho)
+        coef = coef - s
+        c += rho if s > 0.0 else 0.0
+    dseg = coef * e
+    grad[:, :-1] -= dseg
+    grad[:, 1:] += dseg
+    # The segments' 2 x 2 blocks (i, j, m).
+    ee = e[:, None, :] * e[None, :, :]
+    proj = np.eye(2)[:, :, None] - ee
+    safe = np.where(seg > 0.0, seg, 1.0)
+    k = (big + coef) / safe * proj + 2.0 * mu * ee
+    h_aa = seg * (hq @ (w_tail * (1.0 - t))) - ga[:, None, :] * e[None, :, :] - e[:, None, :] * ga[None, :, :] + k
+    h_bb = seg * (hq @ (w_head * t)) + gb[:, None, :] * e[None, :, :] + e[:, None, :] * gb[None, :, :] + k
+    h_ab = seg * (hq @ (w_head * (1.0 - t))) + ga[:, None, :] * e[None, :, :] - e[:, None, :] * gb[None, :, :] - k
+    diag = h_bb[:, :, :-1] + h_aa[:, :, 1:]  # interior vertex i: segment i - 1's head, segment i's tail
+    off = h_ab[:, :, 1:-1]  # between interior vertices i and i + 1: segment i
+    n = m - 1
+    band = np.zeros((4, 2 * n))
+    band[3, 0::2], band[3, 1::2], band[2, 1::2] = diag[0, 0], diag[1, 1], diag[0, 1]
+    band[2, 2::2], band[1, 2::2] = off[1, 0], off[0, 0]
+    band[1, 3::2], band[0, 3::2] = off[1, 1], off[0, 1]
+    vl = (e[:, :-1] - e[:, 1:]).T.ravel()
+    vs, hs = level.scale_m / level.value_scale, level.scale_m**2 / level.value_scale
+    return (value / level.value_scale, (grad[:, 1:-1] * vs).T.ravel(), band * hs, vl * level.scale_m,
+            c / level.value_scale)
+
+
+def _full_band(band: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The upper band ``(4, N)`` of a symmetric matrix in LAPACK's general band storage for ``dgbtrf`` ``(10, N)``."""
+    n = band.shape[1]
+    out = np.zeros((10, n))
+    out[3:7] = band
+    for k in range(1, 4):
+        out[6 + k, : n - k] = band[3 - k, k:]
+    return out
+
+
+def _rank_one_step(band: NDArray[np.float64], v: NDArray[np.float64], c: float,
+                   grad: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """``-(B + c v vᵀ)⁻¹ grad`` for an indefinite ``B`` (``c > 0``) that the rank-one term makes definite, or ``None``.
+
+    A positive rank-one term raises at most one eigenvalue of ``B`` above 0, so ``B + c v vᵀ`` is
+    definite only if ``det B < 0`` and ``1 + c vᵀB⁻¹v < 0`` (the determinant lemma: ``det`` of the
+    sum ``> 0``); both are checked (banded LU, ``dgbtrf``) and so is descent.  (The length bound's
+    ``ρ ∇L∇Lᵀ`` does this where lengthening the path would still pay: the Lagrangian's curvature
+    along ``∇L`` is negative.)
+    """
+    lu, piv, info = dgbtrf(_full_band(band), 3, 3)
+    if info != 0:
+        return None
+    sign = np.prod(np.sign(lu[6])) * (-1.0) ** int(np.count_nonzero(piv != np.arange(piv.size)))
+    x, info = dgbtrs(lu, 3, 3, np.column_stack((grad, v)), piv)
+    if info != 0 or not sign < 0.0:
+        return None
+    den = 1.0 + c * float(v @ x[:, 1])
+    if not den < 0.0:
+        return None
+    step = -(x[:, 0] - (c * float(v @ x[:, 0]) / den) * x[:, 1])
+    return step if float(grad @ step) < 0.0 else None
+
+
+def _newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: float, grad: NDArray[np.float64],
+                      tau: float) -> tuple[NDArray[np.float64], float, bool]:
+    """The step ``-(B + τ' I + c v vᵀ)⁻¹ grad`` (``(2n,)``), the shift ``τ' >= τ`` it used and whether it is exact.
+
+    ``B`` in the upper band form of :func:`_objective_hessian`.  ``τ'`` is ``τ`` where ``B + τ I``
+    has a Cholesky factor, or ``B + τ I + c v vᵀ`` is definite all the same (:func:`_rank_one_step`);
+    else (an indefinite Hessian) the first of ``max(4 τ, 1e-6 b)``, times 4, ... that has one (``b``
+    the largest diagonal entry).  The rank-one part is applied by Sherman-Morrison with two banded
+    solves; where it would make the matrix indefinite (``c < 0``) it is dropped and the step is
+    not exact (not the solve with the matrix named).
+    """
+    top = float(np.max(np.abs(band[3]))) or 1.0
+    shifted = band
+    if tau > 0.0:
+        shifted = band.copy()
+        shifted[3] += tau
+    first = True
+    while True:
+        try:
+            factor = cholesky_banded(shifted, lower=False, check_finite=False)
+            break
+        except LinAlgError:
+            if first and c > 0.0:
+                step = _rank_one_step(shifted, v, c, grad)
+                if step is not None:
+                    return step, tau, True
+            first = False
+            tau = max(4.0 * tau, 1e-6 * top)
+            shifted = band.copy()
+            shifted[3] += tau
+    bg = cho_solve_banded((factor, False), grad, check_finite=False)
+    exact = True
+    if c != 0.0:
+        bv = cho_solve_banded((factor, False), v, check_finite=False)
+        den = 1.0 + c * float(v @ bv)
+        if den > 1e-8:
+            bg = bg - (c * float(v @ bg) / den) * bv
+        else:
+            exact = False
+    return -bg, tau, exact
+
+
+def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float,
+                  lower: NDArray[np.float64] | None, upper: NDArray[np.float64] | None,
+                  ftol: float) -> tuple[NDArray[np.float64], bool, str, int]:
+    """Minimise :func:`_objective` over ``u`` (component-major ``(2n,)``) by a damped Newton method.
+
+    Levenberg-Marquardt damping: the step solves ``(∇²Φ + τ I) d = -∇Φ`` (:func:`_newton_direction`),
+    ``τ`` shrinks (to 0, Newton's own step) while the quadratic model predicts the reduction well and
+    grows when it does not, or when the Hessian is indefinite.  Stops when half the Newton decrement
+    of an unshifted Hessian is below ``_NEWTON_STOP ftol max(|Φ|, 1)``.  Returns ``(u, converged,
+    message, evaluations)``; not converged when a step would leave the box ``[lower, upper]``
+    (the caller hands the point to L-BFGS-B), the damping runs away or the iterations run out.
+    """
+    n = u.size // 2
+    z = u.reshape(2, n).T.ravel()
+    lo_z = None if lower is None else lower.reshape(2, n).T.ravel()
+    hi_z = None if upper is None else upper.reshape(2, n).T.ravel()
+
+    def back(zz: NDArray[np.float64]) -> NDArray[np.float64]:
+        return zz.reshape(n, 2).T.ravel()
+
+    value, grad, band, v, c = _objective_hessian(back(z), level, y_lo, y_hi, rho)
+    evaluations = 1
+    tau = 0.0
+    for _ in range(_NEWTON_ITERATIONS):
+        stop = _NEWTON_STOP * ftol * max(abs(value), 1.0)
+        # Newton's own step first (a banded Cholesky costs little): where the Hessian is positive
+        # definite its decrement says whether the level is done.
+        step, shift, exact = _newton_direction(band, v, c, grad, 0.0)
+        if shift == 0.0 and exact and -0.5 * float(grad @ step) <= stop:
+            return back(z), True, "Newton: decrement below tolerance", evaluations
+        if tau > 0.0 or shift > 0.0:
+            step, tau, exact = _newton_direction(band, v, c, grad, max(tau, shift))
+        slope = float(grad @ step)
+        trial = z + step
+        if (lo_z is not None and np.any(trial < lo_z)) or (hi_z is not None and np.any(trial > hi_z)):
+            return back(z), False, "Newton: a step leaves the area", evaluations
+        out = _objective_hessian(back(trial), level, y_lo, y_hi, rho)
+        evaluations += 1
+        # The quadratic model's reduction: -gᵀd - dᵀ∇²Φd / 2 with dᵀ(∇²Φ + τI)d = -gᵀd.
+        predicted = -0.5 * slope + 0.5 * tau * float(step @ step)
+        ratio = (value - out[0]) / predicted if predicted > 0.0 else -1.0
+        top = float(np.max(np.abs(band[3]))) or 1.0
+        if ratio > 1e-4:
+            z = trial
+            value, grad, band, v, c = out
+            if ratio > 0.75:
+                tau = 0.0 if tau <= 1e-5 * top else 0.1 * tau
+            elif ratio < 0.25:
+                tau = 4.0 * tau
+        elif predicted <= stop:
+            # What is left to gain lies in the rounding of Φ.
+            return back(z), True, "Newton: predicted reduction below tolerance", evaluations
+        else:
+            tau = max(4.0 * tau, 1e-6 * top)
+    return back(z), False, "Newton: iteration limit", evaluations
+
+
 def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None, multiplier: float,
-                 max_iterations: int, ftol: float = FINAL_FTOL) -> tuple[NDArray[np.float64], float, float, bool, str]:
-    """One level: the augmented Lagrangian over L-BFGS-B; returns path, multiplier, violation, ok, message."""
+                 max_iterations: int, ftol: float = FINAL_FTOL,
+                 method: str = "lbfgsb") -> tuple[NDArray[np.float64], float, float, bool, str]:
+    """One level: the augmented Lagrangian over L-BFGS-B or Newton; returns path, multiplier, violation, ok, message.
+
+    ``method`` ``"newton"``: each inner solve by :func:`_newton_inner` while the polyline is off
+    the area's edge; a solve that stops short of its tolerance (a step would leave the area, the
+    line search failed) is finished by L-BFGS-B, which then does the rest of the level.
+    """
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
     bounds = _bounds(level, area_m, inner)
+    lower = upper = None
     if bounds is not None:
-        u = np.clip(u, [b[0] for b in bounds], [b[1] for b in bounds])
+        lower, upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+        u = np.clip(u, lower, upper)
+    newton = method == "newton" and not (area_m is not None and touches_area(_vertices(level, u), area_m))
     lo, hi = level.length_range_m
     bounded = math.isfinite(hi) or lo > 0.0
     y_hi, y_lo = max(multiplier, 0.0), max(-multiplier, 0.0)
@@ -246,10 +479,19 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
     tol = 1e-8 * level.scale_m
     previous = math.inf
     message = "augmented Lagrangian: no convergence"
+    success = False
     for _ in range(_OUTER if bounded else 1):
-        res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
-                       options={"maxiter": max_iterations, "maxcor": 20, "ftol": ftol, "gtol": 1e-7})
-        u = res.x
+        done = False
+        if newton:
+            u, done, message, _evaluations = _newton_inner(u, level, y_lo, y_hi, rho, lower, upper, ftol)
+            success = done
+            newton = done
+        if not done:
+            res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
+                           options={"maxiter": max_iterations, "maxcor": 20, "ftol": ftol, "gtol": 1e-7})
+            u = res.x
+            message = f"L-BFGS-B: {res.message}"
+            success = bool(res.success or "ABNORMAL" in str(res.message))
         length = _length(_vertices(level, u))
         g_hi, g_lo = length - hi, lo - length
         # Residual with complementarity, max(g, -y/ρ): zero at a KKT point of the length bounds.
@@ -259,7 +501,6 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
             y_hi = max(0.0, y_hi + rho * g_hi)
         if lo > 0.0:
             y_lo = max(0.0, y_lo + rho * g_lo)
-        message = f"L-BFGS-B: {res.message}"
         if residual <= tol:
             break
         if residual > 0.25 * previous:
@@ -268,7 +509,7 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
     path = _vertices(level, u)
     length = _length(path)
     violation = max(length - hi, lo - length, 0.0)
-    ok = violation <= tol and (res.success or "ABNORMAL" in str(res.message))
+    ok = violation <= tol and success
     return path, y_hi - y_lo, violation, ok, message
 
 
@@ -276,7 +517,7 @@ def polish_path(
     field: ThreatField, path_m: NDArray[np.float64], *, area_m: Box | None,
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
     segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
-    ftol: float = FINAL_FTOL,
+    ftol: float = FINAL_FTOL, method: str = "lbfgsb",
 ) -> PolishedPath:
     """The best polyline near ``path_m`` ``(2, n)`` (A first, B last) inside ``area_m`` (module docstring).
 
@@ -286,13 +527,16 @@ def polish_path(
     ``gauss_points`` per segment; ``max_iterations`` of L-BFGS-B per inner solve; ``ftol`` its
     relative reduction tolerance on the final level (the levels before it, which only start the
     next one, stop at ``_LEVEL_FTOL``: measured, 1e-8 there changes the final value by < 1e-7
-    relative and saves a third of the polish).  Points of
-    ``path_m`` outside the area are moved to its nearest point first.  Non-convergence is reported
-    in the result, not raised.
+    relative and saves a third of the polish).  ``method``: ``"lbfgsb"`` (L-BFGS-B for every
+    inner solve) or ``"newton"`` (Newton's method with the exact banded Hessian off the area's
+    edge, L-BFGS-B on it: :func:`_newton_inner`).  Points of ``path_m`` outside the area are
+    moved to its nearest point first.  Non-convergence is reported in the result, not raised.
     """
     p = np.asarray(path_m, dtype=float)
     if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
         raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
+    if method not in ("lbfgsb", "newton"):
+        raise ValueError(f"planner: method: expected 'lbfgsb' or 'newton', got {method!r}")
     if not (isinstance(segments, int) and isinstance(coarsest_segments, int) and 2 <= coarsest_segments <= segments):
         raise ValueError(f"planner: segments: expected integers 2 <= coarsest_segments <= segments, got "
                          f"{coarsest_segments!r}, {segments!r}")
@@ -319,7 +563,8 @@ def polish_path(
                        spacing_weight=_SPACING_WEIGHT * scale * m / max(_length(p), chord) ** 2,
                        length_range_m=(lo, hi), gauss_points=gauss_points)
         level_ftol = ftol if m == segments else max(ftol, _LEVEL_FTOL)
-        p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations, level_ftol)
+        p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations, level_ftol,
+                                                             method)
     p.setflags(write=False)
     value = polyline_integral_and_gradient(field, p, gauss_points)[0]
     return PolishedPath(path_m=p, line_integral=value, length_m=_length(p), multiplier_per_s=multiplier,

@@ -113,6 +113,9 @@ _FINE_FTOL = 1e-6
 # from the polyline and it is the answer: 3.3-3.5 -> 2.4-2.5 s and 1.8-2.0 -> 1.4-1.6 s, risks within 2e-6
 # relative (1e-8 saves more but moved the short ridge's polyline by 1e-6).
 _ROUGH_FTOL = 1e-9
+# The polish's inner solver (polish.polish_path's ``method``) for the coarse screening and for the fine polish.
+_COARSE_METHOD = "lbfgsb"
+_FINE_METHOD = "lbfgsb"
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
 
@@ -799,7 +802,8 @@ def _coarse_polish(ctx: _Context, guess: GridPath, st: _State | None) -> tuple[P
     problem = ctx.problem
     mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
     done = polish_path(problem.threats, _smooth(guess.path_m), area_m=problem.area_m, length_range_m=(ctx.lo, ctx.hi),
-                       multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS, ftol=_COARSE_FTOL)
+                       multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS, ftol=_COARSE_FTOL,
+                       method=_COARSE_METHOD)
     if done.length_violation_m > 1e-6 * problem.chord_m:
         return None
     return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
@@ -864,7 +868,8 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         first_level = _POLISH_SEGMENTS if rough and not held else 2 * _POLISH_COARSE_SEGMENTS
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                           coarsest_segments=first_level, ftol=FINAL_FTOL if held else _FINE_FTOL)
+                           coarsest_segments=first_level, ftol=FINAL_FTOL if held else _FINE_FTOL,
+                           method=_FINE_METHOD)
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
@@ -878,7 +883,8 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
-                                coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else FINAL_FTOL)
+                                coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else FINAL_FTOL,
+                                method=_FINE_METHOD)
             if tight.length_violation_m <= tol:
                 fine, product = tight, line_integral_of_polyline(field, tight.path_m)
         out.append(_ClassBest(state=None, polished=fine, product=product,
@@ -1165,7 +1171,7 @@ def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> _ClassBest 
                               multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
                               signature=c.signature)
     fine = polish_path(problem.threats, c.path_m, area_m=area, length_range_m=(lo, hi), multiplier_per_s=mult,
-                       segments=_POLISH_SEGMENTS, coarsest_segments=2 * _POLISH_COARSE_SEGMENTS)
+                       segments=_POLISH_SEGMENTS, coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, method=_FINE_METHOD)
     if fine.length_violation_m > 1e-6 * problem.chord_m:
         return None
     product = line_integral_of_polyline(problem.threats, fine.path_m)
