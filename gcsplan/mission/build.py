@@ -200,28 +200,47 @@ _Geometry = tuple[float, float, NDArray[np.float64], NDArray[np.float64], NDArra
                   NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
-def _geometry(xyz: NDArray, i: int, j: int, lim: _Limits) -> _Geometry | None:
+def _geometry(xyz: NDArray, i: int, j: int, lim: _Limits, witness: int = -1) -> tuple[_Geometry | None, int]:
     """The horizontal figures of the leg from station ``i`` to ``j`` (see :data:`_Geometry`), None when
-    it deviates more than ``lim.tol_h`` or has no length."""
+    it deviates more than ``lim.tol_h`` or has no length, and the station that rejected it (-1 if none).
+
+    ``witness``: a station looked at first when it is between ``i`` and ``j``, the one that rejected an
+    earlier leg from ``i``: the search's longer legs from one station fail on the same few stations.
+    A station's distance is the same figure alone as among all of them, so when it alone is over
+    the tolerance, so is the largest; the outcome is the same as looking at all of them.
+    """
     a, b = xyz[:2, i], xyz[:2, j]
     d = b - a
     length2 = float(d @ d)
     if length2 == 0.0:
-        return None
+        return None, -1
     ax, ay, dx, dy = float(a[0]), float(a[1]), float(d[0]), float(d[1])
+    too_far = lim.tol_h + _SLACK_M
+    if i < witness < j:
+        w = xyz[:2, witness : witness + 1]
+        uw = np.minimum(np.maximum(((w[0] - ax) * dx + (w[1] - ay) * dy) / length2, 0.0), 1.0)
+        if float(np.hypot(w[0] - (ax + uw * dx), w[1] - (ay + uw * dy))[0]) > too_far:
+            return None, witness
     inner = xyz[:2, i + 1 : j]
     if inner.shape[1] > 4 * _SPARSE:
         # A long leg fails on a few of its stations when it fails at all: look at every k-th first
         # (the same distances, so the same outcome when they reject it; else all of them below).
-        few = inner[:, :: inner.shape[1] // _SPARSE]
+        stride = inner.shape[1] // _SPARSE
+        few = inner[:, ::stride]
         uf = np.minimum(np.maximum(((few[0] - ax) * dx + (few[1] - ay) * dy) / length2, 0.0), 1.0)
-        if float(np.hypot(few[0] - (ax + uf * dx), few[1] - (ay + uf * dy)).max()) > lim.tol_h + _SLACK_M:
-            return None
+        dist = np.hypot(few[0] - (ax + uf * dx), few[1] - (ay + uf * dy))
+        k = int(dist.argmax())
+        if float(dist[k]) > too_far:
+            return None, i + 1 + k * stride
     # Horizontal: distance of the stations in between to the segment.
     u = np.minimum(np.maximum(((inner[0] - ax) * dx + (inner[1] - ay) * dy) / length2, 0.0), 1.0)
-    horizontal = float(np.hypot(inner[0] - (ax + u * dx), inner[1] - (ay + u * dy)).max()) if inner.shape[1] else 0.0
-    if horizontal > lim.tol_h + _SLACK_M:
-        return None
+    horizontal = 0.0
+    if inner.shape[1]:
+        dist = np.hypot(inner[0] - (ax + u * dx), inner[1] - (ay + u * dy))
+        k = int(dist.argmax())
+        horizontal = float(dist[k])
+        if horizontal > too_far:
+            return None, i + 1 + k
     length = math.sqrt(length2)
     pos = u > 1e-12
     if pos.all():
@@ -232,26 +251,29 @@ def _geometry(xyz: NDArray, i: int, j: int, lim: _Limits) -> _Geometry | None:
         uu, kept = u[:0], pos
     n = max(2, math.ceil(length / lim.step_m) + 1)
     t, one_minus_t = _fractions(n)
-    return (length, horizontal, u, 1.0 - u, kept, uu, 1.0 - uu, t, one_minus_t)
+    return (length, horizontal, u, 1.0 - u, kept, uu, 1.0 - uu, t, one_minus_t), -1
 
 
 class _SeenGeometry:
     """The horizontal figures of the legs already tested between the stations of one station set, by
     ``(i, j)`` (see :func:`_seen_geometry`); forgets them all when they hold :data:`_GEOMETRY_FLOATS`
-    numbers."""
+    numbers.  ``witness``: by station, the station that last rejected a leg from it (see :func:`_geometry`)."""
 
-    __slots__ = ("floats", "legs")
+    __slots__ = ("floats", "legs", "witness")
 
     def __init__(self) -> None:
         self.legs: dict[tuple[int, int], _Geometry | None] = {}
         self.floats = 0
+        self.witness: dict[int, int] = {}
 
     def get(self, xyz: NDArray, i: int, j: int, lim: _Limits) -> _Geometry | None:
         key = (i, j)
         legs = self.legs
         if key in legs:
             return legs[key]
-        geo = _geometry(xyz, i, j, lim)
+        geo, worst = _geometry(xyz, i, j, lim, self.witness.get(i, -1))
+        if worst >= 0:
+            self.witness[i] = worst
         if geo is not None:
             self.floats += 4 * geo[2].size
             if self.floats > _GEOMETRY_FLOATS:
