@@ -156,16 +156,21 @@ class _Limits:
     small_descent_m: float | None = None
 
 
-def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.float64] | None:
-    """Terrain heights at ``a + t (b - a)`` (None when a sample is outside the data), cached."""
-    key = (id(terrain), a.tobytes() + b.tobytes(), t.size)
-    if key in _ground_cache:
-        return _ground_cache[key]
+def _ground_key(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> tuple[int, bytes, int]:
     if len(_ground_cache) >= _GROUND_CACHE_LEGS:
         _ground_cache.clear()
         _ground_cache_owner.clear()
     if not any(o is terrain for o in _ground_cache_owner):
         _ground_cache_owner.append(terrain)
+    return (id(terrain), a.tobytes() + b.tobytes(), t.size)
+
+
+def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.float64] | None:
+    """Terrain heights at ``a + t (b - a)`` (None when a sample is outside the data), cached."""
+    key = (id(terrain), a.tobytes() + b.tobytes(), t.size)
+    if key in _ground_cache:
+        return _ground_cache[key]
+    key = _ground_key(terrain, a, b, t)
     d = b - a
     try:
         ground: NDArray[np.float64] | None = np.asarray(
@@ -174,6 +179,33 @@ def _ground(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> NDArray[np.
         ground = None
     _ground_cache[key] = ground
     return ground
+
+
+def _prefetch_ground(terrain: Terrain, a: NDArray, ends: list[NDArray], ts: list[NDArray]) -> None:
+    """Put the terrain heights of the legs from ``a`` to each of ``ends`` (at the fractions ``ts``) in the
+    cache (:func:`_ground`), those not there yet in one terrain call: a call costs tens of
+    microseconds before its first point.  A height is the same figure among others as alone (the
+    terrain models are pointwise); a batch with a point outside the data is done leg by leg."""
+    keys: list[tuple[int, bytes, int]] = []
+    xs: list[NDArray] = []
+    ys: list[NDArray] = []
+    for b, t in zip(ends, ts, strict=True):
+        if (id(terrain), a.tobytes() + b.tobytes(), t.size) in _ground_cache:
+            continue
+        keys.append(_ground_key(terrain, a, b, t))
+        d = b - a
+        xs.append(a[0] + t * d[0])
+        ys.append(a[1] + t * d[1])
+    if len(keys) < 2:
+        return  # _ground does one leg as well
+    try:
+        heights = np.asarray(terrain.height_m(np.vstack((np.concatenate(xs), np.concatenate(ys)))), dtype=float)
+    except OutOfTerrainError:
+        return
+    start = 0
+    for key, x in zip(keys, xs, strict=True):
+        _ground_cache[key] = heights[start : start + x.size]
+        start += x.size
 
 
 def _fractions(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -344,11 +376,40 @@ class _LegTests:
         the leg's horizontal length less ``shrink_m``; ``lift`` in [0, 1] picks a higher one
         instead, that fraction of the way up the interval.
         """
+        band = self._band(i, j, z_i)
+        return None if band is None else self._clear(i, j, z_i, lift, *band)
+
+    def end_altitudes(self, i: int, js: list[int], z_i: float) -> list[float | None]:
+        """:meth:`end_altitude` of the legs from station ``i`` at ``z_i`` to each of ``js`` in turn, up to
+        the first infeasible one (the list is shorter when one is): the terrain under those that pass
+        the horizontal and vertical tests is fetched in one call (:func:`_prefetch_ground`)."""
+        bands: list[tuple[_Geometry, float, float]] = []
+        for j in js:
+            band = self._band(i, j, z_i)
+            if band is None:
+                break
+            bands.append(band)
+        if len(bands) > 1:
+            _prefetch_ground(self.terrain, self.pts[:2, i], [self.pts[:2, j] for j in js[: len(bands)]],
+                             [band[0][7] for band in bands])
+        out: list[float | None] = []
+        for j, band in zip(js, bands, strict=False):
+            z_j = self._clear(i, j, z_i, 0.0, *band)
+            out.append(z_j)
+            if z_j is None:
+                return out
+        if len(bands) < len(js):
+            out.append(None)
+        return out
+
+    def _band(self, i: int, j: int, z_i: float) -> tuple[_Geometry, float, float] | None:
+        """The leg's geometry and the interval ``(lo, hi)`` the band at ``j``, the gradients and the
+        stations in between leave its end altitude, None when it fails those tests."""
         lim = self.lim
         geo = self.seen.get(self.pts, i, j, lim)
         if geo is None:
             return None
-        length, _, _, _, kept, uu, one_minus_uu, t, one_minus_t = geo
+        length, _, _, _, kept, uu, one_minus_uu, _, _ = geo
         # Vertical: z(u) = z_i (1 - u) + z_j u within tol_v of each station (its projection u > 0);
         # never below the trajectory at the item itself.
         z_track = self.z[j]
@@ -370,6 +431,12 @@ class _LegTests:
             hi = min(hi, float(((high - share) / uu).min()))
             if lo > hi + _SLACK_M:
                 return None
+        return geo, lo, hi
+
+    def _clear(self, i: int, j: int, z_i: float, lift: float, geo: _Geometry, lo: float, hi: float) -> float | None:
+        """The end altitude of :meth:`end_altitude` from :meth:`_band`'s interval, with the terrain."""
+        lim = self.lim
+        t, one_minus_t = geo[7], geo[8]
         # Clearance (and ceiling) along the whole leg: at the samples a validator at step_m takes,
         # and _REFINE - 1 more between each two (the terrain can kink between them).
         got = self._ground(i, j, t)
@@ -486,13 +553,17 @@ def simplify_trajectory(
             reached[key] = (i, best)
             return reached[key]
         # Exponential search for an infeasible reach, then binary search for the farthest feasible one.
-        span = 1
+        # The exponential search's legs (each tried only when the one before is feasible) are
+        # tested as one run (their terrain in one call).
+        probes = []
+        span, j = 1, best_j
+        while j < m - 1:
+            span *= 2
+            j = min(j + span, m - 1)
+            probes.append(j)
         lo_j = best_j
         hi_j = None
-        while lo_j < m - 1:
-            span *= 2
-            j = min(lo_j + span, m - 1)
-            r = test(i, j, z_i)
+        for j, r in zip(probes, tests.end_altitudes(i, probes, z_i), strict=False):  # up to the first failure
             if r is not None:
                 lo_j, best_j, best = j, j, r
             else:
