@@ -357,33 +357,33 @@ def _rank_one_step(band: NDArray[np.float64], v: NDArray[np.float64], c: float,
 
 
 def _newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: float, grad: NDArray[np.float64],
-                      tau: float) -> tuple[NDArray[np.float64], float, bool]:
+                      tau: float, climb: bool = True) -> tuple[NDArray[np.float64] | None, float, bool]:
     """The step ``-(B + τ' I + c v vᵀ)⁻¹ grad`` (``(2n,)``), the shift ``τ' >= τ`` it used and whether it is exact.
 
     ``B`` in the upper band form of :func:`_objective_hessian`.  ``τ'`` is ``τ`` where ``B + τ I``
     has a Cholesky factor, or ``B + τ I + c v vᵀ`` is definite all the same (:func:`_rank_one_step`);
-    else (an indefinite Hessian) the first of ``max(4 τ, 1e-6 b)``, times 4, ... that has one (``b``
-    the largest diagonal entry).  The rank-one part is applied by Sherman-Morrison with two banded
-    solves; where it would make the matrix indefinite (``c < 0``) it is dropped and the step is
-    not exact (not the solve with the matrix named).
+    else (an indefinite Hessian), with ``climb``, the first of ``max(2 τ, 1e-10 b)``, times 2, ...
+    that has one (``b`` the largest diagonal entry), without it ``None``.  The rank-one part is
+    applied by Sherman-Morrison with two banded solves; where it would make the matrix indefinite
+    (``c < 0``) it is dropped and the step is not exact (not the solve with the matrix named).
     """
     top = float(np.max(np.abs(band[3]))) or 1.0
     shifted = band
     if tau > 0.0:
         shifted = band.copy()
         shifted[3] += tau
-    first = True
     while True:
         try:
             factor = cholesky_banded(shifted, lower=False, check_finite=False)
             break
         except LinAlgError:
-            if first and c > 0.0:
+            if c > 0.0:
                 step = _rank_one_step(shifted, v, c, grad)
                 if step is not None:
                     return step, tau, True
-            first = False
-            tau = max(4.0 * tau, 1e-6 * top)
+            if not climb:
+                return None, tau, False
+            tau = max(2.0 * tau, 1e-10 * top)
             shifted = band.copy()
             shifted[3] += tau
     bg = cho_solve_banded((factor, False), grad, check_finite=False)
@@ -403,12 +403,14 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
                   ftol: float) -> tuple[NDArray[np.float64], bool, str, int]:
     """Minimise :func:`_objective` over ``u`` (component-major ``(2n,)``) by a damped Newton method.
 
-    Levenberg-Marquardt damping: the step solves ``(∇²Φ + τ I) d = -∇Φ`` (:func:`_newton_direction`),
+    Levenberg-Marquardt damping: the step solves ``(∇²Φ + τ I) d = -∇Φ`` (:func:`_newton_direction`);
     ``τ`` shrinks (to 0, Newton's own step) while the quadratic model predicts the reduction well and
-    grows when it does not, or when the Hessian is indefinite.  Stops when half the Newton decrement
-    of an unshifted Hessian is below ``_NEWTON_STOP ftol max(|Φ|, 1)``.  Returns ``(u, converged,
-    message, evaluations)``; not converged when a step would leave the box ``[lower, upper]``
-    (the caller hands the point to L-BFGS-B), the damping runs away or the iterations run out.
+    grows when it does not; where the Hessian is indefinite it is the least shift (to a factor 2)
+    that makes it definite, so along a direction of small negative curvature the steps grow.
+    Stops when half the Newton decrement of a definite Hessian is below ``_NEWTON_STOP ftol
+    max(|Φ|, 1)``, or when no step reduces ``Φ`` and the model predicts less than that.  Returns
+    ``(u, converged, message, evaluations)``; not converged when a step would leave the box
+    ``[lower, upper]`` (the caller hands the point to L-BFGS-B) or the iterations run out.
     """
     n = u.size // 2
     z = u.reshape(2, n).T.ravel()
@@ -423,13 +425,17 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
     tau = 0.0
     for _ in range(_NEWTON_ITERATIONS):
         stop = _NEWTON_STOP * ftol * max(abs(value), 1.0)
-        # Newton's own step first (a banded Cholesky costs little): where the Hessian is positive
-        # definite its decrement says whether the level is done.
-        step, shift, exact = _newton_direction(band, v, c, grad, 0.0)
-        if shift == 0.0 and exact and -0.5 * float(grad @ step) <= stop:
+        # Newton's own step first (a banded Cholesky costs little): where the Hessian is definite
+        # its decrement says whether the level is done.
+        newton, _shift, exact = _newton_direction(band, v, c, grad, 0.0, climb=False)
+        if newton is not None and exact and -0.5 * float(grad @ newton) <= stop:
             return back(z), True, "Newton: decrement below tolerance", evaluations
-        if tau > 0.0 or shift > 0.0:
-            step, tau, exact = _newton_direction(band, v, c, grad, max(tau, shift))
+        if tau == 0.0 and newton is not None:
+            step = newton
+        else:
+            step_, tau, exact = _newton_direction(band, v, c, grad, tau)
+            assert step_ is not None  # the climb always ends on a definite matrix
+            step = step_
         slope = float(grad @ step)
         trial = z + step
         if (lo_z is not None and np.any(trial < lo_z)) or (hi_z is not None and np.any(trial > hi_z)):
@@ -444,14 +450,14 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
             z = trial
             value, grad, band, v, c = out
             if ratio > 0.75:
-                tau = 0.0 if tau <= 1e-5 * top else 0.1 * tau
+                tau = 0.0 if tau <= 1e-10 * top else 0.1 * tau
             elif ratio < 0.25:
                 tau = 4.0 * tau
         elif predicted <= stop:
             # What is left to gain lies in the rounding of Φ.
             return back(z), True, "Newton: predicted reduction below tolerance", evaluations
         else:
-            tau = max(4.0 * tau, 1e-6 * top)
+            tau = 4.0 * tau if tau > 0.0 else 1e-6 * top
     return back(z), False, "Newton: iteration limit", evaluations
 
 
