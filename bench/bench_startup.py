@@ -16,8 +16,10 @@ Printed, each as its own process (``python -m gcsplan`` is the console script's 
 * the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
 * the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
   from ``--verbose`` (one run), so that what is left above the floor can be read off;
-* the command's own work: ``gcsplan.cli.main`` of the seed's plan run again in one process (best of
-  N), and what is left of the process above the floor and that work.
+* the command's own work: the imports of the gcsplan and pyproj modules a seed plan loads, and the
+  first ``gcsplan.cli.main`` of the seed's plan, both timed in a fresh process whose scipy is
+  already imported (best of N), and what is left of the process above the floor, those imports and
+  that work; and ``cli.main`` run again in one process (its caches warm: lower than a user's run).
 
 Bytecode: a process started with ``PYTHONDONTWRITEBYTECODE`` set (as in some CI shells) compiles
 every gcsplan module from source on each start (~0.05-0.1 s).  An installed package has its
@@ -95,6 +97,45 @@ def warm_seconds(argv: list[str], env: dict[str, str], repeats: int) -> float:
     return float(out.split()[-1])
 
 
+LOADED = """
+import sys
+from gcsplan.cli import main
+main(sys.argv[1:])
+print(" ".join(sorted(m for m in sys.modules if m.split(".")[0] in ("gcsplan", "pyproj"))))
+"""
+
+FRESH = """
+import contextlib, importlib, io, sys, time
+import scipy.integrate, scipy.interpolate, scipy.optimize, scipy.sparse.csgraph
+modules, argv = sys.argv[1].split(","), sys.argv[2:]
+t0 = time.perf_counter()
+for name in modules:
+    importlib.import_module(name)
+t1 = time.perf_counter()
+from gcsplan.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    t2 = time.perf_counter()
+    main(argv)
+    t3 = time.perf_counter()
+print(t1 - t0, t3 - t2)
+"""
+
+
+def fresh_seconds(argv: list[str], env: dict[str, str], repeats: int) -> tuple[float, float]:
+    """``(imports, work)``: the least seconds (over ``repeats`` processes) of importing the gcsplan and
+    pyproj modules a run of ``gcsplan.cli.main(argv)`` loads, with scipy's already imported, and of
+    that first run itself in the same process (its caches cold, as in a user's process)."""
+    loaded = subprocess.run([sys.executable, "-c", LOADED, *argv], check=True, env=env, cwd=tempfile.gettempdir(),
+                            stdout=subprocess.PIPE, text=True).stdout.split("\n")[-2].split()
+    best = [float("inf"), float("inf")]
+    for _ in range(repeats):
+        out = subprocess.run([sys.executable, "-c", FRESH, ",".join(loaded), *argv], check=True, env=env,
+                             cwd=tempfile.gettempdir(), stdout=subprocess.PIPE, text=True).stdout
+        imports, work = (float(v) for v in out.split()[-2:])
+        best = [min(best[0], imports), min(best[1], work)]
+    return best[0], best[1]
+
+
 def stage_lines(out: Path, env: dict[str, str]) -> list[str]:
     """The ``--verbose`` stage timings of one run of the seed's plan."""
     err = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(SEED), "--out", str(out), "--quiet", "--verbose"],
@@ -134,9 +175,13 @@ def main() -> None:
                   " (gcsplan compiled each run)")
         print(f"seed plan {seed:.3f} s: target < 0.7 s {'met' if seed < 0.7 else 'NOT met'};"
               f" {seed - floor:.3f} s above the scipy floor of a plan ({floor:.3f} s)")
+        imports, first = fresh_seconds(plan[3:], env, repeats)
         work = warm_seconds(plan[3:], env, repeats)
-        print(f"  of which the command's own work {work:.3f} s (cli.main run again in one process, best of {repeats});"
-              f" the rest, {seed - floor - work:.3f} s: gcsplan's and pyproj's imports, first calls, teardown")
+        print(f"  of which gcsplan's and pyproj's imports {imports:.3f} s and the command's first run {first:.3f} s"
+              f" (both in a fresh process after scipy's imports, best of {repeats}); the rest,"
+              f" {seed - floor - imports - first:.3f} s: teardown and noise")
+        print(f"  the command run again in the same process: {work:.3f} s (its caches warm: terrain under"
+              f" candidate legs, the grid's pattern; a user's process runs it once)")
         help_s = figures["gcsplan plan --help"]
         print(f"plan --help {help_s:.3f} s, import gcsplan {figures['import gcsplan']:.3f} s"
               f" (target: within 0.1 s of the scipy floor {figures[f'scipy floor: {FLOOR_BVP}']:.3f} s)")
