@@ -9,18 +9,26 @@ requested), the fraction of the flight below the requested clearance, the flown 
 the model's prediction (p95 and worst below/above), against the legs (p95 of |deviation|), the
 plan's and the rehearsal's wall time.
 
+``--plan-only`` skips the SITL: it plans each case as planned and for ArduPlane ``--repeats`` times
+and prints the best wall time of the plan, of its mission builds (the pipeline's "mission" stage)
+and how many builds the plan made, the waypoint count and a digest of the mission's waypoints
+(equal digests: the same waypoints to the last bit), so two versions of the builder compare in
+seconds.
+
 ``--fit`` fits the model's tracking lag on the demo's flight as planned (a grid over the lag, the
 height-demand time constant held at the SITL's TECS_HDEM_TCONST) and prints the worst flown
 altitude below the prediction: the figures behind ``MEASURED_TRACKING_LAG_S`` and
 ``PREDICTION_MARGIN_M``.
 
     python bench/bench_flown.py [--sitl BINARY] [--defaults PARM] [--only demo|rugged] [--fit]
+    python bench/bench_flown.py --plan-only [--repeats N] [--only demo|rugged]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import math
 import sys
 import tempfile
@@ -34,6 +42,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from gcsplan.altitude_response import arduplane_response  # noqa: E402
 from gcsplan.autopilot_limits import limits_from_parm_file  # noqa: E402
+from gcsplan.mission.build import clear_caches  # noqa: E402
 from gcsplan.mission.formats import write_mission  # noqa: E402
 from gcsplan.pipeline import plan_mission  # noqa: E402
 from gcsplan.planner import PlannerOptions  # noqa: E402
@@ -102,6 +111,23 @@ def fit(result) -> None:
           f"prediction at worst")
 
 
+def plan_only(label: str, scenario, response, repeats: int) -> None:
+    """Plan ``repeats`` times without flying; print the best plan and mission-stage times (s)."""
+    options = PlannerOptions(sweep_points=0)
+    best_plan = best_build = math.inf
+    for _ in range(repeats):
+        clear_caches()  # each plan's builds start cold, as in a new process
+        t0 = time.perf_counter()
+        planned = plan_mission(scenario, planner_options=options, altitude_response=response)
+        best_plan = min(best_plan, time.perf_counter() - t0)
+        builds = [s for name, s in planned.timings_s if name == "mission"]
+        best_build = min(best_build, sum(builds))
+    wps = [(it.lat_deg, it.lon_deg, it.z_m) for it in planned.built.mission.items]
+    digest = hashlib.sha256(np.array(wps, dtype=float).tobytes()).hexdigest()[:12]
+    print(f"{label:<20} {best_plan:7.3f} {best_build:8.3f} {len(builds):6d} {len(planned.built.simplification.indices):5d} "
+          f"{digest}", flush=True)
+
+
 result_mission: list = []
 result_scenario: list = []
 
@@ -112,7 +138,21 @@ def main() -> None:
     ap.add_argument("--defaults", default=str(ROOT.parent / "shared" / "sitl" / "plane.parm"))
     ap.add_argument("--only", choices=("demo", "rugged"))
     ap.add_argument("--fit", action="store_true")
+    ap.add_argument("--plan-only", action="store_true", help="plan without the SITL; print plan and build times")
+    ap.add_argument("--repeats", type=int, default=3, help="with --plan-only: best of this many plans (default 3)")
     args = ap.parse_args()
+    if args.plan_only:
+        response = arduplane_response(limits_from_parm_file(args.defaults))
+        print(f"{'run':<20} {'plan s':>7} {'builds s':>8} {'builds':>6} {'wps':>5} digest")
+        with tempfile.TemporaryDirectory() as tmp:
+            base = Path(tmp)
+            cases = [] if args.only == "rugged" else [("demo", load_scenario(ROOT / "gcsplan" / "data" / "demo.toml"))]
+            if args.only != "demo":
+                cases += [(f"rugged{seed}", rugged_scenario(base, seed, angle, r)) for seed, angle, r in RUGGED]
+            for name, sc in cases:
+                plan_only(f"{name} as planned", sc, None, args.repeats)
+                plan_only(f"{name} for ArduPlane", sc, response, args.repeats)
+        return
     if not Path(args.sitl).exists():
         sys.exit(f"bench_flown: {args.sitl}: no SITL binary (--sitl)")
     response = arduplane_response(limits_from_parm_file(args.defaults))

@@ -54,6 +54,7 @@ __all__ = [
     "build_mission",
     "mission_from_scenario",
     "POSITION_ERROR_M",
+    "clear_caches",
 ]
 
 # Numerical slack of the feasibility tests, metres.
@@ -87,6 +88,15 @@ _SCAN = 64
 POSITION_ERROR_M = 1e-5
 """How far (m) an item's position may move when written to a mission file: 1e-10 degree of
 latitude is 1.1e-5 m, and rounding to it moves a point by at most ~7e-6 m."""
+
+
+def clear_caches() -> None:
+    """Forget what builds keep for the next ones (legs' horizontal figures, terrain under legs): for
+    benchmarks that time a cold build, or to free the memory (tens of MB at most)."""
+    _ground_cache.clear()
+    _ground_cache_owner.clear()
+    _GEOMETRY.clear()
+    _FRACTIONS.clear()
 
 
 class TrajectoryLike(Protocol):
