@@ -670,7 +670,8 @@ def simplify_trajectory(
     legs = [tests.figures(chosen[k], chosen[k + 1], zs[k], zs[k + 1]) for k in range(len(chosen) - 1)]
     h_dev = max((leg[0] for leg in legs), default=0.0)
     v_dev = max((leg[1] for leg in legs), default=0.0)
-    item_clear = [float(z - terrain.height_m(pts[:2, c])) for c, z in zip(chosen[:-1], zs[:-1], strict=True)]
+    under_items = np.asarray(terrain.height_m(pts[:2, chosen[:-1]]), dtype=float)  # one call (pointwise)
+    item_clear = [float(z - h) for z, h in zip(zs[:-1], under_items, strict=True)]
     min_clear = min([leg[2] for leg in legs] + item_clear, default=math.inf)
     idx = station[np.array(chosen)]
     out = np.vstack((pts[:2, chosen], np.array(zs)))
