@@ -22,14 +22,15 @@ Hamiltonian is constant along the path and the path stays inside the planning ar
 converged samples are ever chosen.
 
 The polish, :func:`~gcsplan.planner.polish.polish_path` (a dense polyline, the area as box
-bounds, the length range by an augmented Lagrangian), refines the classes the BVP does not
-settle:
+bounds, the length range by an augmented Lagrangian, Newton's method with the exact banded
+Hessian off the area's edge), refines the classes the BVP does not settle:
 
 * the planning area is a state constraint that no extremal of (20)-(23) respects: where a
   class's best path rides along the area's edge its BVP solutions leave the area and are
   rejected.  A class whose grid geodesic already runs along the edge is not given to the BVP
   at all; one whose solves left the area is polished as well;
-* a class none of whose solves converged (a field finer than the mesh limit resolves);
+* a class none of whose solves converged (a field finer than the mesh limit resolves), and a
+  class whose grid geodesic crosses such a field (its polyline starts the BVP);
 * a check on the BVP: the classes within 2 % of the best grid value are polished coarsely, and
   when such a polyline (a path: its exact line integral is achievable) is cheaper than every
   BVP optimum, the BVP has left the global basin and that class is refined too.
@@ -43,10 +44,11 @@ polished path stands for its class, and, when chosen, is reported as its own pol
 table stays BVP-only.
 
 A field finer than the mesh limit (line-of-sight sites whose spline cells along a path outnumber
-half ``max_nodes``, :func:`_finer_than_mesh`) runs the BVP at that limit: there a grid guess's
-solve that stops on it is not retried as free-length, the class's polyline goes to the finest
-polish level at once and, when it stands for the class, stops at ``_ROUGH_FTOL``, and the sweep
-tries each entry once.  Points are ``(2, n)`` arrays in metres.
+half ``max_nodes``, :func:`_finer_than_mesh`) runs the BVP at that limit: there a class is not
+solved from its grid geodesic but polished first (with 8 and 6 Gauss points per segment, the
+coarse and the fine polish, so that the polish's value is the path's: ``_ROUGH_COARSE_GAUSS``),
+its polyline goes to the finest polish level at once and, when it stands for the class, stops
+at ``_ROUGH_FTOL``, and the sweep tries each entry once.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
@@ -113,9 +115,20 @@ _FINE_FTOL = 1e-6
 # from the polyline and it is the answer: 3.3-3.5 -> 2.4-2.5 s and 1.8-2.0 -> 1.4-1.6 s, risks within 2e-6
 # relative (1e-8 saves more but moved the short ridge's polyline by 1e-6).
 _ROUGH_FTOL = 1e-9
-# The polish's inner solver (polish.polish_path's ``method``) for the coarse screening and for the fine polish.
-_COARSE_METHOD = "lbfgsb"
-_FINE_METHOD = "lbfgsb"
+# The polish's inner solver (polish.polish_path's ``method``): Newton's method with the exact banded Hessian.
+_POLISH_METHOD = "newton"
+# Gauss points per segment of the coarse and of the fine polish of a field finer than the mesh
+# (:func:`_finer_than_mesh`; elsewhere 3).  At 3 points the 50 coarse segments of ~1 km sample a spline
+# of 30 m cells every ~330 m, and the polish finds polylines whose quadrature nodes sit in the shadows
+# while the segments cross lit ground: on bench_viewshed's sites over the relief of seed 4 a 3-point
+# value of 1.1e-7 for a polyline whose line integral is 0.205; over seed 3 Newton's 3-point polish
+# found 0.0142 (exact 0.0329) where L-BFGS-B's found 0.0283 (exact 0.0315).  With 8 and 6 points the
+# polish's value is the path's, the screening compares real values and the fine polyline lies near the
+# continuum optimum.  Measured on bench_viewshed's three sites over 12 reliefs (sweep 0, the grid BVP of
+# such classes skipped, see _plan): every risk the same or lower than with L-BFGS-B and 3 points (4 lower:
+# by 1e-6, 4e-8, 6 % and 13 %), 17.7 s -> 8.4 s in all.
+_ROUGH_COARSE_GAUSS = 8
+_ROUGH_FINE_GAUSS = 6
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
 
@@ -607,10 +620,8 @@ def _finer_than_mesh(ctx: _Context, path_m: NDArray[np.float64]) -> bool:
     third derivatives jump at every knot; the BVP's collocation needs about one node per cell the
     path crosses inside a site's range (measured: 1992 nodes for 1600 cells of 30 m on
     bench_viewshed's 48 km path, from a polished polyline).  Above ``max_nodes / 2`` cells its
-    solves run close to the mesh limit, and most that fail do so on it.  (They do not all fail:
-    on bench_viewshed's sites over the relief of seed 2, two classes converge from their grid
-    geodesics with 1596 and 1907 nodes, so the BVP is still tried from them.)  Radial threats
-    count no cells.
+    solves run close to the mesh limit, and most that fail do so on it, so such a class is
+    polished before the BVP is tried (:func:`_plan`).  Radial threats count no cells.
     """
     sites = ctx.problem.threats.sites
     if not sites:
@@ -801,9 +812,10 @@ def _coarse_polish(ctx: _Context, guess: GridPath, st: _State | None) -> tuple[P
     """
     problem = ctx.problem
     mult = st.sol.multiplier_per_s if st is not None else guess.multiplier_per_s
+    rough = _finer_than_mesh(ctx, guess.path_m)
     done = polish_path(problem.threats, _smooth(guess.path_m), area_m=problem.area_m, length_range_m=(ctx.lo, ctx.hi),
                        multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS, ftol=_COARSE_FTOL,
-                       method=_COARSE_METHOD)
+                       method=_POLISH_METHOD, gauss_points=_ROUGH_COARSE_GAUSS if rough else 3)
     if done.length_violation_m > 1e-6 * problem.chord_m:
         return None
     return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
@@ -869,7 +881,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         fine = polish_path(field, done.path_m, area_m=area, length_range_m=span,
                            multiplier_per_s=done.multiplier_per_s, segments=_POLISH_SEGMENTS,
                            coarsest_segments=first_level, ftol=FINAL_FTOL if held else _FINE_FTOL,
-                           method=_FINE_METHOD)
+                           method=_POLISH_METHOD, gauss_points=_ROUGH_FINE_GAUSS if rough else 3)
         if fine.length_violation_m > tol:
             continue
         product = line_integral_of_polyline(field, fine.path_m)
@@ -884,7 +896,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             tight = polish_path(field, fine.path_m, area_m=area, length_range_m=span,
                                 multiplier_per_s=fine.multiplier_per_s, segments=_POLISH_SEGMENTS,
                                 coarsest_segments=_POLISH_SEGMENTS, ftol=_ROUGH_FTOL if rough else FINAL_FTOL,
-                                method=_FINE_METHOD)
+                                method=_POLISH_METHOD, gauss_points=_ROUGH_FINE_GAUSS if rough else 3)
             if tight.length_violation_m <= tol:
                 fine, product = tight, line_integral_of_polyline(field, tight.path_m)
         out.append(_ClassBest(state=None, polished=fine, product=product,
@@ -1014,6 +1026,13 @@ def _plan(problem: PlanningProblem, options: PlannerOptions, progress: Callable[
         if problem.area_m is not None and touches_area(guess.path_m, problem.area_m):
             # The grid geodesic runs along the area's edge: the class's extremals would leave the
             # area (measured: most of the planning time of such cases), so it is polished only.
+            todo.append((guess, None, None))
+            continue
+        if exact_end and _finer_than_mesh(ctx, guess.path_m):
+            # A field finer than the mesh limit resolves along this path: the class is polished and
+            # its polyline starts the BVP.  (From the grid geodesic the BVP mostly stops on the mesh
+            # limit, 0.08-0.1 s a solve; where it did converge, on the relief of seed 2, the polish
+            # of 8- and 6-point quadrature now finds the same risk to 9 digits: see _ROUGH_COARSE_GAUSS.)
             todo.append((guess, None, None))
             continue
         first = len(tried)
@@ -1171,7 +1190,8 @@ def _warm_class(ctx: _Context, c: Candidate, tried: list[_State]) -> _ClassBest 
                               multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
                               signature=c.signature)
     fine = polish_path(problem.threats, c.path_m, area_m=area, length_range_m=(lo, hi), multiplier_per_s=mult,
-                       segments=_POLISH_SEGMENTS, coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, method=_FINE_METHOD)
+                       segments=_POLISH_SEGMENTS, coarsest_segments=2 * _POLISH_COARSE_SEGMENTS, method=_POLISH_METHOD,
+                       gauss_points=_ROUGH_FINE_GAUSS if _finer_than_mesh(ctx, c.path_m) else 3)
     if fine.length_violation_m > 1e-6 * problem.chord_m:
         return None
     product = line_integral_of_polyline(problem.threats, fine.path_m)
