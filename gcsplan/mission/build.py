@@ -28,6 +28,14 @@ it until past that station, so it never dead-ends on such a trajectory.
 :func:`build_mission` then adds home, takeoff, the speed command and the end action for the
 autopilot flavour, and converts altitudes to the mission's frame.
 
+A build tests a few thousand candidate legs.  What a test needs that does not depend on the
+altitudes (the stations' projections on the leg, the terrain under it) is computed once per
+station pair and kept for later builds of the same stations; the exponential search's legs from
+one station have their terrain fetched in one call; a leg is first checked at the station that
+rejected the last leg from the same start; the deviations and clearance are worked out for the
+kept legs only.  The tests evaluate the same expressions as a plain search, so the waypoints are
+the same to the last bit (``tests/test_mission_build_speed.py``).
+
 Points are ``(3, n)`` arrays: x east, y north (local metres), z metres AMSL.
 """
 
@@ -167,6 +175,7 @@ class _Limits:
 
 
 def _ground_key(terrain: Terrain, a: NDArray, b: NDArray, t: NDArray) -> tuple[int, bytes, int]:
+    """The cache key of the leg ``a`` -> ``b`` sampled at ``t``, making room for it (see :data:`_ground_cache`)."""
     if len(_ground_cache) >= _GROUND_CACHE_LEGS:
         _ground_cache.clear()
         _ground_cache_owner.clear()
