@@ -43,11 +43,17 @@ def test_summary_reports_each_sites_visible_time(planned):
     (fig,) = summary["sites"]
     assert (fig["x_m"], fig["y_m"]) == (0.0, -2000.0)
     traj = planned.trajectory
-    # Seen while within range (5 km of the site): the time the flight spends within it.
-    pts = traj.xyz_m
-    within = np.hypot(pts[0] - 0.0, pts[1] + 2000.0) <= 5000.0
-    t_in = float(np.sum(np.diff(traj.t_s)[within[:-1] & within[1:]]))
-    assert fig["visible_time_s"] == pytest.approx(t_in, abs=2.0)
+    # Seen while within range (5 km of the site): the time the flight spends within it, summed over
+    # a fine split of the trajectory (20 pieces per interval, each counted at its midpoint).
+    xyz, t = traj.xyz_m, traj.t_s
+    k = 20
+    frac = (np.arange(k) + 0.5) / k
+    mid = (xyz[:2, :-1, None] + np.diff(xyz[:2], axis=1)[:, :, None] * frac).reshape(2, -1)
+    dt = np.repeat(np.diff(t) / k, k)
+    t_in = float(dt[np.hypot(mid[0] - 0.0, mid[1] + 2000.0) <= 5000.0].sum())
+    # Both sums differ only on the two pieces where the path crosses the range (theirs and ours).
+    piece_s = min(planned.scenario.threats.sites[0].grid_steps_m) / traj.speed_m_s
+    assert fig["visible_time_s"] == pytest.approx(t_in, abs=2.0 * (piece_s + float(dt.max())))
     assert fig["risk_3d"] == pytest.approx(traj.risk_3d, rel=1e-9)  # the only threat
 
 
