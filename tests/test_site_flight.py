@@ -51,7 +51,9 @@ def test_summary_reports_each_sites_visible_time(planned):
     mid = (xyz[:2, :-1, None] + np.diff(xyz[:2], axis=1)[:, :, None] * frac).reshape(2, -1)
     dt = np.repeat(np.diff(t) / k, k)
     t_in = float(dt[np.hypot(mid[0] - 0.0, mid[1] + 2000.0) <= 5000.0].sum())
-    # Both sums differ only on the two pieces where the path crosses the range (theirs and ours).
+    # The summary's pieces are up to one grid step long; where they straddle the range's edge the
+    # two sums differ.  This optimum rides that edge (it crosses it 36 times, within 0.1 m): measured
+    # 0.03 s apart; allowed, the time of two of the summary's pieces and two of ours.
     piece_s = min(planned.scenario.threats.sites[0].grid_steps_m) / traj.speed_m_s
     assert fig["visible_time_s"] == pytest.approx(t_in, abs=2.0 * (piece_s + float(dt.max())))
     assert fig["risk_3d"] == pytest.approx(traj.risk_3d, rel=1e-9)  # the only threat
