@@ -233,8 +233,8 @@ def test_the_legs_keep_their_bounds_at_every_station_and_at_dense_samples(cases,
     assert simp.max_horizontal_deviation_m <= tol + 1e-9 and simp.max_vertical_deviation_m <= tol + 1e-9
     assert lowest >= clearance - 1e-9
     # Between the builder's samples (four per check step) a bilinear cell's kink or the seed hill's
-    # curvature takes a little: at most 0.1 % of the clearance.
-    assert lowest_dense >= clearance * (1 - 1e-3)
+    # curvature takes a little: a few millimetres of 50-60 m, micrometres of the seed's 0.5.
+    assert lowest_dense >= clearance * (1 - 1e-4)
     if kw.get("ceiling_m") is not None:
         q = np.hstack([legs[:, k : k + 1] + np.linspace(0.0, 1.0, 200) * (legs[:, k + 1 : k + 2] - legs[:, k : k + 1])
                        for k in range(legs.shape[1] - 1)])
