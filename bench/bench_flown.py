@@ -9,11 +9,11 @@ requested), the fraction of the flight below the requested clearance, the flown 
 the model's prediction (p95 and worst below/above), against the legs (p95 of |deviation|), the
 plan's and the rehearsal's wall time.
 
-``--plan-only`` skips the SITL: it plans each case as planned and for ArduPlane ``--repeats`` times
-and prints the best wall time of the plan, of its mission builds (the pipeline's "mission" stage)
-and how many builds the plan made, the waypoint count and a digest of the mission's waypoints
-(equal digests: the same waypoints to the last bit), so two versions of the builder compare in
-seconds.
+``--plan-only`` skips the SITL: it plans each case (and the seed's example) as planned and for
+ArduPlane ``--repeats`` times and prints the best wall time of the plan, of its mission builds (the
+pipeline's "mission" stage) in all and per build, how many builds the plan made, the waypoint count
+and a digest of the mission's waypoints (equal digests: the same waypoints to the last bit), so two
+versions of the builder compare in seconds.
 
 ``--fit`` fits the model's tracking lag on the demo's flight as planned (a grid over the lag, the
 height-demand time constant held at the SITL's TECS_HDEM_TCONST) and prints the worst flown
@@ -21,7 +21,7 @@ altitude below the prediction: the figures behind ``MEASURED_TRACKING_LAG_S`` an
 ``PREDICTION_MARGIN_M``.
 
     python bench/bench_flown.py [--sitl BINARY] [--defaults PARM] [--only demo|rugged] [--fit]
-    python bench/bench_flown.py --plan-only [--repeats N] [--only demo|rugged]
+    python bench/bench_flown.py --plan-only [--repeats N] [--only seed|demo|rugged]
 """
 
 from __future__ import annotations
@@ -124,8 +124,8 @@ def plan_only(label: str, scenario, response, repeats: int) -> None:
         best_build = min(best_build, sum(builds))
     wps = [(it.lat_deg, it.lon_deg, it.z_m) for it in planned.built.mission.items]
     digest = hashlib.sha256(np.array(wps, dtype=float).tobytes()).hexdigest()[:12]
-    print(f"{label:<20} {best_plan:7.3f} {best_build:8.3f} {len(builds):6d} {len(planned.built.simplification.indices):5d} "
-          f"{digest}", flush=True)
+    print(f"{label:<20} {best_plan:7.3f} {best_build:8.3f} {1e3 * best_build / max(1, len(builds)):8.1f} {len(builds):6d} "
+          f"{len(planned.built.simplification.indices):5d} {digest}", flush=True)
 
 
 result_mission: list = []
@@ -136,18 +136,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sitl", default=str(ROOT.parent / "shared" / "sitl" / "arduplane"))
     ap.add_argument("--defaults", default=str(ROOT.parent / "shared" / "sitl" / "plane.parm"))
-    ap.add_argument("--only", choices=("demo", "rugged"))
+    ap.add_argument("--only", choices=("seed", "demo", "rugged"), help="seed: with --plan-only only")
     ap.add_argument("--fit", action="store_true")
     ap.add_argument("--plan-only", action="store_true", help="plan without the SITL; print plan and build times")
     ap.add_argument("--repeats", type=int, default=3, help="with --plan-only: best of this many plans (default 3)")
     args = ap.parse_args()
     if args.plan_only:
         response = arduplane_response(limits_from_parm_file(args.defaults))
-        print(f"{'run':<20} {'plan s':>7} {'builds s':>8} {'builds':>6} {'wps':>5} digest")
+        print(f"{'run':<20} {'plan s':>7} {'builds s':>8} {'ms/build':>8} {'builds':>6} {'wps':>5} digest")
         with tempfile.TemporaryDirectory() as tmp:
             base = Path(tmp)
-            cases = [] if args.only == "rugged" else [("demo", load_scenario(ROOT / "gcsplan" / "data" / "demo.toml"))]
-            if args.only != "demo":
+            cases = []
+            if args.only in (None, "seed"):
+                cases.append(("seed", load_scenario(ROOT / "examples" / "seed-example.toml")))
+            if args.only in (None, "demo"):
+                cases.append(("demo", load_scenario(ROOT / "gcsplan" / "data" / "demo.toml")))
+            if args.only in (None, "rugged"):
                 cases += [(f"rugged{seed}", rugged_scenario(base, seed, angle, r)) for seed, angle, r in RUGGED]
             for name, sc in cases:
                 plan_only(f"{name} as planned", sc, None, args.repeats)
