@@ -146,8 +146,9 @@ def test_newton_polish_held_by_the_area_falls_back_and_stays_inside():
     assert np.all((p[0] >= x0) & (p[0] <= x1) & (p[1] >= y0) & (p[1] <= y1))
     assert touches_area(p, area)
     assert newton.message.startswith("L-BFGS-B")
-    assert newton.line_integral == pytest.approx(same.line_integral, rel=1e-9)
-    assert newton.line_integral == pytest.approx(tight.line_integral, rel=1e-7)
+    # L-BFGS-B on the edge stops within ~1e-8 (measured: its 1e-13 run ends 1.1e-8 below its 1e-10 one).
+    assert newton.line_integral == pytest.approx(same.line_integral, rel=1e-8)
+    assert newton.line_integral == pytest.approx(tight.line_integral, rel=3e-8)
 
 
 def test_polish_rejects_an_unknown_method():

@@ -238,6 +238,8 @@ def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, 
 
 # Newton iterations per inner solve before it hands the level to L-BFGS-B.
 _NEWTON_ITERATIONS = 60
+# Steps in a row that would leave the area (each retried with 4 times the damping) before it does so.
+_NEWTON_OUTSIDE = 6
 # The stop: half the Newton decrement λ² (the predicted reduction of Φ) below this fraction of
 # ftol |Φ| (L-BFGS-B stops on the reduction it achieved, ftol relative; Newton, quadratically
 # convergent, gets the tenth for about one more iteration).
@@ -408,9 +410,10 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
     grows when it does not; where the Hessian is indefinite it is the least shift (to a factor 2)
     that makes it definite, so along a direction of small negative curvature the steps grow.
     Stops when half the Newton decrement of a definite Hessian is below ``_NEWTON_STOP ftol
-    max(|Φ|, 1)``, or when no step reduces ``Φ`` and the model predicts less than that.  Returns
-    ``(u, converged, message, evaluations)``; not converged when a step would leave the box
-    ``[lower, upper]`` (the caller hands the point to L-BFGS-B) or the iterations run out.
+    max(|Φ|, 1)``, or when no step reduces ``Φ`` and the model predicts less than that.  A step
+    that would leave the box ``[lower, upper]`` is rejected unevaluated (more damping).  Returns
+    ``(u, converged, message, evaluations)``; not converged when ``_NEWTON_OUTSIDE`` steps in a row
+    would leave the box (the caller hands the point to L-BFGS-B) or the iterations run out.
     """
     n = u.size // 2
     z = u.reshape(2, n).T.ravel()
@@ -423,6 +426,7 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
     value, grad, band, v, c = _objective_hessian(back(z), level, y_lo, y_hi, rho)
     evaluations = 1
     tau = 0.0
+    outside = 0
     for _ in range(_NEWTON_ITERATIONS):
         stop = _NEWTON_STOP * ftol * max(abs(value), 1.0)
         # Newton's own step first (a banded Cholesky costs little): where the Hessian is definite
@@ -438,14 +442,21 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
             step = step_
         slope = float(grad @ step)
         trial = z + step
+        top = float(np.max(np.abs(band[3]))) or 1.0
         if (lo_z is not None and np.any(trial < lo_z)) or (hi_z is not None and np.any(trial > hi_z)):
-            return back(z), False, "Newton: a step leaves the area", evaluations
+            # Rejected unevaluated; a step still outside after a few shortenings means the path
+            # presses on the edge, which L-BFGS-B's bounds handle.
+            outside += 1
+            if outside > _NEWTON_OUTSIDE:
+                return back(z), False, "Newton: a step leaves the area", evaluations
+            tau = 4.0 * tau if tau > 0.0 else 1e-6 * top
+            continue
+        outside = 0
         out = _objective_hessian(back(trial), level, y_lo, y_hi, rho)
         evaluations += 1
         # The quadratic model's reduction: -gᵀd - dᵀ∇²Φd / 2 with dᵀ(∇²Φ + τI)d = -gᵀd.
         predicted = -0.5 * slope + 0.5 * tau * float(step @ step)
         ratio = (value - out[0]) / predicted if predicted > 0.0 else -1.0
-        top = float(np.max(np.abs(band[3]))) or 1.0
         if ratio > 1e-4:
             z = trial
             value, grad, band, v, c = out
@@ -519,6 +530,28 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
     return path, y_hi - y_lo, violation, ok, message
 
 
+def _shortened(path_m: NDArray[np.float64], length_m: float) -> NDArray[np.float64]:
+    """``path_m`` ``(2, n)`` moved towards the chord until its length is ``length_m`` (``|AB| <= length_m <= L``).
+
+    Each vertex moves by the same fraction ``β`` towards the point of the chord at its arc-length
+    fraction (found by bisection), so the result stays in any convex region (the area) that holds
+    the path and the chord.
+    """
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(path_m, axis=1)))))
+    a, b = path_m[:, :1], path_m[:, -1:]
+    straight = a + (b - a) * (arc / arc[-1])[None, :]
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if _length(path_m + mid * (straight - path_m)) > length_m:
+            lo = mid
+        else:
+            hi = mid
+    out = path_m + hi * (straight - path_m)
+    out[:, 0], out[:, -1] = path_m[:, 0], path_m[:, -1]
+    return out
+
+
 def polish_path(
     field: ThreatField, path_m: NDArray[np.float64], *, area_m: Box | None,
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
@@ -536,7 +569,8 @@ def polish_path(
     relative and saves a third of the polish).  ``method``: ``"lbfgsb"`` (L-BFGS-B for every
     inner solve) or ``"newton"`` (Newton's method with the exact banded Hessian off the area's
     edge, L-BFGS-B on it: :func:`_newton_inner`).  Points of ``path_m`` outside the area are
-    moved to its nearest point first.  Non-convergence is reported in the result, not raised.
+    moved to its nearest point first; a result longer than ``L_max`` (within the augmented
+    Lagrangian's tolerance, 1e-8 ``|AB|``) is drawn onto it (:func:`_shortened`).  Non-convergence is reported in the result, not raised.
     """
     p = np.asarray(path_m, dtype=float)
     if p.ndim != 2 or p.shape[0] != 2 or p.shape[1] < 2:
@@ -571,6 +605,11 @@ def polish_path(
         level_ftol = ftol if m == segments else max(ftol, _LEVEL_FTOL)
         p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations, level_ftol,
                                                              method)
+    if _length(p) > hi:
+        # Within the augmented Lagrangian's tolerance past L_max: drawn onto the bound exactly.
+        p = _shortened(p, hi)
+        length = _length(p)
+        violation = max(length - hi, lo - length, 0.0)
     p.setflags(write=False)
     value = polyline_integral_and_gradient(field, p, gauss_points)[0]
     return PolishedPath(path_m=p, line_integral=value, length_m=_length(p), multiplier_per_s=multiplier,
