@@ -268,10 +268,14 @@ def _interpolate_regular(
     from the nearest cell (the callers reject them).  A NaN corner of the cell
     (bilinear) or triangle (triangles) gives NaN.  Returns ``(n,)`` heights.
     """
+    # Clamped with maximum/minimum in place: np.clip's Python wrapper costs more than the work on
+    # the few points of a mission builder's leg (the same values).
     i = np.floor(u)
-    np.clip(i, 0, nx - 2, out=i)
+    np.maximum(i, 0, out=i)
+    np.minimum(i, nx - 2, out=i)
     j = np.floor(v)
-    np.clip(j, 0, ny - 2, out=j)
+    np.maximum(j, 0, out=j)
+    np.minimum(j, ny - 2, out=j)
     u -= i
     v -= j
     k = j.astype(np.intp)
@@ -655,12 +659,18 @@ class GeographicGridTerrain:
         x, y, single = _points(xy_m)
         lat, lon = self.frame.enu_to_geodetic(x, y)
         h, inside = self._evaluate(lat, lon)
-        for bad, reason in ((~inside, f"is outside the terrain data {self._fmt_geo_extent()}"),
-                            (np.isnan(h), "touches a void (no-data) sample of the terrain data")):
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                _raise_bad(x, y, bad, single, reason, where_else=f" = ({lat[i]:.6f}, {lon[i]:.6f}) deg")
+        if not inside.all():
+            self._raise_bad(x, y, lat, lon, ~inside, single, f"is outside the terrain data {self._fmt_geo_extent()}")
+        void = np.isnan(h)
+        if void.any():
+            self._raise_bad(x, y, lat, lon, void, single, "touches a void (no-data) sample of the terrain data")
         return _shape_out(h, single)
+
+    @staticmethod
+    def _raise_bad(x: NDArray, y: NDArray, lat: NDArray, lon: NDArray, bad: NDArray[np.bool_], single: bool,
+                   reason: str) -> None:
+        i = int(np.flatnonzero(bad)[0])
+        _raise_bad(x, y, bad, single, reason, where_else=f" = ({lat[i]:.6f}, {lon[i]:.6f}) deg")
 
     def contains(self, xy_m: ArrayLike) -> NDArray[np.bool_]:
         """True where the point's lat/lon is inside the grid and away from voids, ``(n,)`` (0-d for ``(2,)``)."""
@@ -817,11 +827,12 @@ class ProjectedGridTerrain:
         x, y, single = _points(xy_m)
         u, v = self.to_source(np.vstack((x, y)))
         h, inside = self._evaluate(u, v)
-        for bad, reason in ((~inside, f"is outside the terrain data {self._fmt_src_extent()}"),
-                            (np.isnan(h), "touches a void (no-data) sample of the terrain data")):
+        # The messages are formatted only for a point that needs one.
+        for bad, reason in ((~inside, None), (np.isnan(h), "touches a void (no-data) sample of the terrain data")):
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                _raise_bad(x, y, bad, single, reason, where_else=f" = ({u[i]:.3f}, {v[i]:.3f})")
+                why = reason or f"is outside the terrain data {self._fmt_src_extent()}"
+                _raise_bad(x, y, bad, single, why, where_else=f" = ({u[i]:.3f}, {v[i]:.3f})")
         return _shape_out(h, single)
 
     def contains(self, xy_m: ArrayLike) -> NDArray[np.bool_]:
