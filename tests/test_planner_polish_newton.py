@@ -15,7 +15,15 @@ import math
 import numpy as np
 import pytest
 
-from gcsplan.planner.polish import _Level, _objective, _objective_hessian, polish_path, resample_polyline, touches_area
+from gcsplan.planner.polish import (
+    _Level,
+    _objective,
+    _objective_hessian,
+    _shortened,
+    polish_path,
+    resample_polyline,
+    touches_area,
+)
 from gcsplan.site_threat import RadarLaw, SiteThreat
 from gcsplan.threats import GaussianThreat, RationalSmoothThreat, ThreatField
 
@@ -154,3 +162,18 @@ def test_newton_polish_held_by_the_area_falls_back_and_stays_inside():
 def test_polish_rejects_an_unknown_method():
     with pytest.raises(ValueError, match="planner: method: expected 'lbfgsb' or 'newton', got 'bfgs'"):
         polish_path(RADIAL, bowed(5, 100.0), area_m=None, method="bfgs")
+
+
+def test_a_path_past_the_length_bound_is_drawn_onto_it_inside_the_area():
+    # A zigzag inside the box: shortened to 7000 m exactly, ends kept, every vertex still inside.
+    x = np.linspace(-3000.0, 3000.0, 41)
+    path = np.vstack((x, np.where(np.arange(41) % 2, 590.0, -590.0)))
+    path[:, 0], path[:, -1] = A, B
+    out = _shortened(path, 7000.0)
+    assert float(np.hypot(*np.diff(out, axis=1)).sum()) == pytest.approx(7000.0, rel=1e-12)
+    assert np.array_equal(out[:, 0], A) and np.array_equal(out[:, -1], B)
+    assert np.all(np.abs(out[1]) <= 590.0)
+    # The polish's own result meets L_max exactly (the augmented Lagrangian alone leaves up to 1e-8 |AB|).
+    done = polish_path(RADIAL, bowed(40, 1000.0), area_m=None, segments=100, length_range_m=(0.0, 6400.0))
+    assert done.length_m <= 6400.0
+    assert done.length_violation_m == 0.0
