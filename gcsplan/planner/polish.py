@@ -363,7 +363,7 @@ def _newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: floa
     """The step ``-(B + τ' I + c v vᵀ)⁻¹ grad`` (``(2n,)``), the shift ``τ' >= τ`` it used and whether it is exact.
 
     ``B`` in the upper band form of :func:`_objective_hessian`.  ``τ'`` is ``τ`` where ``B + τ I``
-    has a Cholesky factor, or ``B + τ I + c v vᵀ`` is definite all the same (:func:`_rank_one_step`);
+    has a Cholesky factor, or ``B + τ I + c v vᵀ`` is definite all the same (:func:`_rank_one_step`, tried at ``τ`` only);
     else (an indefinite Hessian), with ``climb``, the first of ``max(2 τ, 1e-10 b)``, times 2, ...
     that has one (``b`` the largest diagonal entry), without it ``None``.  The rank-one part is
     applied by Sherman-Morrison with two banded solves; where it would make the matrix indefinite
@@ -374,15 +374,17 @@ def _newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: floa
     if tau > 0.0:
         shifted = band.copy()
         shifted[3] += tau
+    first = True
     while True:
         try:
             factor = cholesky_banded(shifted, lower=False, check_finite=False)
             break
         except LinAlgError:
-            if c > 0.0:
+            if first and c > 0.0:
                 step = _rank_one_step(shifted, v, c, grad)
                 if step is not None:
                     return step, tau, True
+            first = False
             if not climb:
                 return None, tau, False
             tau = max(2.0 * tau, 1e-10 * top)
