@@ -124,9 +124,11 @@ _POLISH_METHOD = "newton"
 # value of 1.1e-7 for a polyline whose line integral is 0.205; over seed 3 Newton's 3-point polish
 # found 0.0142 (exact 0.0329) where L-BFGS-B's found 0.0283 (exact 0.0315).  With 8 and 6 points the
 # polish's value is the path's, the screening compares real values and the fine polyline lies near the
-# continuum optimum.  Measured on bench_viewshed's three sites over 12 reliefs (sweep 0, the grid BVP of
-# such classes skipped, see _plan): every risk the same or lower than with L-BFGS-B and 3 points (4 lower:
-# by 1e-6, 4e-8, 6 % and 13 %), 17.7 s -> 8.4 s in all.
+# continuum optimum.  Measured on bench_viewshed's three sites over its relief and those of seeds 1-11
+# (sweep 0, with the grid BVP of such classes skipped, see _plan), against L-BFGS-B, 3 points and the grid
+# BVP: 12.7 s -> 5.6 s in all (the bench's own relief 0.80 -> 0.35 s; seed 4 1.1 -> 1.8 s, its coarse
+# Newton polish falls back to L-BFGS-B on a field mostly in shadow), every risk the same (to 1e-8) or
+# lower (seed 1 by 1.1e-6, seed 6 by 6 %, seed 11 by 13 %; seed 7's 0 became 1e-19).
 _ROUGH_COARSE_GAUSS = 8
 _ROUGH_FINE_GAUSS = 6
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
