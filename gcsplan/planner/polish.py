@@ -24,6 +24,14 @@ It minimises::
     ``Ṽ`` of :func:`~gcsplan.planner.problem.length_bounds`); ``y`` converges to the multiplier
     ``H`` of (19) (``-dJ/dL``, per second) and starts from the class's own.
 
+Two inner solvers (``polish_path``'s ``method``): L-BFGS-B, and Newton's method on the exact
+Hessian (:func:`_objective_hessian`), which is block-tridiagonal (a vertex couples to its
+neighbours only) plus ``c ∇L∇Lᵀ`` (R's mean term, ``-2μ/M``, and an active length bound's ``ρ``):
+a banded Cholesky factor and Sherman-Morrison give each step in ``O(M)``, Levenberg-Marquardt
+damping handles indefinite Hessians, and the stop is the Newton decrement (half of it, the
+predicted reduction, below a tenth of ``ftol |Φ|``).  Newton keeps to the interior: a polyline
+on the area's edge, or one whose steps keep leaving the area, is handed to L-BFGS-B.
+
 Coarse to fine: ``M`` doubles from ``coarsest_segments`` to ``segments``; each level starts from the
 previous one resampled at uniform arc length (:func:`resample_polyline`).  The result is an
 admissible path whose value is its own polyline integral: an upper bound of the continuum
