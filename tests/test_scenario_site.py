@@ -235,8 +235,7 @@ def test_a_site_field_finer_than_the_mesh_limit_plans_the_same_optimum(tmp_path)
     # The short ridge's masked field crosses about 330 spline cells of 30 m along the route: with
     # a mesh limit of 500 nodes (under twice that) the BVP does not converge from the polished
     # polyline, which then stands for the class (finished at the looser tolerance of such
-    # fields).  The optimum is the one the default mesh limit finds (measured: the risk the same
-    # to 3e-7).
+    # fields).  Its risk is the default mesh limit's to the tolerance below.
     from gcsplan.planner import PlannerOptions, plan_path, problem_from_scenario
 
     short_ridge_asc(tmp_path)
@@ -246,8 +245,10 @@ def test_a_site_field_finer_than_the_mesh_limit_plans_the_same_optimum(tmp_path)
     full = plan_path(problem, PlannerOptions(sweep_points=0))
     fine = plan_path(problem, PlannerOptions(sweep_points=0, max_nodes=500))
     assert fine.candidates[0].terminal_miss_m == 0.0  # the polished polyline (the BVP's has a miss)
-    assert fine.risk == pytest.approx(full.risk, rel=1e-6)
-    # A free-length optimum (no bound binds): the risk is stationary in the length, which the
-    # polished polyline pins less tightly (measured: 0.4 % longer for 3e-7 more risk).
+    # A free-length optimum (no bound binds) in a valley nearly flat in the length (the path hides
+    # behind the ridge): the polyline (polished at 6 Gauss points per segment on such fields)
+    # settles lower in it than the default mesh limit's BVP extremal (measured: 4.4e-6 below it,
+    # 6.24 km against 8.46 km long), so the lengths are not compared.
+    assert fine.risk <= full.risk * (1.0 + 1e-6)
+    assert fine.risk == pytest.approx(full.risk, rel=2e-5)
     assert fine.active_bound == full.active_bound == "none"
-    assert fine.path_length_m == pytest.approx(full.path_length_m, rel=1e-2)
