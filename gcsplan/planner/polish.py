@@ -27,8 +27,9 @@ It minimises::
 Two inner solvers (``polish_path``'s ``method``): L-BFGS-B, and Newton's method on the exact
 Hessian (:func:`_objective_hessian`), which is block-tridiagonal (a vertex couples to its
 neighbours only) plus ``c ∇L∇Lᵀ`` (R's mean term, ``-2μ/M``, and an active length bound's ``ρ``):
-a banded Cholesky factor and Sherman-Morrison give each step in ``O(M)``, Levenberg-Marquardt
-damping handles indefinite Hessians, and the stop is the Newton decrement (half of it, the
+a banded Cholesky factor and Sherman-Morrison give each step in ``O(M)`` (the solver,
+:mod:`gcsplan.planner.newton`, knows only that structure), Levenberg-Marquardt damping handles
+indefinite Hessians, and the stop is the Newton decrement (half of it, the
 predicted reduction, below a tenth of ``ftol |Φ|``).  Newton keeps to the interior: a polyline
 on the area's edge, or one whose steps keep leaving the area, is handed to L-BFGS-B.
 
@@ -48,11 +49,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
-from scipy.linalg.lapack import dgbtrf, dgbtrs
 from scipy.optimize import minimize
 
 from ..threats import ThreatField
+from .newton import Evaluation, newton_minimise
 
 __all__ = [
     "PolishedPath",
@@ -241,20 +241,7 @@ def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, 
     return [bx] * inner + [by] * inner
 
 
-# --------------------------------------------------------------------------- Newton's method
-
-
-# Newton iterations per inner solve before it hands the level to L-BFGS-B.
-_NEWTON_ITERATIONS = 60
-# Steps in a row that would leave the area (each retried with 4 times the damping) before it does so.
-_NEWTON_OUTSIDE = 6
-# The stop: half the Newton decrement λ² (the predicted reduction of Φ) below this fraction of
-# ftol |Φ| (L-BFGS-B stops on the reduction it achieved, ftol relative; Newton, quadratically
-# convergent, gets the tenth for about one more iteration).
-_NEWTON_STOP = 0.1
-
-
-def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float):
+def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float) -> Evaluation:
     """``Φ / value_scale`` at ``u``, its gradient and its exact Hessian in ``u``, all in the interleaved order.
 
     Returns ``(value, grad (2n,), band (4, 2n), v (2n,), c)``: the variables ordered
@@ -332,154 +319,28 @@ def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi:
             c / level.value_scale)
 
 
-def _full_band(band: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The upper band ``(4, N)`` of a symmetric matrix in LAPACK's general band storage for ``dgbtrf`` ``(10, N)``."""
-    n = band.shape[1]
-    out = np.zeros((10, n))
-    out[3:7] = band
-    for k in range(1, 4):
-        out[6 + k, : n - k] = band[3 - k, k:]
-    return out
-
-
-def _rank_one_step(band: NDArray[np.float64], v: NDArray[np.float64], c: float,
-                   grad: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    """``-(B + c v vᵀ)⁻¹ grad`` for an indefinite ``B`` (``c > 0``) that the rank-one term makes definite, or ``None``.
-
-    A positive rank-one term raises at most one eigenvalue of ``B`` above 0, so ``B + c v vᵀ`` is
-    definite only if ``det B < 0`` and ``1 + c vᵀB⁻¹v < 0`` (the determinant lemma: ``det`` of the
-    sum ``> 0``); both are checked (banded LU, ``dgbtrf``) and so is descent.  (The length bound's
-    ``ρ ∇L∇Lᵀ`` does this where lengthening the path would still pay: the Lagrangian's curvature
-    along ``∇L`` is negative.)
-    """
-    lu, piv, info = dgbtrf(_full_band(band), 3, 3)
-    if info != 0:
-        return None
-    sign = np.prod(np.sign(lu[6])) * (-1.0) ** int(np.count_nonzero(piv != np.arange(piv.size)))
-    x, info = dgbtrs(lu, 3, 3, np.column_stack((grad, v)), piv)
-    if info != 0 or not sign < 0.0:
-        return None
-    den = 1.0 + c * float(v @ x[:, 1])
-    if not den < 0.0:
-        return None
-    step = -(x[:, 0] - (c * float(v @ x[:, 0]) / den) * x[:, 1])
-    return step if float(grad @ step) < 0.0 else None
-
-
-def _newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: float, grad: NDArray[np.float64],
-                      tau: float, climb: bool = True) -> tuple[NDArray[np.float64] | None, float, bool]:
-    """The step ``-(B + τ' I + c v vᵀ)⁻¹ grad`` (``(2n,)``), the shift ``τ' >= τ`` it used and whether it is exact.
-
-    ``B`` in the upper band form of :func:`_objective_hessian`.  ``τ'`` is ``τ`` where ``B + τ I``
-    has a Cholesky factor, or ``B + τ I + c v vᵀ`` is definite all the same (:func:`_rank_one_step`, tried at ``τ`` only);
-    else (an indefinite Hessian), with ``climb``, the first of ``max(2 τ, 1e-10 b)``, times 2, ...
-    that has one (``b`` the largest diagonal entry), without it ``None``.  The rank-one part is
-    applied by Sherman-Morrison with two banded solves; where it would make the matrix indefinite
-    (``c < 0``) it is dropped and the step is not exact (not the solve with the matrix named).
-    """
-    top = float(np.max(np.abs(band[3]))) or 1.0
-    shifted = band
-    if tau > 0.0:
-        shifted = band.copy()
-        shifted[3] += tau
-    first = True
-    while True:
-        try:
-            factor = cholesky_banded(shifted, lower=False, check_finite=False)
-            break
-        except LinAlgError:
-            if first and c > 0.0:
-                step = _rank_one_step(shifted, v, c, grad)
-                if step is not None:
-                    return step, tau, True
-            first = False
-            if not climb:
-                return None, tau, False
-            tau = max(2.0 * tau, 1e-10 * top)
-            shifted = band.copy()
-            shifted[3] += tau
-    bg = cho_solve_banded((factor, False), grad, check_finite=False)
-    exact = True
-    if c != 0.0:
-        bv = cho_solve_banded((factor, False), v, check_finite=False)
-        den = 1.0 + c * float(v @ bv)
-        if den > 1e-8:
-            bg = bg - (c * float(v @ bg) / den) * bv
-        else:
-            exact = False
-    return -bg, tau, exact
-
-
 def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float,
                   lower: NDArray[np.float64] | None, upper: NDArray[np.float64] | None,
                   ftol: float) -> tuple[NDArray[np.float64], bool, str, int]:
-    """Minimise :func:`_objective` over ``u`` (component-major ``(2n,)``) by a damped Newton method.
+    """Minimise :func:`_objective` over ``u`` (component-major ``(2n,)``) inside ``[lower, upper]`` by
+    :func:`~gcsplan.planner.newton.newton_minimise` on :func:`_objective_hessian`.
 
-    Levenberg-Marquardt damping: the step solves ``(∇²Φ + τ I) d = -∇Φ`` (:func:`_newton_direction`);
-    ``τ`` shrinks (to 0, Newton's own step) while the quadratic model predicts the reduction well and
-    grows when it does not; where the Hessian is indefinite it is the least shift (to a factor 2)
-    that makes it definite, so along a direction of small negative curvature the steps grow.
-    Stops when half the Newton decrement of a definite Hessian is below ``_NEWTON_STOP ftol
-    max(|Φ|, 1)``, or when no step reduces ``Φ`` and the model predicts less than that.  A step
-    that would leave the box ``[lower, upper]`` is rejected unevaluated (more damping).  Returns
-    ``(u, converged, message, evaluations)``; not converged when ``_NEWTON_OUTSIDE`` steps in a row
-    would leave the box (the caller hands the point to L-BFGS-B) or the iterations run out.
+    Returns ``(u, converged, message, evaluations)``.
     """
     n = u.size // 2
-    z = u.reshape(2, n).T.ravel()
-    lo_z = None if lower is None else lower.reshape(2, n).T.ravel()
-    hi_z = None if upper is None else upper.reshape(2, n).T.ravel()
+
+    def interleave(a: NDArray[np.float64]) -> NDArray[np.float64]:
+        return a.reshape(2, n).T.ravel()
 
     def back(zz: NDArray[np.float64]) -> NDArray[np.float64]:
         return zz.reshape(n, 2).T.ravel()
 
-    value, grad, band, v, c = _objective_hessian(back(z), level, y_lo, y_hi, rho)
-    evaluations = 1
-    tau = 0.0
-    outside = 0
-    for _ in range(_NEWTON_ITERATIONS):
-        stop = _NEWTON_STOP * ftol * max(abs(value), 1.0)
-        # Newton's own step first (a banded Cholesky costs little): where the Hessian is definite
-        # its decrement says whether the level is done.
-        newton, _shift, exact = _newton_direction(band, v, c, grad, 0.0, climb=False)
-        if newton is not None and exact and -0.5 * float(grad @ newton) <= stop:
-            return back(z), True, "Newton: decrement below tolerance", evaluations
-        if tau == 0.0 and newton is not None:
-            step = newton
-        else:
-            step_, tau, exact = _newton_direction(band, v, c, grad, tau)
-            assert step_ is not None  # the climb always ends on a definite matrix
-            step = step_
-        slope = float(grad @ step)
-        trial = z + step
-        top = float(np.max(np.abs(band[3]))) or 1.0
-        if (lo_z is not None and np.any(trial < lo_z)) or (hi_z is not None and np.any(trial > hi_z)):
-            # Rejected unevaluated; a step still outside after a few shortenings means the path
-            # presses on the edge, which L-BFGS-B's bounds handle.
-            outside += 1
-            if outside > _NEWTON_OUTSIDE:
-                return back(z), False, "Newton: a step leaves the area", evaluations
-            tau = 4.0 * tau if tau > 0.0 else 1e-6 * top
-            continue
-        outside = 0
-        out = _objective_hessian(back(trial), level, y_lo, y_hi, rho)
-        evaluations += 1
-        # The quadratic model's reduction: -gᵀd - dᵀ∇²Φd / 2 with dᵀ(∇²Φ + τI)d = -gᵀd.
-        predicted = -0.5 * slope + 0.5 * tau * float(step @ step)
-        ratio = (value - out[0]) / predicted if predicted > 0.0 else -1.0
-        if ratio > 1e-4:
-            z = trial
-            value, grad, band, v, c = out
-            if ratio > 0.75:
-                tau = 0.0 if tau <= 1e-10 * top else 0.1 * tau
-            elif ratio < 0.25:
-                tau = 4.0 * tau
-        elif predicted <= stop:
-            # What is left to gain lies in the rounding of Φ.
-            return back(z), True, "Newton: predicted reduction below tolerance", evaluations
-        else:
-            tau = 4.0 * tau if tau > 0.0 else 1e-6 * top
-    return back(z), False, "Newton: iteration limit", evaluations
+    def evaluate(zz: NDArray[np.float64]) -> Evaluation:
+        return _objective_hessian(back(zz), level, y_lo, y_hi, rho)
+
+    z, done, message, evaluations = newton_minimise(evaluate, interleave(u), None if lower is None else interleave(lower),
+                                                    None if upper is None else interleave(upper), ftol)
+    return back(z), done, message, evaluations
 
 
 def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None, multiplier: float,
