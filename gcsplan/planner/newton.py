@@ -22,8 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
-from scipy.linalg.lapack import dgbtrf, dgbtrs
+from scipy.linalg.lapack import dgbtrf, dgbtrs, dpbtrf, dpbtrs
 
 __all__ = ["Evaluation", "full_band", "rank_one_step", "newton_direction", "newton_minimise"]
 
@@ -92,29 +91,34 @@ def newton_direction(band: NDArray[np.float64], v: NDArray[np.float64], c: float
         shifted[3] += tau
     first = True
     while True:
-        try:
-            factor = cholesky_banded(shifted, lower=False, check_finite=False)
+        # LAPACK's banded Cholesky directly (scipy.linalg.cholesky_banded's checks cost more than
+        # the factorisation of the polish's few hundred variables).
+        factor, info = dpbtrf(shifted, lower=0)
+        if info == 0:
             break
-        except LinAlgError:
-            if first and c > 0.0:
-                step = rank_one_step(shifted, v, c, grad)
-                if step is not None:
-                    return step, tau, True
-            first = False
-            if not climb:
-                return None, tau, False
-            tau = max(2.0 * tau, 1e-10 * top)
-            shifted = band.copy()
-            shifted[3] += tau
-    bg = cho_solve_banded((factor, False), grad, check_finite=False)
+        if info < 0:
+            raise ValueError(f"planner: newton_direction: dpbtrf: illegal argument {-info}")
+        if first and c > 0.0:
+            step = rank_one_step(shifted, v, c, grad)
+            if step is not None:
+                return step, tau, True
+        first = False
+        if not climb:
+            return None, tau, False
+        tau = max(2.0 * tau, 1e-10 * top)
+        shifted = band.copy()
+        shifted[3] += tau
     exact = True
     if c != 0.0:
-        bv = cho_solve_banded((factor, False), v, check_finite=False)
+        both, info = dpbtrs(factor, np.column_stack((grad, v)), lower=0)
+        bg, bv = both[:, 0], both[:, 1]
         den = 1.0 + c * float(v @ bv)
         if den > 1e-8:
             bg = bg - (c * float(v @ bg) / den) * bv
         else:
             exact = False
+    else:
+        bg, info = dpbtrs(factor, grad, lower=0)
     return -bg, tau, exact
 
 
@@ -139,11 +143,14 @@ def newton_minimise(evaluate: Callable[[NDArray[np.float64]], Evaluation], z: ND
     evaluations = 1
     tau = 0.0
     outside = 0
+    fresh = True  # whether z moved since Newton's own step was last computed
     for _ in range(ITERATIONS):
         stop = STOP * ftol * max(abs(value), 1.0)
         # Newton's own step first (a banded Cholesky costs little): where the Hessian is definite
-        # its decrement says whether the level is done.
-        newton, _shift, exact = newton_direction(band, v, c, grad, 0.0, climb=False)
+        # its decrement says whether the level is done.  (After a rejected step z is where it was.)
+        if fresh:
+            newton, _shift, exact = newton_direction(band, v, c, grad, 0.0, climb=False)
+            fresh = False
         if newton is not None and exact and -0.5 * float(grad @ newton) <= stop:
             return z, True, "Newton: decrement below tolerance", evaluations
         if tau == 0.0 and newton is not None:
@@ -172,6 +179,7 @@ def newton_minimise(evaluate: Callable[[NDArray[np.float64]], Evaluation], z: ND
         if ratio > 1e-4:
             z = trial
             value, grad, band, v, c = out
+            fresh = True
             if ratio > 0.75:
                 tau = 0.0 if tau <= 1e-10 * top else 0.1 * tau
             elif ratio < 0.25:
