@@ -31,7 +31,9 @@ a banded Cholesky factor and Sherman-Morrison give each step in ``O(M)`` (the so
 :mod:`gcsplan.planner.newton`, knows only that structure), Levenberg-Marquardt damping handles
 indefinite Hessians, and the stop is the Newton decrement (half of it, the
 predicted reduction, below a tenth of ``ftol |Φ|``).  Newton keeps to the interior: a polyline
-on the area's edge, or one whose steps keep leaving the area, is handed to L-BFGS-B.
+on the area's edge, one whose steps keep leaving the area, or one Newton does not settle within
+its iterations (a rough field's coarse level), is handed to L-BFGS-B for that inner solve; the
+next round of the augmented Lagrangian goes back to Newton when the polyline is off the edge.
 
 Coarse to fine: ``M`` doubles from ``coarsest_segments`` to ``segments``; each level starts from the
 previous one resampled at uniform arc length (:func:`resample_polyline`).  The result is an
@@ -350,7 +352,8 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
 
     ``method`` ``"newton"``: each inner solve by :func:`_newton_inner` while the polyline is off
     the area's edge; a solve that stops short of its tolerance (a step would leave the area, the
-    line search failed) is finished by L-BFGS-B, which then does the rest of the level.
+    iteration limit) is finished by L-BFGS-B, and the next round of the augmented Lagrangian is
+    Newton's again unless L-BFGS-B's polyline touches the area's edge.
     """
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
@@ -380,6 +383,11 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
             u = res.x
             message = f"L-BFGS-B: {res.message}"
             success = bool(res.success or "ABNORMAL" in str(res.message))
+            if method == "newton":
+                # Newton again for the next round unless L-BFGS-B's polyline rests on the area's edge
+                # (Newton's fallbacks there are mostly its iteration limit on a rough field: bench_viewshed's
+                # masked plan's later rounds took L-BFGS-B 164, 83, 60 ... evaluations, Newton 1-3).
+                newton = not (area_m is not None and touches_area(_vertices(level, u), area_m))
         length = _length(_vertices(level, u))
         g_hi, g_lo = length - hi, lo - length
         # Residual with complementarity, max(g, -y/ρ): zero at a KKT point of the length bounds.
