@@ -243,7 +243,8 @@ def _bounds(level: _Level, area_m: Box | None, inner: int) -> list[tuple[float, 
     return [bx] * inner + [by] * inner
 
 
-def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float) -> Evaluation:
+def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float,
+                       memo: list[tuple[NDArray[np.float64], ...]] | None = None) -> Evaluation:
     """``Φ / value_scale`` at ``u``, its gradient and its exact Hessian in ``u``, all in the interleaved order.
 
     Returns ``(value, grad (2n,), band (4, 2n), v (2n,), c)``: the variables ordered
@@ -259,7 +260,8 @@ def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi:
         ∂²J/∂a∂b = s Σ w t (1-t) H_q + G_a eᵀ - e G_bᵀ - F P / s
 
     and a term ``α(s)`` of the segment's length adds ``α' P / s + α'' e eᵀ`` with the signs of
-    ``F P / s``.
+    ``F P / s``.  ``memo``: a list this call reads and updates with ``(u, f, ∇f, H_f)`` of the
+    last two ``u`` (the field's part, which does not change with ``y_lo``, ``y_hi``, ``ρ``).
     """
     t, w, w_tail, w_head = _gauss_legendre(level.gauss_points)
     p = _vertices(level, u)
@@ -268,7 +270,15 @@ def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi:
     m = d.shape[1]
     q = t.size
     pts = a[:, :, None] + d[:, :, None] * t[None, None, :]
-    f, g, hq = level.field.derivatives(pts.reshape(2, -1))
+    known = next((k for k in (memo or ()) if np.array_equal(k[0], u)), None)
+    if known is not None:
+        # A polyline of the last two calls (a new round of the augmented Lagrangian starts where
+        # the last one stopped): only the length terms changed.
+        f, g, hq = known[1:]
+    else:
+        f, g, hq = level.field.derivatives(pts.reshape(2, -1))
+        if memo is not None:
+            memo[:] = [*memo[-1:], (u.copy(), f, g, hq)]
     f = f.reshape(m, q)
     g = g.reshape(2, m, q)
     hq = hq.reshape(2, 2, m, q)
@@ -323,9 +333,10 @@ def _objective_hessian(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi:
 
 def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: float, rho: float,
                   lower: NDArray[np.float64] | None, upper: NDArray[np.float64] | None,
-                  ftol: float) -> tuple[NDArray[np.float64], bool, str, int]:
+                  ftol: float, memo: list[tuple[NDArray[np.float64], ...]] | None = None,
+                  ) -> tuple[NDArray[np.float64], bool, str, int]:
     """Minimise :func:`_objective` over ``u`` (component-major ``(2n,)``) inside ``[lower, upper]`` by
-    :func:`~gcsplan.planner.newton.newton_minimise` on :func:`_objective_hessian`.
+    :func:`~gcsplan.planner.newton.newton_minimise` on :func:`_objective_hessian` (with its ``memo``).
 
     Returns ``(u, converged, message, evaluations)``.
     """
@@ -338,7 +349,7 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
         return zz.reshape(n, 2).T.ravel()
 
     def evaluate(zz: NDArray[np.float64]) -> Evaluation:
-        return _objective_hessian(back(zz), level, y_lo, y_hi, rho)
+        return _objective_hessian(back(zz), level, y_lo, y_hi, rho, memo)
 
     z, done, message, evaluations = newton_minimise(evaluate, interleave(u), None if lower is None else interleave(lower),
                                                     None if upper is None else interleave(upper), ftol)
@@ -371,10 +382,11 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
     previous = math.inf
     message = "augmented Lagrangian: no convergence"
     success = False
+    memo: list[tuple[NDArray[np.float64], ...]] = []  # the field's derivatives at Newton's last two polylines
     for _ in range(_OUTER if bounded else 1):
         done = False
         if newton:
-            u, done, message, _evaluations = _newton_inner(u, level, y_lo, y_hi, rho, lower, upper, ftol)
+            u, done, message, _evaluations = _newton_inner(u, level, y_lo, y_hi, rho, lower, upper, ftol, memo)
             success = done
             newton = done
         if not done:
