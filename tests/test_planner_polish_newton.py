@@ -104,6 +104,26 @@ def test_objective_gradient_and_hessian_match_finite_differences(field_name, bou
         assert c > 0.0  # the penalty's ρ outweighs R's -2μ/M
 
 
+def test_objective_hessian_memo_reuses_the_field_only_at_a_known_polyline():
+    # The memo keeps the field's derivatives of the last two polylines: a call at one of them with other
+    # length multipliers equals a fresh call exactly, a call elsewhere is not served from it.
+    field = site_field()
+    level = level_of(field, 16, (6100.0, 6300.0))
+    p = resample_polyline(bowed(9, 1400.0), 16)
+    u = ((p[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
+    w = u + 1e-3 * np.cos(np.arange(u.size))
+    memo: list = []
+    _objective_hessian(u, level, 0.0, 0.2, 30.0, memo)
+    _objective_hessian(w, level, 0.0, 0.2, 30.0, memo)
+    for point, multipliers in ((u, (0.0, 0.5, 300.0)), (w, (0.0, 0.1, 3.0)), (u + 2e-3, (0.0, 0.2, 30.0))):
+        served = _objective_hessian(point, level, *multipliers, memo)
+        fresh = _objective_hessian(point, level, *multipliers)
+        assert served[0] == fresh[0] and served[4] == fresh[4]
+        for a, b in zip(served[1:4], fresh[1:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert len(memo) == 2 and np.array_equal(memo[-1][0], u + 2e-3)
+
+
 def polish_three(field, start, **kwargs):
     """Newton's polish, L-BFGS-B's at the same (default) tolerance and L-BFGS-B's at 1e-13."""
     newton = polish_path(field, start, method="newton", **kwargs)
