@@ -82,3 +82,36 @@ def test_classes_dropped_for_their_cost_are_only_the_costly_ones() -> None:
     assert len(kept) < len(every)  # the case drops some
     cheap = [(sig, p.line_integral, p.length_m) for p, sig in every if p.line_integral <= 1.5 * free]
     assert [(sig, p.line_integral, p.length_m) for p, sig in kept if p.line_integral <= 1.5 * free] == cheap
+
+
+def test_a_search_gives_up_once_a_too_long_geodesic_costs_more_than_the_limit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The geodesic's line integral grows with λ, so a too-long path above ``give_up_above`` proves the
+    bounded one is above it too: the search may stop there; it never drops a class below the limit
+    and otherwise returns the path it finds without one."""
+    from gcsplan.planner import globalinit
+
+    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
+    full, _over = globalinit._bracketed_grid_paths(graph, A, B, 10.4, None, 60, None)
+    free = grid_shortest_path(graph, A, B, 0.0)
+    assert full is not None and free is not None and free.line_integral < full.line_integral
+    runs: list[float] = []
+    original = globalinit._Search.path_and_cost
+
+    def counted(self: globalinit._Search, multiplier: float) -> tuple[object, float, float]:
+        runs.append(multiplier)
+        return original(self, multiplier)
+
+    monkeypatch.setattr(globalinit._Search, "path_and_cost", counted)
+    globalinit._bracketed_grid_paths(graph, A, B, 10.4, None, 60, None)
+    every = len(runs)
+    outcomes = []
+    for frac in np.linspace(0.0, 1.2, 13):
+        limit = free.line_integral + frac * (full.line_integral - free.line_integral)
+        runs.clear()
+        got, _ = globalinit._bracketed_grid_paths(graph, A, B, 10.4, None, 60, None, give_up_above=limit)
+        if got is None:
+            assert full.line_integral > limit  # only a class above the limit is dropped
+        else:  # else the search ran as without a limit
+            assert np.array_equal(got.path_m, full.path_m) and got.multiplier_per_s == full.multiplier_per_s
+        outcomes.append((got is None, len(runs)))
+    assert any(gave_up and n < every for gave_up, n in outcomes[1:])  # a limit above λ = 0's stopped early

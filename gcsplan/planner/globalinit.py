@@ -247,7 +247,10 @@ def _bracketed_grid_paths(
     optimum of the bounded problem (measured: a 10-threat field whose optimum, 1836 hazard·m at
     the 30 km bound, lies in the too-long class; the shorter class's best is 1984).
     ``(None, None)`` when the ``λ = 0`` geodesic's line integral exceeds ``give_up_above``
-    (hazard·m): every path of the graph, so the bounded one too, has at least that integral.
+    (hazard·m): every path of the graph, so the bounded one too, has at least that integral; and
+    when a too-long geodesic's does: the line integral of the geodesic grows with ``λ`` (for
+    ``λ₁ < λ₂`` optimality at both gives ``L₁ >= L₂`` and ``I₂ >= I₁ + λ₁ (L₁ - L₂) >= I₁``), and
+    the bounded path's ``λ`` lies above that one's.
     """
     search = _Search(graph, start_m, goal_m, blocked, pattern)
     free, free_graph_length, free_cost = search.path_and_cost(0.0)
@@ -276,6 +279,8 @@ def _bracketed_grid_paths(
     if best.length_m > max_length_m:
         for _ in range(40):
             lo, hi, over, over_line = hi, hi * factor, best, best_line
+            if over.line_integral > give_up_above:
+                return None, None
             best, best_line = path(hi)
             if best.length_m <= max_length_m:
                 break
@@ -297,6 +302,8 @@ def _bracketed_grid_paths(
             hi, best, best_line = mid, p, line
         else:
             lo, over, over_line = mid, p, line
+            if over.line_integral > give_up_above:
+                return None, None
     return best, over
 
 
