@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:
+    from .far_field import FarField, FarFieldOptions
     from .site_threat import BicubicField, SiteThreat
 
 __all__ = [
@@ -309,8 +310,13 @@ def coefficient_overflow(t: Source) -> str | None:
 
 
 # Points are processed in chunks so that the (sources, points) temporaries stay small (measured:
-# 2^14 elements, 128 KiB, is about 1.7x faster than one large block for 1000 points x 100 sources).
+# 2^14 elements, 128 KiB, is about 1.7x faster than one large block for 1000 points x 100 sources;
+# re-measured at 1000 sources and 150 or 1000 points: 2^12 .. 2^20 are all slower).
 _CHUNK_ELEMENTS = 1 << 14
+
+#: From this many radial sources on, a field evaluates them by :class:`~gcsplan.far_field.FarField`
+#: (exact near sums plus bounded Chebyshev far fields) unless told otherwise (``far_field=False``).
+FAR_FIELD_MIN_SOURCES = 400
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -320,14 +326,23 @@ class ThreatField:
     ``sources`` is a tuple of threats in metres; an empty tuple is the zero field.  The radial
     models are evaluated together from parameter tables; each
     :class:`~gcsplan.site_threat.SiteThreat` adds its own spline.
+
+    ``far_field``: how the radial sources are summed.  ``None`` (default): exactly below
+    :data:`FAR_FIELD_MIN_SOURCES` radial sources, else by :class:`~gcsplan.far_field.FarField`
+    with its default options (value within ``1e-10`` of the largest source peak, gradient and
+    Hessian within that over 100 m and (100 m)^2, proven: see :mod:`gcsplan.far_field`);
+    ``False``: always exactly; ``True`` or a :class:`~gcsplan.far_field.FarFieldOptions`: by
+    :class:`~gcsplan.far_field.FarField` whatever the number of sources.
     """
 
     sources: tuple[Source, ...] = ()
+    far_field: FarFieldOptions | bool | None = None
     _sites: tuple[SiteThreat, ...] = field(init=False, repr=False)
     _splines: tuple[BicubicField, ...] = field(init=False, repr=False)
     _gauss: NDArray[np.float64] = field(init=False, repr=False)
     _rational: NDArray[np.float64] = field(init=False, repr=False)
     _integer_power: int = field(init=False, repr=False)
+    _far: list[FarField] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         sources = tuple(self.sources)
@@ -357,6 +372,25 @@ class ThreatField:
         powers = np.unique(r[6]) if r.shape[1] else np.array([1.0])
         common = int(powers[0]) if powers.size == 1 and powers[0] == int(powers[0]) and 1 <= powers[0] <= 8 else 0
         object.__setattr__(self, "_integer_power", common)
+        ff = self.far_field
+        if not (ff is None or isinstance(ff, bool)):
+            from .far_field import FarFieldOptions
+
+            if not isinstance(ff, FarFieldOptions):
+                raise TypeError(f"far_field: expected None, a bool or FarFieldOptions, got {type(ff).__name__}")
+        # The far-field evaluator, built at the first evaluation (it caches its boxes).
+        object.__setattr__(self, "_far", [])
+
+    def _far_field(self) -> FarField | None:
+        ff = self.far_field
+        m = self._gauss.shape[1] + self._rational.shape[1]
+        if ff is False or m == 0 or (ff is None and m < FAR_FIELD_MIN_SOURCES):
+            return None
+        if not self._far:
+            from .far_field import FarField
+
+            self._far.append(FarField(self._gauss, self._rational, None if isinstance(ff, bool) or ff is None else ff))
+        return self._far[0]
 
     def __len__(self) -> int:
         return len(self.sources)
@@ -414,6 +448,30 @@ class ThreatField:
         xy = np.asarray(xy_m, dtype=float)
         if xy.ndim != 2 or xy.shape[0] != 2:
             raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
+        far = self._far_field() if xy.shape[1] else None
+        if far is not None:
+            handled, f, grad, hess = far.evaluate(xy[0], xy[1], order)
+            if not handled.all():
+                rest = np.flatnonzero(~handled)
+                fr, gr, hr = self._exact_radial(xy[:, rest], order)
+                f[rest] = fr
+                if grad is not None and gr is not None:
+                    grad[:, rest] = gr
+                if hess is not None and hr is not None:
+                    hess[:, :, rest] = hr
+        else:
+            f, grad, hess = self._exact_radial(xy, order)
+        for spline in self._splines:
+            fs, gs, hs = spline.evaluate(xy, order)
+            f += fs
+            if grad is not None and gs is not None:
+                grad += gs
+            if hess is not None and hs is not None:
+                hess += hs
+        return f, grad, hess
+
+    def _exact_radial(self, xy: NDArray[np.float64], order: int):
+        """The radial sources summed exactly at ``xy`` ``(2, n)``: ``(f, grad or None, hess or None)``."""
         n = xy.shape[1]
         f = np.zeros(n)
         grad = np.zeros((2, n)) if order >= 1 else None

@@ -1,0 +1,671 @@
+"""Many-source radial threat fields fast: exact near sums plus Chebyshev far fields with a proven bound (issue 12).
+
+The field ``F = sum_i f_i`` of :class:`gcsplan.threats.ThreatField` costs one evaluation of
+every source at every point: with thousands of sources the planner spends nearly all its time
+there.  Far from a point every source is smooth, so :class:`FarField` splits the sum by boxes:
+
+1. The plane around the sources is cut into a lattice of square boxes of side ``2 h``
+   (``box_m``).  A source is *near* a box when its centre lies in the ``(2 ring + 1)^2`` boxes
+   around it, *far* otherwise.
+2. At a point in box ``b`` the near sources are summed exactly (the same formulas as
+   :class:`~gcsplan.threats.ThreatField`), and the far ones are replaced by ``P_b``, the
+   tensor-product Chebyshev interpolant of degree ``p_b`` in each coordinate of their sum
+   ``G_b`` at the ``(p_b + 1)^2`` Chebyshev points (first kind) of the box, built the first
+   time a point falls in the box.
+3. ``p_b`` is the least degree (up to ``max_degree``) whose proven bound (below) meets the
+   tolerance; a box where none does, and every point outside the lattice, is summed exactly.
+
+The bound.  For a far source the distance to the box is at least ``2 ring h``, so ``f_i`` is
+analytic in each coordinate on a complex disc about every real point of the box:
+
+* ``f = A Q^-N``, ``Q = B + C u^2 + D v^2`` (``u = x - x_i``, ``v = y - y_i``; every rational
+  model): as a function of complex ``u`` at real ``v``, ``Q = C (u - i s)(u + i s)`` with
+  ``s^2 = (B + D v^2) / C``, so on the disc of radius ``theta d`` about real ``u_0``
+  (``d^2 = u_0^2 + s^2 = Q_0 / C``, ``0 < theta < 1``) ``|Q| >= (1 - theta)^2 Q_0`` and ``Q``
+  stays off the branch cut ``(-inf, 0]``; Cauchy's estimate gives
+  ``|d^k Q^-M / du^k| <= k! (1 - theta)^-2M theta^-k Q_0^-M (C / Q_0)^(k/2)``, at
+  ``theta = k / (k + 2M)``.  ``d/dv`` and ``d^2/dv^2`` of ``f`` are sums of such terms
+  (``M = N + 1, N + 2``) with coefficients bounded on the box.
+* ``f = alpha exp(-beta u^2) exp(-gamma v^2)`` (gaussian): separable;
+  ``|d^k exp(-beta u^2)/du^k| <= k! r^-k max_{|z - u_0| <= r} exp(-beta Re z^2)`` for any
+  ``r > 0`` (the least over a few radii is taken), and the ``v`` factor's derivatives up to 2
+  are bounded directly.
+
+Summing these over the far sources bounds ``sup |d^k_x d^l_y G_b|`` on the box
+(``k = p+1 .. p+3``, ``l = 0 .. 2``, and with ``x``, ``y`` swapped).  The 1D Chebyshev
+interpolation error is ``e = g w`` with ``g(x) = G[x_0 .. x_p, x]`` (a divided difference,
+``|g^(j)| <= j! sup |G^(p+1+j)| / (p+1+j)!``) and ``w = 2^-p h^(p+1) T_{p+1}(x/h)``
+(``|w| <= 2^-p h^(p+1)``, ``|w'| <= 2^-p h^p (p+1)^2``,
+``|w''| <= 2^-p h^(p-1) (p+1)^2 ((p+1)^2 - 1) / 3``), which bounds ``e``, ``e'`` and ``e''``.
+In 2D ``G - I_x I_y G = (G - I_x G) + I_x (G - I_y G)``, and a derivative of order ``j`` of an
+interpolant in ``x`` is at most ``Lambda_p (p^2 / h)^j`` times its data (Lebesgue constant
+``Lambda_p <= 1 + (2/pi) log(p+1)``, then Markov's inequality); the smaller of the two orders of
+splitting is kept.  The result, per box, bounds ``|P_b - G_b|`` and every component of the
+gradient and Hessian errors over the whole box; the box is kept when the bounds are at most
+``eps``, ``eps / length_m`` and ``eps / length_m^2``, with ``eps = rtol * max_i peak(f_i)``.
+This bounds the approximation, not floating-point rounding (the exact sum rounds too, at a
+relative ``1e-16`` of ``sum_i |f_i|`` per addition).
+
+Continuity.  Inside a box the field is the near sum plus a polynomial: smooth.  Across a box
+edge the near set and the interpolant change, so value, gradient and Hessian jump, by at most
+the sum of the two boxes' bounds (a jump of ``1e-10`` of the peak for the defaults, far below
+the BVP's tolerances and of the order of the exact sum's own rounding).
+
+Points ``(2, n)`` metres, rates per second, gradients ``(2, n)``, Hessians ``(2, 2, n)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["FarFieldOptions", "FarField"]
+
+_LOG_FACT = np.array([math.lgamma(k + 1.0) for k in range(200)])
+# Points per chunk times near sources (or coefficients) per point.
+_CHUNK_ELEMENTS = 1 << 16
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FarFieldOptions:
+    """How :class:`FarField` splits and bounds the field.
+
+    ``rtol``: the value tolerance as a fraction of the largest source peak rate;
+    ``length_m``: the gradient and Hessian tolerances are ``eps / length_m`` and
+    ``eps / length_m^2`` (metres); ``box_m``: the box side (metres), ``None`` for a side that
+    puts about ``near_sources`` sources in a box's near region; ``ring``: boxes of near
+    sources around a box on each side; ``max_degree``: the largest Chebyshev degree tried;
+    ``margin``: the lattice covers the sources' bounding box widened by this fraction of its
+    size on each side (points beyond are summed exactly).
+    """
+
+    rtol: float = 1e-10
+    length_m: float = 10.0
+    box_m: float | None = None
+    ring: int = 2
+    near_sources: float = 24.0
+    max_degree: int = 30
+    margin: float = 1.0
+    value_levels_up: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("rtol", "length_m", "near_sources", "margin"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"far_field: {name}: must be finite and > 0, got {v!r}")
+        if self.box_m is not None and not (math.isfinite(self.box_m) and self.box_m > 0.0):
+            raise ValueError(f"far_field: box_m: must be finite and > 0, got {self.box_m!r}")
+        if not 1 <= self.ring <= 8:
+            raise ValueError(f"far_field: ring: must be in 1 .. 8, got {self.ring!r}")
+        if not 2 <= self.max_degree <= 60:
+            raise ValueError(f"far_field: max_degree: must be in 2 .. 60, got {self.max_degree!r}")
+
+
+# --------------------------------------------------------------------------- exact sums
+
+
+def radial_sums(x: NDArray, y: NDArray, gauss: NDArray, rational: NDArray, order: int, unit_power: bool = False):
+    """``(f, (fx, fy), (fxx, fxy, fyy))`` of the sources at points ``x``, ``y`` ``(n,)``.
+
+    ``gauss`` ``(5, Mg)`` rows ``x_i, y_i, alpha, beta, gamma``; ``rational`` ``(7, Mr)`` rows
+    ``x_i, y_i, A, B, C, D, N`` (``A / (B + C dx^2 + D dy^2)^N``).  Each source's parameters are
+    either ``(M,)`` (every point sees every source) or ``(n, K)`` (each point its own ``K``
+    sources); the sums run over the last axis.  Entries of orders above ``order`` are ``None``.
+    """
+    n = x.shape[0]
+    f = np.zeros(n)
+    g = [np.zeros(n), np.zeros(n)] if order >= 1 else None
+    h = [np.zeros(n), np.zeros(n), np.zeros(n)] if order >= 2 else None
+    if gauss.shape[-1]:
+        xi, yi, a, c, d = gauss
+        dx = x[:, None] - xi
+        dy = y[:, None] - yi
+        ae = a * np.exp(-(c * dx * dx + d * dy * dy))
+        f += ae.sum(-1)
+        if g is not None:
+            tx = -2.0 * c * dx
+            ty = -2.0 * d * dy
+            ex = ae * tx
+            g[0] += ex.sum(-1)
+            g[1] += (ae * ty).sum(-1)
+            if h is not None:
+                h[0] += (ex * tx - 2.0 * c * ae).sum(-1)
+                h[1] += (ex * ty).sum(-1)
+                h[2] += (ae * (ty * ty - 2.0 * d)).sum(-1)
+    if rational.shape[-1]:
+        xi, yi, a, b, c, d, p = rational
+        dx = x[:, None] - xi
+        dy = y[:, None] - yi
+        q = b + c * dx * dx + d * dy * dy
+        inv = 1.0 / q
+        w = a * (inv if unit_power else np.power(q, -p))
+        f += w.sum(-1)
+        if g is not None:
+            r = w * inv
+            rx = (-2.0 * p * c) * dx * r
+            ry = (-2.0 * p * d) * dy * r
+            g[0] += rx.sum(-1)
+            g[1] += ry.sum(-1)
+            if h is not None:
+                # d2/dx2 = -2 p c r + 4 p (p+1) c^2 dx^2 r / q; d2/dxdy = 4 p (p+1) c d dx dy r / q.
+                k = (p + 1.0) * inv
+                h[0] += (rx * (-2.0 * c) * dx * k - 2.0 * p * c * r).sum(-1)
+                h[1] += (rx * (-2.0 * d) * dy * k).sum(-1)
+                h[2] += (ry * (-2.0 * d) * dy * k - 2.0 * p * d * r).sum(-1)
+    return f, g, h
+
+
+def _node_values(x: NDArray, y: NDArray, gauss: NDArray, rational: NDArray) -> NDArray[np.float64]:
+    """The sources' rates at points ``x``, ``y`` ``(n,)``, every point seeing every source (matrix products)."""
+    f = np.zeros(x.shape[0])
+    if gauss.shape[1]:
+        xi, yi, a, c, d = gauss
+        e = np.square(x[:, None] - xi) * c
+        e += np.square(y[:, None] - yi) * d
+        np.negative(e, out=e)
+        np.exp(e, out=e)
+        f += e @ a
+    if rational.shape[1]:
+        xi, yi, a, b, c, d, p = rational
+        q = np.square(x[:, None] - xi) * c
+        q += np.square(y[:, None] - yi) * d
+        q += b
+        w = np.reciprocal(q) if np.all(p == 1.0) else np.power(q, -p)
+        f += w @ a
+    return f
+
+
+# --------------------------------------------------------------------------- bounds
+
+
+def _rational_derivative_bounds(k: NDArray, u_min, v_min, v_max, a, b, c, d, p) -> NDArray[np.float64]:
+    """``sup |d^k_u d^l_v f|`` over a box, summed over rational sources: ``(3, len(k))`` for ``l = 0, 1, 2``.
+
+    ``u_min``, ``v_min``, ``v_max`` ``(M,)``: the least ``|u|``, ``|v|`` and largest ``|v|``
+    over the box (metres); ``a .. p`` the sources' ``A, B, C, D, N`` ``(M,)``.  See the module
+    docstring for Cauchy's estimate.
+    """
+    q0 = b + c * u_min * u_min + d * v_min * v_min
+    kk = k[:, None].astype(float)
+    log_q0 = np.log(q0)
+    log_scale = 0.5 * (np.log(c) - log_q0)
+
+    def bound(m: NDArray) -> NDArray:
+        # k! (1 - theta)^-2m theta^-k Q0^-m (C / Q0)^(k/2) at theta = k / (k + 2m).
+        log_k = 2.0 * m * np.log((kk + 2.0 * m) / (2.0 * m))
+        log_k = log_k + np.where(kk > 0, kk * np.log(np.where(kk > 0, (kk + 2.0 * m) / np.maximum(kk, 1.0), 1.0)), 0.0)
+        return np.exp(_LOG_FACT[k][:, None] + log_k - m * log_q0 + kk * log_scale)
+
+    b0, b1, b2 = bound(p), bound(p + 1.0), bound(p + 2.0)
+    out = np.empty((3, k.size))
+    out[0] = (a * b0).sum(-1)
+    out[1] = (2.0 * p * a * d * v_max * b1).sum(-1)
+    out[2] = (a * (2.0 * p * d * b1 + 4.0 * p * (p + 1.0) * d * d * v_max * v_max * b2)).sum(-1)
+    return out
+
+
+def _gaussian_derivative_bounds(k: NDArray, u_min, v_min, v_max, alpha, beta, gamma) -> NDArray[np.float64]:
+    """As :func:`_rational_derivative_bounds` for gaussians ``alpha exp(-beta u^2 - gamma v^2)``."""
+    kk = k[:, None, None].astype(float)
+    u = u_min[None, None, :]
+    bt = beta[None, None, :]
+    shares = np.array([0.25, 0.5, 1.0])[None, :, None]
+    natural = np.sqrt(np.maximum(kk, 0.5) / (2.0 * bt)) * np.ones_like(shares[:, :1])
+    radii = np.concatenate([np.broadcast_to(shares * u, (k.size, shares.shape[1], u.shape[-1])),
+                            np.broadcast_to(natural, (k.size, 1, u.shape[-1]))], axis=1)
+    radii = np.where(radii > 0.0, radii, np.broadcast_to(natural, radii.shape))
+    # min over |z - u| <= r of Re z^2 (u >= 0 real): u^2/2 - r^2 if r >= u/2, else (u - r)^2.
+    m = np.where(radii >= 0.5 * u, 0.5 * u * u - radii * radii, (u - radii) ** 2)
+    log_b = (-bt * m - kk * np.log(radii)).min(axis=1) + _LOG_FACT[k][:, None]
+    xb = np.exp(log_b)
+    ev = np.exp(-gamma * v_min * v_min)
+    out = np.empty((3, k.size))
+    out[0] = (alpha * ev * xb).sum(-1)
+    out[1] = (alpha * 2.0 * gamma * v_max * ev * xb).sum(-1)
+    out[2] = (alpha * (4.0 * gamma * gamma * v_max * v_max + 2.0 * gamma) * ev * xb).sum(-1)
+    return out
+
+
+def _interpolation_errors_1d(dk: NDArray, p: int, h: float) -> NDArray[np.float64]:
+    """Bounds of ``|e|``, ``|e'|``, ``|e''|`` for the degree-``p`` Chebyshev interpolant on ``[-h, h]``.
+
+    ``dk`` ``(..., 3)``: bounds of ``|G^(p+1)|``, ``|G^(p+2)|``, ``|G^(p+3)|`` on the interval.
+    Returns ``(..., 3)``.
+    """
+    lf = _LOG_FACT
+    g0 = dk[..., 0] * math.exp(-lf[p + 1])
+    g1 = dk[..., 1] * math.exp(-lf[p + 2])
+    g2 = 2.0 * dk[..., 2] * math.exp(-lf[p + 3])
+    n2 = (p + 1.0) ** 2
+    w0 = math.exp((p + 1) * math.log(h) - p * math.log(2.0))
+    w1 = w0 * n2 / h
+    w2 = w0 * n2 * (n2 - 1.0) / (3.0 * h * h)
+    return np.stack([g0 * w0, g1 * w0 + g0 * w1, g2 * w0 + 2.0 * g1 * w1 + g0 * w2], axis=-1)
+
+
+def _box_error_bounds(dx_: NDArray, dy_: NDArray, p: int, h: float) -> tuple[float, float, float]:
+    """Value, gradient and Hessian error bounds of the 2D interpolant of degree ``p`` on a box of half-side ``h``.
+
+    ``dx_[l, k]``: bounds of ``|d^(p+1+k)_x d^l_y G|`` (``l, k = 0 .. 2``); ``dy_`` the same with
+    ``x`` and ``y`` swapped.  A component's bound is the smaller of the two orders of splitting.
+    """
+    ex = _interpolation_errors_1d(dx_, p, h)  # ex[l, j]: order-j x-error of d^l_y G
+    ey = _interpolation_errors_1d(dy_, p, h)  # ey[j, l]: order-l y-error of d^j_x G
+    lam = 1.0 + (2.0 / math.pi) * math.log(p + 1.0)
+    markov = [lam * (p * p / h) ** j for j in range(3)]
+
+    def err(j: int, i: int) -> float:  # d^j_x d^i_y
+        return min(ex[i, j] + markov[j] * ey[0, i], ey[j, i] + markov[i] * ex[0, j])
+
+    return err(0, 0), max(err(1, 0), err(0, 1)), max(err(2, 0), err(1, 1), err(0, 2))
+
+
+# --------------------------------------------------------------------------- Chebyshev
+
+
+def _chebyshev_nodes(p: int) -> NDArray[np.float64]:
+    return np.cos((2.0 * np.arange(p + 1) + 1.0) * math.pi / (2.0 * (p + 1)))
+
+
+def _chebyshev_transform(p: int) -> NDArray[np.float64]:
+    """``W`` ``(p+1, p+1)`` with ``c = W F W^T`` the coefficients of the interpolant of node values ``F``."""
+    t = _chebyshev_nodes(p)
+    v = np.cos(np.outer(np.arange(p + 1), np.arccos(t)))
+    w = np.full(p + 1, 2.0 / (p + 1))
+    w[0] = 1.0 / (p + 1)
+    return w[:, None] * v
+
+
+def _chebyshev_basis(t: NDArray, size: int, order: int) -> list[NDArray[np.float64]]:
+    """``T_k(t)`` and its first ``order`` derivatives, each ``(n, size)``."""
+    n = t.shape[0]
+    out = [np.empty((n, size)) for _ in range(order + 1)]
+    tt, d1, d2 = out[0], (out[1] if order >= 1 else None), (out[2] if order >= 2 else None)
+    tt[:, 0] = 1.0
+    if d1 is not None:
+        d1[:, 0] = 0.0
+    if d2 is not None:
+        d2[:, 0] = 0.0
+    if size > 1:
+        tt[:, 1] = t
+        if d1 is not None:
+            d1[:, 1] = 1.0
+        if d2 is not None:
+            d2[:, 1] = 0.0
+    for k in range(1, size - 1):
+        tt[:, k + 1] = 2.0 * t * tt[:, k] - tt[:, k - 1]
+        if d1 is not None:
+            d1[:, k + 1] = 2.0 * tt[:, k] + 2.0 * t * d1[:, k] - d1[:, k - 1]
+        if d2 is not None:
+            d2[:, k + 1] = 4.0 * d1[:, k] + 2.0 * t * d2[:, k] - d2[:, k - 1]  # type: ignore[index]
+    return out
+
+
+# --------------------------------------------------------------------------- the field
+
+
+class _Level:
+    """One level of the box hierarchy: boxes of side ``side`` on an ``nx`` x ``ny`` lattice."""
+
+    __slots__ = ("bounds", "coef", "degree", "nx", "ny", "side", "src_i", "src_j", "status")
+
+    def __init__(self, side: float, nx: int, ny: int, sx: NDArray, sy: NDArray, x0: float, y0: float, cap: int) -> None:
+        self.side, self.nx, self.ny = side, nx, ny
+        self.src_i = np.floor((sx - x0) / side).astype(np.int64)
+        self.src_j = np.floor((sy - y0) / side).astype(np.int64)
+        nb = nx * ny
+        self.status = np.zeros(nb, dtype=np.int8)  # 0 not built, 1 interpolated, 2 exact
+        self.degree = np.zeros(nb, dtype=np.int64)
+        self.coef = np.zeros((nb, cap, cap))  # pages of boxes never built are never touched
+        self.bounds = np.zeros((nb, 3))
+
+
+class FarField:
+    """The radial sources' field by exact near sums and bounded Chebyshev far fields (module docstring).
+
+    ``gauss`` ``(5, Mg)`` and ``rational`` ``(7, Mr)``: the parameter tables of
+    :class:`~gcsplan.threats.ThreatField`.  Boxes are built the first time a point falls in
+    them (the object caches them; evaluations are otherwise pure).
+    """
+
+    __slots__ = (
+        "_eps",
+        "_g",
+        "_gtab",
+        "_is_gauss",
+        "_levels",
+        "_near",
+        "_r",
+        "_rtab",
+        "_tables",
+        "_transforms",
+        "_unit_power",
+        "_value_level",
+        "_width",
+        "_x0",
+        "_y0",
+        "options",
+    )
+
+    def __init__(self, gauss: NDArray[np.float64], rational: NDArray[np.float64], options: FarFieldOptions | None = None) -> None:
+        self.options = options or FarFieldOptions()
+        o = self.options
+        self._g = np.asarray(gauss, dtype=float).reshape(5, -1)
+        self._r = np.asarray(rational, dtype=float).reshape(7, -1)
+        mg, mr = self._g.shape[1], self._r.shape[1]
+        if mg + mr == 0:
+            raise ValueError("far_field: sources: the field has no radial source")
+        sx = np.concatenate((self._g[0], self._r[0]))
+        sy = np.concatenate((self._g[1], self._r[1]))
+        self._is_gauss = np.arange(mg + mr) < mg
+        self._unit_power = bool(np.all(self._r[6] == 1.0))
+        lo_x, hi_x, lo_y, hi_y = sx.min(), sx.max(), sy.min(), sy.max()
+        span = max(hi_x - lo_x, hi_y - lo_y, 1.0)
+        if o.box_m is None:
+            density = (mg + mr) / max((hi_x - lo_x) * (hi_y - lo_y), 0.01 * span * span)
+            side = math.sqrt(o.near_sources / (density * (2 * o.ring + 1) ** 2))
+        else:
+            side = float(o.box_m)
+        width = span * (1.0 + 2.0 * o.margin)
+        # Levels: leaf boxes of side ``side``, each level up doubling it, the top about a quarter of the lattice.
+        depth = max(0, math.ceil(math.log2(max(width / (4.0 * side), 1.0))))
+        top = side * 2**depth
+        n_top = max(1, math.ceil(width / top))
+        self._x0 = 0.5 * (lo_x + hi_x) - 0.5 * n_top * top
+        self._y0 = 0.5 * (lo_y + hi_y) - 0.5 * n_top * top
+        cap = o.max_degree + 1
+        self._levels = [
+            _Level(top / 2**lev, n_top * 2**lev, n_top * 2**lev, sx, sy, self._x0, self._y0, cap) for lev in range(depth + 1)
+        ]
+        # Tables with a last all-zero row: the padding of near lists adds exactly 0.
+        gtab = np.zeros((mg + 1, 5))
+        gtab[:-1] = self._g.T
+        gtab[-1, 3:] = 1.0
+        rtab = np.zeros((mr + 1, 7))
+        rtab[:-1] = self._r.T
+        rtab[-1, 3:] = 1.0
+        self._gtab, self._rtab = gtab, rtab
+        # Values alone are evaluated on the level above the leaves (4x the near sources, a quarter of
+        # the boxes to build: the planner's global grid asks for values everywhere, derivatives
+        # along paths only).
+        self._value_level = max(0, depth - o.value_levels_up)
+        # Per box of the two evaluated levels, its near sources (padded with the zero row) and their
+        # counts, filled when the box is built: [gaussian table, rational table, counts (2, nb)].
+        self._tables: dict[int, list[NDArray[np.int64]]] = {}
+        for lev_no in {self._value_level, depth}:
+            nb = self._levels[lev_no].nx * self._levels[lev_no].ny
+            self._tables[lev_no] = [np.full((nb, 1), mg, dtype=np.int64), np.full((nb, 1), mr, dtype=np.int64),
+                                    np.zeros((2, nb), dtype=np.int64)]
+        # The near sources of the built boxes above the leaves, for their children.
+        self._near: dict[tuple[int, int], NDArray[np.bool_]] = {}
+        # A gaussian is interpolated only on boxes no wider than its narrowest width (metres).
+        self._width = np.concatenate((1.0 / np.sqrt(np.maximum(self._g[3], self._g[4])), np.full(mr, np.inf)))
+        peaks = np.concatenate((self._g[2], self._r[2] / self._r[3] ** self._r[6]))
+        self._eps = o.rtol * float(peaks.max())
+        self._transforms: dict[int, NDArray[np.float64]] = {}
+
+    @property
+    def leaf_side_m(self) -> float:
+        """The side of the smallest boxes (metres)."""
+        return self._levels[-1].side
+
+    @property
+    def levels(self) -> int:
+        """The number of box levels."""
+        return len(self._levels)
+
+    def built(self) -> tuple[tuple[int, int, float], ...]:
+        """Per level: ``(boxes built, boxes kept exact, mean degree of the interpolated)``."""
+        out = []
+        for lev in self._levels:
+            ok = lev.status == 1
+            out.append((int((lev.status > 0).sum()), int((lev.status == 2).sum()), float(lev.degree[ok].mean()) if ok.any() else 0.0))
+        return tuple(out)
+
+    # -- lattice
+
+    def _box_of(self, level: int, x: NDArray, y: NDArray) -> NDArray[np.int64]:
+        lev = self._levels[level]
+        i = np.floor((x - self._x0) / lev.side)
+        j = np.floor((y - self._y0) / lev.side)
+        inside = (i >= 0) & (i < lev.nx) & (j >= 0) & (j < lev.ny)
+        return np.where(inside, i * lev.ny + j, -1).astype(np.int64)
+
+    def _centre(self, lev: _Level, b: int) -> tuple[float, float]:
+        i, j = divmod(b, lev.ny)
+        return self._x0 + (i + 0.5) * lev.side, self._y0 + (j + 0.5) * lev.side
+
+    def _near_mask(self, lev: _Level, b: int) -> NDArray[np.bool_]:
+        i, j = divmod(b, lev.ny)
+        return (np.abs(lev.src_i - i) <= self.options.ring) & (np.abs(lev.src_j - j) <= self.options.ring)
+
+    # -- building a box
+
+    def _derivative_bounds(self, xc: float, yc: float, h: float, sel: NDArray[np.bool_], k: NDArray) -> tuple[NDArray, NDArray]:
+        """``(dx, dy)`` each ``(3, len(k))``: ``sup |d^k_x d^l_y G|`` over the box (``G``: the sum of the
+        sources ``sel``), and the same with ``x`` and ``y`` swapped."""
+        mg = self._g.shape[1]
+        g = self._g[:, sel[:mg]]
+        r = self._r[:, sel[mg:]]
+        out = []
+        for swap in (False, True):
+            acc = np.zeros((3, k.size))
+            if g.shape[1]:
+                uu, vv = (g[1] - yc, g[0] - xc) if swap else (g[0] - xc, g[1] - yc)
+                bu, bv = (g[4], g[3]) if swap else (g[3], g[4])
+                acc += _gaussian_derivative_bounds(k, np.maximum(np.abs(uu) - h, 0.0), np.maximum(np.abs(vv) - h, 0.0),
+                                                   np.abs(vv) + h, g[2], bu, bv)
+            if r.shape[1]:
+                uu, vv = (r[1] - yc, r[0] - xc) if swap else (r[0] - xc, r[1] - yc)
+                cu, cv = (r[5], r[4]) if swap else (r[4], r[5])
+                acc += _rational_derivative_bounds(k, np.maximum(np.abs(uu) - h, 0.0), np.maximum(np.abs(vv) - h, 0.0),
+                                                   np.abs(vv) + h, r[2], r[3], cu, cv, r[6])
+            out.append(acc)
+        return out[0], out[1]
+
+    def _build(self, level: int, b: int) -> None:
+        """Build box ``b`` of level ``level`` (and its ancestors): its degree, coefficients and bounds."""
+        o = self.options
+        lev = self._levels[level]
+        parent = None
+        if level > 0:
+            up = self._levels[level - 1]
+            i, j = divmod(b, lev.ny)
+            pb = (i // 2) * up.ny + j // 2
+            if up.status[pb] == 0:
+                self._build(level - 1, pb)
+            if up.status[pb] == 2:
+                lev.status[b] = 2
+                return
+            parent = (up, pb)
+        xc, yc = self._centre(lev, b)
+        h = 0.5 * lev.side
+        # Each level's interpolation and each level's dropped gaussians get an equal share of the tolerance.
+        share = 0.5 / len(self._levels)
+        tol = np.array([self._eps, self._eps / o.length_m, self._eps / o.length_m**2]) * share
+        index_near = self._near_mask(lev, b)
+        cand = (self._near[(level - 1, parent[1])] & ~index_near) if parent else ~index_near
+        # Gaussians: dropped where negligible on the whole box, kept near where too narrow for it.
+        dropped_bounds = np.zeros(3)
+        deferred = np.zeros_like(cand)
+        gs = cand & self._is_gauss
+        if gs.any():
+            sel = np.flatnonzero(gs)
+            v, drop = self._gaussian_drop(sel, xc, yc, h, tol / max(1, self._g.shape[1]))
+            dropped_bounds = v[:, drop].sum(axis=1)
+            cand[sel[drop]] = False
+            deferred[sel[~drop & (self._width[sel] < h)]] = True
+            cand &= ~deferred
+        own = cand
+        near = index_near | deferred
+        if level < len(self._levels) - 1:
+            self._near[(level, b)] = near
+        if level in self._tables:
+            self._set_near_table(level, b, near)
+        p_min = 0 if parent is None else int(parent[0].degree[parent[1]])
+        inherited = (np.zeros(3) if parent is None else parent[0].bounds[parent[1]]) + dropped_bounds
+        chosen, own_bounds = p_min, np.zeros(3)
+        if own.any():
+            chosen = -1
+            p_lo = max(p_min, 2)
+            while chosen < 0 and p_lo <= o.max_degree:
+                # Derivative bounds of orders p + 1 .. p + 3 for a window of degrees p_lo .. p_lo + 5.
+                p_hi = min(p_lo + 5, o.max_degree)
+                k = np.arange(p_lo + 1, p_hi + 4)
+                dx, dy = self._derivative_bounds(xc, yc, h, own, k)
+                for p in range(p_lo, p_hi + 1):
+                    e = np.array(_box_error_bounds(dx[:, p - p_lo: p - p_lo + 3], dy[:, p - p_lo: p - p_lo + 3], p, h))
+                    if np.all(e <= tol):
+                        chosen, own_bounds = p, e
+                        break
+                p_lo = p_hi + 1
+            if chosen < 0:
+                lev.status[b] = 2
+                return
+        p = chosen
+        lev.degree[b] = p
+        lev.bounds[b] = inherited + own_bounds
+        lev.status[b] = 1
+        if p == 0 and parent is None and not own.any():
+            return  # no far source at all: the zero polynomial
+        t = _chebyshev_nodes(p)
+        xs, ys = xc + h * t, yc + h * t
+        vals = np.zeros((p + 1, p + 1))
+        if own.any():
+            gx, gy = np.meshgrid(xs, ys, indexing="ij")
+            mg = self._g.shape[1]
+            vals += _node_values(gx.ravel(), gy.ravel(), self._g[:, own[:mg]], self._r[:, own[mg:]]).reshape(p + 1, p + 1)
+        if parent is not None:
+            up, pb = parent
+            q = int(up.degree[pb]) + 1
+            pxc, pyc = self._centre(up, pb)
+            ph = 0.5 * up.side
+            tx = _chebyshev_basis((xs - pxc) / ph, q, 0)[0]
+            ty = _chebyshev_basis((ys - pyc) / ph, q, 0)[0]
+            vals += tx @ up.coef[pb, :q, :q] @ ty.T
+        w = self._transforms.get(p)
+        if w is None:
+            w = self._transforms[p] = _chebyshev_transform(p)
+        lev.coef[b, : p + 1, : p + 1] = w @ vals @ w.T
+
+    def _gaussian_drop(self, sel: NDArray[np.int64], xc: float, yc: float, h: float, tol: NDArray) -> tuple[NDArray, NDArray[np.bool_]]:
+        """Bounds ``(3, len(sel))`` of the gaussians ``sel`` on the box (value, gradient, Hessian
+        components), and whether each is at most ``tol`` ``(3,)`` (then it is dropped there)."""
+        x, y, a, bt, gm = self._g[:, sel]
+        u = np.abs(x - xc)
+        v = np.abs(y - yc)
+        u_min, v_min, u_max, v_max = np.maximum(u - h, 0.0), np.maximum(v - h, 0.0), u + h, v + h
+        val = a * np.exp(-(bt * u_min * u_min + gm * v_min * v_min))
+        grad = val * np.maximum(2.0 * bt * u_max, 2.0 * gm * v_max)
+        hess = val * np.maximum(np.maximum(4.0 * bt * bt * u_max * u_max + 2.0 * bt, 4.0 * gm * gm * v_max * v_max + 2.0 * gm),
+                                4.0 * bt * gm * u_max * v_max)
+        out = np.stack((val, grad, hess))
+        return out, np.all(out <= tol[:, None], axis=0)
+
+    def _set_near_table(self, level: int, b: int, near: NDArray[np.bool_]) -> None:
+        mg, tables = self._g.shape[1], self._tables[level]
+        for kind, idx in enumerate((np.flatnonzero(near[:mg]), np.flatnonzero(near[mg:]))):
+            table = tables[kind]
+            if idx.size > table.shape[1]:
+                grown = np.full((table.shape[0], max(idx.size, 2 * table.shape[1])), (mg, self._r.shape[1])[kind],
+                                dtype=np.int64)
+                grown[:, : table.shape[1]] = table
+                tables[kind] = table = grown
+            table[b, : idx.size] = idx
+            tables[2][kind, b] = idx.size
+
+    def _ensure(self, level: int, boxes: NDArray[np.int64]) -> None:
+        lev = self._levels[level]
+        touched = np.unique(boxes[boxes >= 0])
+        for b in touched[lev.status[touched] == 0]:
+            self._build(level, int(b))
+
+    # -- evaluation
+
+    def error_bounds(self, xy_m: NDArray[np.float64], order: int = 2) -> NDArray[np.float64]:
+        """The proven bounds ``(3, n)`` (value, any gradient component, any Hessian component) at ``xy_m`` ``(2, n)``.
+
+        For an evaluation of derivative order ``order`` (values alone come from larger boxes);
+        0 where the field is summed exactly (outside the lattice, or a box kept exact);
+        building the boxes the points fall in.
+        """
+        level = self._value_level if order == 0 else len(self._levels) - 1
+        box = self._box_of(level, xy_m[0], xy_m[1])
+        self._ensure(level, box)
+        leaf = self._levels[level]
+        out = np.zeros((3, box.size))
+        ok = box >= 0
+        ok[ok] = leaf.status[box[ok]] == 1
+        out[:, ok] = leaf.bounds[box[ok]].T
+        return out
+
+    def evaluate(self, x: NDArray, y: NDArray, order: int):
+        """``(handled, f, grad, hess)`` at points ``x``, ``y`` ``(n,)``.
+
+        ``handled`` ``(n,)`` bool: the points this object evaluated (the others, outside the
+        lattice or in a box kept exact, are left to the exact sum); ``f`` ``(n,)``, ``grad``
+        ``(2, n)`` or ``None``, ``hess`` ``(2, 2, n)`` or ``None``, zero at the points not handled.
+        """
+        n = x.shape[0]
+        level = self._value_level if order == 0 else len(self._levels) - 1
+        box = self._box_of(level, x, y)
+        self._ensure(level, box)
+        leaf = self._levels[level]
+        near_g, near_r, counts = self._tables[level]
+        handled = box >= 0
+        handled[handled] = leaf.status[box[handled]] == 1
+        f = np.zeros(n)
+        grad = np.zeros((2, n)) if order >= 1 else None
+        hess = np.zeros((2, 2, n)) if order >= 2 else None
+        idx = np.flatnonzero(handled)
+        if idx.size == 0:
+            return handled, f, grad, hess
+        bsel = box[idx]
+        used = np.unique(bsel)
+        kg = int(counts[0, used].max())
+        kr = int(counts[1, used].max())
+        size = int(leaf.degree[used].max()) + 1
+        step = max(1, _CHUNK_ELEMENTS // max(1, kg + kr, size * size // 8))
+        for lo in range(0, idx.size, step):
+            sel = idx[lo: lo + step]
+            bs = bsel[lo: lo + step]
+            xs, ys = x[sel], y[sel]
+            gp = self._gtab[near_g[bs, :kg]].transpose(2, 0, 1) if kg else self._gtab[:0].T
+            rp = self._rtab[near_r[bs, :kr]].transpose(2, 0, 1) if kr else self._rtab[:0].T
+            fn, gn, hn = radial_sums(xs, ys, gp, rp, order, self._unit_power)
+            ff, gf, hf = self._far_values(leaf, xs, ys, bs, size, order)
+            f[sel] = fn + ff
+            if grad is not None and gn is not None and gf is not None:
+                grad[0, sel] = gn[0] + gf[0]
+                grad[1, sel] = gn[1] + gf[1]
+            if hess is not None and hn is not None and hf is not None:
+                hess[0, 0, sel] = hn[0] + hf[0]
+                hess[0, 1, sel] = hess[1, 0, sel] = hn[1] + hf[1]
+                hess[1, 1, sel] = hn[2] + hf[2]
+        return handled, f, grad, hess
+
+    def _far_values(self, leaf: _Level, x: NDArray, y: NDArray, boxes: NDArray[np.int64], size: int, order: int):
+        i, j = boxes // leaf.ny, boxes % leaf.ny
+        h = 0.5 * leaf.side
+        tx = (x - (self._x0 + (i + 0.5) * leaf.side)) / h
+        ty = (y - (self._y0 + (j + 0.5) * leaf.side)) / h
+        both = _chebyshev_basis(np.concatenate((tx, ty)), size, order)
+        m = tx.shape[0]
+        bx = [v[:m] for v in both]
+        by = [v[m:] for v in both]
+        c = leaf.coef[boxes, :size, :size]
+        a0 = np.einsum("njk,nk->nj", c, by[0])
+        f = np.einsum("nj,nj->n", bx[0], a0)
+        if order == 0:
+            return f, None, None
+        a1 = np.einsum("njk,nk->nj", c, by[1])
+        g = [np.einsum("nj,nj->n", bx[1], a0) / h, np.einsum("nj,nj->n", bx[0], a1) / h]
+        if order == 1:
+            return f, g, None
+        a2 = np.einsum("njk,nk->nj", c, by[2])
+        hh = h * h
+        return f, g, [np.einsum("nj,nj->n", bx[2], a0) / hh, np.einsum("nj,nj->n", bx[1], a1) / hh,
+                      np.einsum("nj,nj->n", bx[0], a2) / hh]
