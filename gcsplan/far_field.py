@@ -401,7 +401,8 @@ class FarField:
                                     np.zeros((2, nb), dtype=np.int64)]
         # The near sources of the built boxes above the leaves, for their children.
         self._near: dict[tuple[int, int], NDArray[np.bool_]] = {}
-        # A gaussian is interpolated only on boxes no wider than its narrowest width (metres).
+        # A gaussian is interpolated only on boxes no wider than its narrowest width (metres): on wider
+        # ones its interpolant needs degrees beyond ``max_degree``.
         self._width = np.concatenate((1.0 / np.sqrt(np.maximum(self._g[3], self._g[4])), np.full(mr, np.inf)))
         peaks = np.concatenate((self._g[2], self._r[2] / self._r[3] ** self._r[6]))
         self._eps = o.rtol * float(peaks.max())
@@ -497,8 +498,19 @@ class FarField:
             v, drop = self._gaussian_drop(sel, xc, yc, h, tol / max(1, self._g.shape[1]))
             dropped_bounds = v[:, drop].sum(axis=1)
             cand[sel[drop]] = False
-            deferred[sel[~drop & (self._width[sel] < h)]] = True
+            deferred[sel[~drop & (self._width[sel] < 2.0 * h)]] = True
             cand &= ~deferred
+        # Rationals: kept near where, in their own metric, they are closer than an index-far
+        # isotropic source can be (2 ring h): an elongated source is narrow across its long axis
+        # even far away, and its interpolant would need degrees beyond ``max_degree``.
+        rs = np.flatnonzero(cand & ~self._is_gauss)
+        if rs.size:
+            x, y, _, bb, c, d, _ = self._r[:, rs - self._g.shape[1]]
+            u_min = np.maximum(np.abs(x - xc) - h, 0.0)
+            v_min = np.maximum(np.abs(y - yc) - h, 0.0)
+            close = (bb + c * u_min * u_min + d * v_min * v_min) < np.maximum(c, d) * (2.0 * o.ring * h) ** 2
+            deferred[rs[close]] = True
+            cand[rs[close]] = False
         own = cand
         near = index_near | deferred
         if level < len(self._levels) - 1:
