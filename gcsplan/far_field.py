@@ -79,7 +79,9 @@ class FarFieldOptions:
     puts about ``near_sources`` sources in a box's near region; ``ring``: boxes of near
     sources around a box on each side; ``max_degree``: the largest Chebyshev degree tried;
     ``margin``: the lattice covers the sources' bounding box widened by this fraction of its
-    size on each side (points beyond are summed exactly).
+    size on each side (points beyond are summed exactly); ``stop_sources``: a point is
+    evaluated on the largest box around it with at most this many near sources (four times as
+    many for values alone), the smallest boxes being of side ``box_m``.
     """
 
     rtol: float = 1e-10
@@ -88,11 +90,11 @@ class FarFieldOptions:
     ring: int = 2
     near_sources: float = 24.0
     max_degree: int = 30
-    margin: float = 1.0
-    value_levels_up: int = 1
+    margin: float = 4.0
+    stop_sources: float = 64.0
 
     def __post_init__(self) -> None:
-        for name in ("rtol", "length_m", "near_sources", "margin"):
+        for name in ("rtol", "length_m", "near_sources", "margin", "stop_sources"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"far_field: {name}: must be finite and > 0, got {v!r}")
@@ -308,19 +310,67 @@ def _chebyshev_basis(t: NDArray, size: int, order: int) -> list[NDArray[np.float
 
 
 class _Level:
-    """One level of the box hierarchy: boxes of side ``side`` on an ``nx`` x ``ny`` lattice."""
+    """One level of the box hierarchy: boxes of side ``side`` on an ``nx`` x ``ny`` lattice.
 
-    __slots__ = ("bounds", "coef", "degree", "nx", "ny", "side", "src_i", "src_j", "status")
+    Per box: ``status`` (0 not built, 1 interpolated, 2 exact), ``degree``, ``bounds`` ``(3,)``,
+    ``count`` of near gaussians and rationals, ``slot``; per slot (built boxes only, in order
+    of building): ``coef`` ``(cap, cap)`` and the near sources' parameters ``par[0]``
+    ``(5, slots, K)`` (gaussians) and ``par[1]`` ``(7, slots, K)`` (rationals), padded with a
+    zero-amplitude source (``pad``).
+    """
+
+    __slots__ = ("bounds", "coef", "count", "degree", "nx", "ny", "par", "side", "slot", "src_i", "src_j",
+                 "status", "tabled", "used")
+
+    _PADS = (np.array([0.0, 0.0, 0.0, 1.0, 1.0]), np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]))
 
     def __init__(self, side: float, nx: int, ny: int, sx: NDArray, sy: NDArray, x0: float, y0: float, cap: int) -> None:
         self.side, self.nx, self.ny = side, nx, ny
         self.src_i = np.floor((sx - x0) / side).astype(np.int64)
         self.src_j = np.floor((sy - y0) / side).astype(np.int64)
         nb = nx * ny
-        self.status = np.zeros(nb, dtype=np.int8)  # 0 not built, 1 interpolated, 2 exact
+        self.status = np.zeros(nb, dtype=np.int8)
         self.degree = np.zeros(nb, dtype=np.int64)
-        self.coef = np.zeros((nb, cap, cap))  # pages of boxes never built are never touched
         self.bounds = np.zeros((nb, 3))
+        self.count = np.zeros((2, nb), dtype=np.int64)
+        self.slot = np.full(nb, -1, dtype=np.int64)
+        self.tabled = np.zeros(nb, dtype=bool)
+        self.used = 0
+        self.coef = np.zeros((16, cap, cap))
+        self.par = [self._padded(kind, 16, 1) for kind in range(2)]
+
+    def _padded(self, kind: int, rows: int, width: int) -> NDArray[np.float64]:
+        pad = self._PADS[kind]
+        return np.broadcast_to(pad[:, None, None], (pad.size, rows, width)).copy()
+
+    def take_slot(self, b: int) -> int:
+        """A new slot for box ``b`` (the per-slot arrays doubled when full)."""
+        if self.used == self.coef.shape[0]:
+            rows = 2 * self.used
+            coef = np.zeros((rows, *self.coef.shape[1:]))
+            coef[: self.used] = self.coef
+            self.coef = coef
+            for kind in range(2):
+                table = self._padded(kind, rows, self.par[kind].shape[2])
+                table[:, : self.used] = self.par[kind]
+                self.par[kind] = table
+        self.slot[b] = self.used
+        self.used += 1
+        return self.used - 1
+
+    def set_near(self, b: int, gauss: NDArray[np.float64], rational: NDArray[np.float64]) -> None:
+        """Box ``b``'s near sources: gaussian ``(5, kg)`` and rational ``(7, kr)`` parameter columns."""
+        s = self.slot[b] if self.slot[b] >= 0 else self.take_slot(b)
+        for kind, cols in enumerate((gauss, rational)):
+            table = self.par[kind]
+            k = cols.shape[1]
+            if k > table.shape[2]:
+                grown = self._padded(kind, table.shape[1], max(k, 2 * table.shape[2]))
+                grown[:, :, : table.shape[2]] = table
+                self.par[kind] = table = grown
+            table[:, s, :k] = cols
+            self.count[kind, b] = k
+        self.tabled[b] = True
 
 
 class FarField:
@@ -334,16 +384,12 @@ class FarField:
     __slots__ = (
         "_eps",
         "_g",
-        "_gtab",
         "_is_gauss",
         "_levels",
         "_near",
         "_r",
-        "_rtab",
-        "_tables",
         "_transforms",
         "_unit_power",
-        "_value_level",
         "_width",
         "_x0",
         "_y0",
@@ -370,35 +416,17 @@ class FarField:
         else:
             side = float(o.box_m)
         width = span * (1.0 + 2.0 * o.margin)
-        # Levels: leaf boxes of side ``side``, each level up doubling it, the top about a quarter of the lattice.
-        depth = max(0, math.ceil(math.log2(max(width / (4.0 * side), 1.0))))
+        # Levels: leaf boxes of side ``side``, each level up doubling it, the top about half the sources' span.
+        depth = max(0, math.ceil(math.log2(max(span / (2.0 * side), 1.0))))
         top = side * 2**depth
         n_top = max(1, math.ceil(width / top))
         self._x0 = 0.5 * (lo_x + hi_x) - 0.5 * n_top * top
         self._y0 = 0.5 * (lo_y + hi_y) - 0.5 * n_top * top
         cap = o.max_degree + 1
         self._levels = [
-            _Level(top / 2**lev, n_top * 2**lev, n_top * 2**lev, sx, sy, self._x0, self._y0, cap) for lev in range(depth + 1)
+            _Level(top / 2**lev, n_top * 2**lev, n_top * 2**lev, sx, sy, self._x0, self._y0, cap)
+            for lev in range(depth + 1)
         ]
-        # Tables with a last all-zero row: the padding of near lists adds exactly 0.
-        gtab = np.zeros((mg + 1, 5))
-        gtab[:-1] = self._g.T
-        gtab[-1, 3:] = 1.0
-        rtab = np.zeros((mr + 1, 7))
-        rtab[:-1] = self._r.T
-        rtab[-1, 3:] = 1.0
-        self._gtab, self._rtab = gtab, rtab
-        # Values alone are evaluated on the level above the leaves (4x the near sources, a quarter of
-        # the boxes to build: the planner's global grid asks for values everywhere, derivatives
-        # along paths only).
-        self._value_level = max(0, depth - o.value_levels_up)
-        # Per box of the two evaluated levels, its near sources (padded with the zero row) and their
-        # counts, filled when the box is built: [gaussian table, rational table, counts (2, nb)].
-        self._tables: dict[int, list[NDArray[np.int64]]] = {}
-        for lev_no in {self._value_level, depth}:
-            nb = self._levels[lev_no].nx * self._levels[lev_no].ny
-            self._tables[lev_no] = [np.full((nb, 1), mg, dtype=np.int64), np.full((nb, 1), mr, dtype=np.int64),
-                                    np.zeros((2, nb), dtype=np.int64)]
         # The near sources of the built boxes above the leaves, for their children.
         self._near: dict[tuple[int, int], NDArray[np.bool_]] = {}
         # A gaussian is interpolated only on boxes no wider than its narrowest width (metres): on wider
@@ -513,10 +541,10 @@ class FarField:
             cand[rs[close]] = False
         own = cand
         near = index_near | deferred
-        if level < len(self._levels) - 1:
-            self._near[(level, b)] = near
-        if level in self._tables:
-            self._set_near_table(level, b, near)
+        self._near[(level, b)] = near
+        mg = self._g.shape[1]
+        lev.count[0, b] = int(near[:mg].sum())
+        lev.count[1, b] = int(near[mg:].sum())
         p_min = 0 if parent is None else int(parent[0].degree[parent[1]])
         inherited = (np.zeros(3) if parent is None else parent[0].bounds[parent[1]]) + dropped_bounds
         chosen, own_bounds = p_min, np.zeros(3)
@@ -542,7 +570,8 @@ class FarField:
         lev.bounds[b] = inherited + own_bounds
         lev.status[b] = 1
         if p == 0 and parent is None and not own.any():
-            return  # no far source at all: the zero polynomial
+            lev.take_slot(b)  # no far source at all: the zero polynomial
+            return
         t = _chebyshev_nodes(p)
         xs, ys = xc + h * t, yc + h * t
         vals = np.zeros((p + 1, p + 1))
@@ -557,11 +586,12 @@ class FarField:
             ph = 0.5 * up.side
             tx = _chebyshev_basis((xs - pxc) / ph, q, 0)[0]
             ty = _chebyshev_basis((ys - pyc) / ph, q, 0)[0]
-            vals += tx @ up.coef[pb, :q, :q] @ ty.T
+            vals += tx @ up.coef[up.slot[pb], :q, :q] @ ty.T
         w = self._transforms.get(p)
         if w is None:
             w = self._transforms[p] = _chebyshev_transform(p)
-        lev.coef[b, : p + 1, : p + 1] = w @ vals @ w.T
+        slot = lev.take_slot(b)  # (may grow lev.coef)
+        lev.coef[slot, : p + 1, : p + 1] = w @ vals @ w.T
 
     def _gaussian_drop(self, sel: NDArray[np.int64], xc: float, yc: float, h: float, tol: NDArray) -> tuple[NDArray, NDArray[np.bool_]]:
         """Bounds ``(3, len(sel))`` of the gaussians ``sel`` on the box (value, gradient, Hessian
@@ -577,18 +607,6 @@ class FarField:
         out = np.stack((val, grad, hess))
         return out, np.all(out <= tol[:, None], axis=0)
 
-    def _set_near_table(self, level: int, b: int, near: NDArray[np.bool_]) -> None:
-        mg, tables = self._g.shape[1], self._tables[level]
-        for kind, idx in enumerate((np.flatnonzero(near[:mg]), np.flatnonzero(near[mg:]))):
-            table = tables[kind]
-            if idx.size > table.shape[1]:
-                grown = np.full((table.shape[0], max(idx.size, 2 * table.shape[1])), (mg, self._r.shape[1])[kind],
-                                dtype=np.int64)
-                grown[:, : table.shape[1]] = table
-                tables[kind] = table = grown
-            table[b, : idx.size] = idx
-            tables[2][kind, b] = idx.size
-
     def _ensure(self, level: int, boxes: NDArray[np.int64]) -> None:
         lev = self._levels[level]
         touched = np.unique(boxes[boxes >= 0])
@@ -597,6 +615,33 @@ class FarField:
 
     # -- evaluation
 
+    def _locate(self, x: NDArray, y: NDArray, order: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``(level, box)`` ``(n,)`` each: the box a point is evaluated on (building it), or level -1.
+
+        From the top, a point goes down to a child box until its box has at most
+        ``stop_sources`` near sources (four times as many for ``order == 0``) or is a leaf, so
+        that regions with few sources (beyond the sources, where a BVP iterate may stray) are
+        served by large boxes.  Level -1: outside the lattice, or in a box kept exact.
+        """
+        n = x.shape[0]
+        stop = self.options.stop_sources * (4.0 if order == 0 else 1.0)
+        level = np.full(n, -1, dtype=np.int64)
+        box = np.full(n, -1, dtype=np.int64)
+        pending = np.flatnonzero(self._box_of(0, x, y) >= 0)
+        last = len(self._levels) - 1
+        for lv, lev in enumerate(self._levels):
+            if pending.size == 0:
+                break
+            bx = self._box_of(lv, x[pending], y[pending])
+            self._ensure(lv, bx)
+            ok = lev.status[bx] == 1
+            pending, bx = pending[ok], bx[ok]
+            done = (lev.count[0, bx] + lev.count[1, bx] <= stop) | (lv == last)
+            level[pending[done]] = lv
+            box[pending[done]] = bx[done]
+            pending = pending[~done]
+        return level, box
+
     def error_bounds(self, xy_m: NDArray[np.float64], order: int = 2) -> NDArray[np.float64]:
         """The proven bounds ``(3, n)`` (value, any gradient component, any Hessian component) at ``xy_m`` ``(2, n)``.
 
@@ -604,14 +649,11 @@ class FarField:
         0 where the field is summed exactly (outside the lattice, or a box kept exact);
         building the boxes the points fall in.
         """
-        level = self._value_level if order == 0 else len(self._levels) - 1
-        box = self._box_of(level, xy_m[0], xy_m[1])
-        self._ensure(level, box)
-        leaf = self._levels[level]
+        level, box = self._locate(xy_m[0], xy_m[1], order)
         out = np.zeros((3, box.size))
-        ok = box >= 0
-        ok[ok] = leaf.status[box[ok]] == 1
-        out[:, ok] = leaf.bounds[box[ok]].T
+        for lv in np.unique(level[level >= 0]):
+            at = level == lv
+            out[:, at] = self._levels[lv].bounds[box[at]].T
         return out
 
     def evaluate(self, x: NDArray, y: NDArray, order: int):
@@ -622,33 +664,40 @@ class FarField:
         ``(2, n)`` or ``None``, ``hess`` ``(2, 2, n)`` or ``None``, zero at the points not handled.
         """
         n = x.shape[0]
-        level = self._value_level if order == 0 else len(self._levels) - 1
-        box = self._box_of(level, x, y)
-        self._ensure(level, box)
-        leaf = self._levels[level]
-        near_g, near_r, counts = self._tables[level]
-        handled = box >= 0
-        handled[handled] = leaf.status[box[handled]] == 1
+        level, box = self._locate(x, y, order)
+        handled = level >= 0
         f = np.zeros(n)
         grad = np.zeros((2, n)) if order >= 1 else None
         hess = np.zeros((2, 2, n)) if order >= 2 else None
-        idx = np.flatnonzero(handled)
-        if idx.size == 0:
-            return handled, f, grad, hess
-        bsel = box[idx]
+        for lv in np.unique(level[handled]):
+            idx = np.flatnonzero(level == lv)
+            self._evaluate_level(int(lv), idx, box[idx], x, y, order, f, grad, hess)
+        return handled, f, grad, hess
+
+    def _evaluate_level(self, lv: int, idx: NDArray[np.int64], bsel: NDArray[np.int64], x: NDArray, y: NDArray,
+                        order: int, f: NDArray, grad: NDArray | None, hess: NDArray | None) -> None:
+        """Near sums plus interpolants at the points ``idx`` on boxes ``bsel`` of level ``lv``, into ``f``, ``grad``, ``hess``."""
+        lev = self._levels[lv]
         used = np.unique(bsel)
-        kg = int(counts[0, used].max())
-        kr = int(counts[1, used].max())
-        size = int(leaf.degree[used].max()) + 1
+        mg = self._g.shape[1]
+        for b in used[~lev.tabled[used]]:
+            # The near sources' parameters, tabled the first time the box serves a point.
+            near = self._near[(lv, int(b))]
+            lev.set_near(int(b), self._g[:, near[:mg]], self._r[:, near[mg:]])
+        par_g, par_r = lev.par  # (after the tabling, which may grow them)
+        kg = int(lev.count[0, used].max())
+        kr = int(lev.count[1, used].max())
+        size = int(lev.degree[used].max()) + 1
         step = max(1, _CHUNK_ELEMENTS // max(1, kg + kr, size * size // 8))
         for lo in range(0, idx.size, step):
             sel = idx[lo: lo + step]
             bs = bsel[lo: lo + step]
             xs, ys = x[sel], y[sel]
-            gp = self._gtab[near_g[bs, :kg]].transpose(2, 0, 1) if kg else self._gtab[:0].T
-            rp = self._rtab[near_r[bs, :kr]].transpose(2, 0, 1) if kr else self._rtab[:0].T
+            slots = lev.slot[bs]
+            gp = par_g[:, slots, :kg]
+            rp = par_r[:, slots, :kr]
             fn, gn, hn = radial_sums(xs, ys, gp, rp, order, self._unit_power)
-            ff, gf, hf = self._far_values(leaf, xs, ys, bs, size, order)
+            ff, gf, hf = self._far_values(lev, xs, ys, bs, size, order)
             f[sel] = fn + ff
             if grad is not None and gn is not None and gf is not None:
                 grad[0, sel] = gn[0] + gf[0]
@@ -657,7 +706,6 @@ class FarField:
                 hess[0, 0, sel] = hn[0] + hf[0]
                 hess[0, 1, sel] = hess[1, 0, sel] = hn[1] + hf[1]
                 hess[1, 1, sel] = hn[2] + hf[2]
-        return handled, f, grad, hess
 
     def _far_values(self, leaf: _Level, x: NDArray, y: NDArray, boxes: NDArray[np.int64], size: int, order: int):
         i, j = boxes // leaf.ny, boxes % leaf.ny
@@ -668,7 +716,7 @@ class FarField:
         m = tx.shape[0]
         bx = [v[:m] for v in both]
         by = [v[m:] for v in both]
-        c = leaf.coef[boxes, :size, :size]
+        c = leaf.coef[leaf.slot[boxes], :size, :size]
         a0 = np.einsum("njk,nk->nj", c, by[0])
         f = np.einsum("nj,nj->n", bx[0], a0)
         if order == 0:

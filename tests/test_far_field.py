@@ -107,7 +107,7 @@ def test_inside_a_box_the_derivatives_are_those_of_the_value(fields):
     corner = far._x0 + side * rng.integers(10, 20, (2, 40))
     xy = corner + side * rng.uniform(0.25, 0.75, (2, 40))
     h = 0.5  # metres, far below every source's width
-    f, g, hess = approx.derivatives(xy)
+    _, g, hess = approx.derivatives(xy)
     for axis in range(2):
         e = np.zeros((2, 1))
         e[axis] = h
