@@ -2,54 +2,77 @@
 
 The field ``F = sum_i f_i`` of :class:`gcsplan.threats.ThreatField` costs one evaluation of
 every source at every point: with thousands of sources the planner spends nearly all its time
-there.  Far from a point every source is smooth, so :class:`FarField` splits the sum by boxes:
+there.  Far from a point every source is smooth, so :class:`FarField` splits the sum by boxes.
 
-1. The plane around the sources is cut into a lattice of square boxes of side ``2 h``
-   (``box_m``).  A source is *near* a box when its centre lies in the ``(2 ring + 1)^2`` boxes
-   around it, *far* otherwise.
-2. At a point in box ``b`` the near sources are summed exactly (the same formulas as
-   :class:`~gcsplan.threats.ThreatField`), and the far ones are replaced by ``P_b``, the
-   tensor-product Chebyshev interpolant of degree ``p_b`` in each coordinate of their sum
-   ``G_b`` at the ``(p_b + 1)^2`` Chebyshev points (first kind) of the box, built the first
-   time a point falls in the box.
-3. ``p_b`` is the least degree (up to ``max_degree``) whose proven bound (below) meets the
-   tolerance; a box where none does, and every point outside the lattice, is summed exactly.
+The boxes.  A quadtree of square boxes over the sources' bounding box widened by ``margin``
+times its span on each side: the leaves of side ``box_m`` (by default the side that puts about
+``near_sources`` source centres in the ``(2 ring + 1)^2`` leaves around a leaf), each level up
+doubling the side, the top boxes about half the span.  On each level a source is *index-near*
+a box when its centre lies in the ``(2 ring + 1)^2`` boxes around it.
 
-The bound.  For a far source the distance to the box is at least ``2 ring h``, so ``f_i`` is
-analytic in each coordinate on a complex disc about every real point of the box:
+What a box holds (built the first time a point needs it, its parent first):
+
+* its *near* sources, summed exactly at the points it serves (the formulas of
+  :class:`~gcsplan.threats.ThreatField`, one source per column): the index-near ones, plus
+  the deferred ones below;
+* ``P_b``, the tensor Chebyshev interpolant of degree ``p_b`` (in each coordinate, at the
+  ``(p_b + 1)^2`` Chebyshev points of the first kind of the box) of everything else:
+  ``P_parent`` (a polynomial of degree ``<= p_b``, reproduced exactly) plus the box's *own*
+  sources, those near the parent but not near the box.  ``p_b`` is the least degree
+  ``>= p_parent`` whose proven bound (below) for the own sources meets this level's share of
+  the tolerance (up to ``max_degree``; a box where none does is summed exactly, and so are
+  its descendants and every point outside the lattice);
+* gaussians that are negligible on the whole box (value, gradient and every Hessian
+  component each under their share divided by the number of gaussians) are *dropped* there,
+  their bounds added to the box's; gaussians narrower than the box (``1/sqrt(max(beta,
+  gamma))`` below its side) and rationals closer in their own metric than an index-far
+  isotropic source can be (``B + C u^2 + D v^2 < max(C, D) (2 ring h)^2``, an elongated
+  source is narrow across its long axis even far away) are *deferred*: kept near, so they
+  are interpolated on smaller boxes, or summed exactly at the leaves.
+
+Where a point is evaluated.  From its top box down, a point stops at the first box with at most
+``stop_sources`` near sources (four times as many when only values are asked: the planner's
+global grid asks for values everywhere, derivatives only along paths), or at a leaf.  Regions
+with few sources, where a BVP iterate may stray, are served by large boxes.  The rule depends on
+the point alone, never on which boxes happen to be built: evaluations are deterministic.
+
+The bound.  For an own source the distance to the box is at least ``2 ring h`` (``h`` the
+box's half-side), so ``f_i`` is analytic in each coordinate on a complex disc about every real
+point of the box:
 
 * ``f = A Q^-N``, ``Q = B + C u^2 + D v^2`` (``u = x - x_i``, ``v = y - y_i``; every rational
   model): as a function of complex ``u`` at real ``v``, ``Q = C (u - i s)(u + i s)`` with
   ``s^2 = (B + D v^2) / C``, so on the disc of radius ``theta d`` about real ``u_0``
   (``d^2 = u_0^2 + s^2 = Q_0 / C``, ``0 < theta < 1``) ``|Q| >= (1 - theta)^2 Q_0`` and ``Q``
   stays off the branch cut ``(-inf, 0]``; Cauchy's estimate gives
-  ``|d^k Q^-M / du^k| <= k! (1 - theta)^-2M theta^-k Q_0^-M (C / Q_0)^(k/2)``, at
+  ``|d^k Q^-M / du^k| <= k! (1 - theta)^-2M theta^-k Q_0^-M (C / Q_0)^(k/2)``, taken at
   ``theta = k / (k + 2M)``.  ``d/dv`` and ``d^2/dv^2`` of ``f`` are sums of such terms
   (``M = N + 1, N + 2``) with coefficients bounded on the box.
 * ``f = alpha exp(-beta u^2) exp(-gamma v^2)`` (gaussian): separable;
   ``|d^k exp(-beta u^2)/du^k| <= k! r^-k max_{|z - u_0| <= r} exp(-beta Re z^2)`` for any
-  ``r > 0`` (the least over a few radii is taken), and the ``v`` factor's derivatives up to 2
-  are bounded directly.
+  ``r > 0`` (the least over four radii is taken), and the ``v`` factor's derivatives up to
+  order 2 are bounded directly.
 
-Summing these over the far sources bounds ``sup |d^k_x d^l_y G_b|`` on the box
-(``k = p+1 .. p+3``, ``l = 0 .. 2``, and with ``x``, ``y`` swapped).  The 1D Chebyshev
-interpolation error is ``e = g w`` with ``g(x) = G[x_0 .. x_p, x]`` (a divided difference,
-``|g^(j)| <= j! sup |G^(p+1+j)| / (p+1+j)!``) and ``w = 2^-p h^(p+1) T_{p+1}(x/h)``
-(``|w| <= 2^-p h^(p+1)``, ``|w'| <= 2^-p h^p (p+1)^2``,
-``|w''| <= 2^-p h^(p-1) (p+1)^2 ((p+1)^2 - 1) / 3``), which bounds ``e``, ``e'`` and ``e''``.
-In 2D ``G - I_x I_y G = (G - I_x G) + I_x (G - I_y G)``, and a derivative of order ``j`` of an
-interpolant in ``x`` is at most ``Lambda_p (p^2 / h)^j`` times its data (Lebesgue constant
-``Lambda_p <= 1 + (2/pi) log(p+1)``, then Markov's inequality); the smaller of the two orders of
-splitting is kept.  The result, per box, bounds ``|P_b - G_b|`` and every component of the
-gradient and Hessian errors over the whole box; the box is kept when the bounds are at most
-``eps``, ``eps / length_m`` and ``eps / length_m^2``, with ``eps = rtol * max_i peak(f_i)``.
-This bounds the approximation, not floating-point rounding (the exact sum rounds too, at a
-relative ``1e-16`` of ``sum_i |f_i|`` per addition).
+Summed over the own sources these bound ``sup |d^k_x d^l_y G|`` on the box (``k = p+1 ..
+p+3``, ``l = 0 .. 2``, and with ``x``, ``y`` swapped).  The 1D interpolation error is ``e = g w``
+with ``g(x) = G[x_0 .. x_p, x]`` (``|g^(j)| <= j! sup |G^(p+1+j)| / (p+1+j)!``, Hermite-Genocchi)
+and ``w = 2^-p h^(p+1) T_{p+1}(x/h)`` (``|w| <= 2^-p h^(p+1)``, ``|w'| <= 2^-p h^p (p+1)^2``,
+``|w''| <= 2^-p h^(p-1) (p+1)^2 ((p+1)^2 - 1) / 3``, Markov), which bounds ``e``, ``e'`` and
+``e''``.  In 2D ``G - I_x I_y G = (G - I_x G) + I_x (G - I_y G)``, and a derivative of order
+``j`` of an interpolant in ``x`` is at most ``Lambda_p (p^2 / h)^j`` times its data (Lebesgue
+constant ``Lambda_p <= 1 + (2/pi) log(p+1)``, Rivlin; then Markov's inequality); the smaller of
+the two orders of splitting is kept.  A box's bounds are its parent's plus its own plus its
+dropped gaussians'; each level gets ``1 / (2 levels)`` of the tolerance for its interpolation
+and as much for its dropped gaussians, so every box's bounds on ``|f~ - f|``, on each gradient
+component and each Hessian component are at most ``eps``, ``eps / length_m`` and
+``eps / length_m^2``, ``eps = rtol * max_i peak(f_i)`` (defaults ``1e-10`` and 10 m).  This
+bounds the approximation, not floating-point rounding (the exact sum rounds too, at about
+``1e-16`` of ``sum_i |f_i|`` per addition).
 
 Continuity.  Inside a box the field is the near sum plus a polynomial: smooth.  Across a box
-edge the near set and the interpolant change, so value, gradient and Hessian jump, by at most
-the sum of the two boxes' bounds (a jump of ``1e-10`` of the peak for the defaults, far below
-the BVP's tolerances and of the order of the exact sum's own rounding).
+edge (or where a point's box changes level) the near set and the interpolant change, so value,
+gradient and Hessian jump, by at most the sum of the two boxes' bounds: ``2e-10`` of the peak
+rate at the defaults, far below the BVP's tolerances, about the exact sum's own rounding.
 
 Points ``(2, n)`` metres, rates per second, gradients ``(2, n)``, Hessians ``(2, 2, n)``.
 """

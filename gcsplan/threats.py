@@ -484,13 +484,6 @@ class ThreatField:
             y = xy[1, sl]
             self._add_gaussian(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
             self._add_rational(x, y, order, f[sl], None if grad is None else grad[:, sl], None if hess is None else hess[:, :, sl])
-        for spline in self._splines:
-            fs, gs, hs = spline.evaluate(xy, order)
-            f += fs
-            if grad is not None and gs is not None:
-                grad += gs
-            if hess is not None and hs is not None:
-                hess += hs
         return f, grad, hess
 
     def _add_gaussian(self, x, y, order, f, grad, hess) -> None:
