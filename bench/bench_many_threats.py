@@ -80,7 +80,7 @@ def _one(n: int, mode: str, plan: bool) -> dict:
     out["far_field"] = bool(field._far)
     if plan:
         field = _field(n, mode)  # fresh: the plan builds its own boxes
-        problem = PlanningProblem(threats=field, start_m=list(_START), goal_m=list(_GOAL), speed_range_m_s=(15.0, 25.0),
+        problem = PlanningProblem(threats=field, start_m=np.array(_START), goal_m=np.array(_GOAL), speed_range_m_s=(15.0, 25.0),
                                   time_range_s=(0.0, 1e9), max_length_m=_LENGTH)
         t = time.perf_counter()
         result = plan_path(problem, PlannerOptions(sweep_points=0))
@@ -102,7 +102,7 @@ def _run(n: int, mode: str, plan: bool = True) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="stop at 1000 threats")
-    ap.add_argument("--exact-max", type=int, default=1000, help="run the exact plan up to this many threats")
+    ap.add_argument("--exact-max", type=int, default=2000, help="run the exact plan up to this many threats")
     ap.add_argument("--crossover", action="store_true", help="plan times exact vs the method forced on, 100 .. 1000 threats")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="auto", help=argparse.SUPPRESS)

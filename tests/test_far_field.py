@@ -3,6 +3,8 @@ continuous to within them, small fields keep the exact path, and a plan does not
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -172,7 +174,7 @@ def test_options_are_validated_with_the_name_and_value():
     with pytest.raises(ValueError, match=r"far_field: ring: must be in 1 .. 8, got 0"):
         FarFieldOptions(ring=0)
     with pytest.raises(TypeError, match=r"far_field: expected None, a bool or FarFieldOptions, got str"):
-        ThreatField(mixed_sources(3, 1), far_field="yes")  # type: ignore[arg-type]
+        ThreatField(mixed_sources(3, 1), far_field="yes")
 
 
 def test_a_plan_on_hundreds_of_threats_is_the_exact_fields_plan():
@@ -186,3 +188,45 @@ def test_a_plan_on_hundreds_of_threats_is_the_exact_fields_plan():
     exact, approx = plans
     assert abs(approx.line_integral - exact.line_integral) <= 1e-6 * exact.line_integral
     assert np.max(np.abs(np.asarray(approx.path_m) - np.asarray(exact.path_m))) < 1.0  # metres
+
+
+def test_chebyshev_pieces_against_numpy():
+    from gcsplan.chebyshev_bounds import chebyshev_basis, chebyshev_nodes, chebyshev_transform
+
+    p = 9
+    t = chebyshev_nodes(p)
+    rng = np.random.default_rng(2)
+    values = rng.normal(size=(p + 1, p + 1))
+    w = chebyshev_transform(p)
+    coef = w @ values @ w.T
+    # The interpolant reproduces the node values, and is numpy's chebval2d of the coefficients.
+    np.testing.assert_allclose(np.polynomial.chebyshev.chebgrid2d(t, t, coef), values, atol=1e-12)
+    s = rng.uniform(-1.0, 1.0, 50)
+    basis = chebyshev_basis(s, p + 1, 2)
+    for order in range(3):
+        for k in range(p + 1):
+            c = np.zeros(k + 1)
+            c[k] = 1.0
+            ref = np.polynomial.chebyshev.chebval(s, np.polynomial.chebyshev.chebder(c, order) if order else c)
+            np.testing.assert_allclose(basis[order][:, k], ref, atol=1e-9 * max(1.0, k ** (2 * order)))
+
+
+def test_derivative_bounds_hold_for_one_far_source_of_each_kind():
+    from gcsplan.chebyshev_bounds import gaussian_derivative_bounds, rational_derivative_bounds
+
+    # d^k/du^k of 1 / (1 + u^2 + v^2) and exp(-u^2 - v^2) at v = 0 by numpy's polynomial algebra
+    # (exact derivatives of the Taylor-free closed forms are checked at sample points), k = 1 .. 6.
+    u = np.linspace(4.0, 6.0, 41)
+    k = np.arange(1, 7)
+    one = np.ones(1)
+    rb = rational_derivative_bounds(k, 4.0 * one, 0.0 * one, 0.0 * one, one, one, one, one, one)
+    gb = gaussian_derivative_bounds(k, 4.0 * one, 0.0 * one, 0.0 * one, one, one, one)
+    h = 1e-2
+    for i, kk in enumerate(k):
+        # k-th derivative by the k-th central difference (accurate to ~h^2 relative here).
+        stencil = np.array([(-1) ** j * math.comb(kk, j) for j in range(kk + 1)], dtype=float)
+        offsets = (kk / 2.0 - np.arange(kk + 1)) * h
+        rational = sum(c / (1.0 + (u + o) ** 2) for c, o in zip(stencil, offsets, strict=True)) / h**kk
+        gauss = sum(c * np.exp(-((u + o) ** 2)) for c, o in zip(stencil, offsets, strict=True)) / h**kk
+        assert np.abs(rational).max() <= rb[0, i]
+        assert np.abs(gauss).max() <= gb[0, i]
