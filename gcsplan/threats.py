@@ -405,7 +405,7 @@ class ThreatField:
 
     def scaled(self, factor: float) -> ThreatField:
         """The field with every length multiplied by ``factor`` (see each threat's ``scaled``)."""
-        return ThreatField(tuple(s.scaled(factor) for s in self.sources))
+        return ThreatField(tuple(s.scaled(factor) for s in self.sources), far_field=self.far_field)
 
     def value(self, xy_m: ArrayLike) -> NDArray[np.float64]:
         """Hazard rate f (per second) at points ``xy_m`` of shape ``(2, n)``; returns ``(n,)``."""
@@ -441,7 +441,7 @@ class ThreatField:
         instead of its planning field.  Returns ``(n,)``.
         """
         xy = np.asarray(xy_m, dtype=float)
-        radial = ThreatField(tuple(s for s in self.sources if not isinstance(s, _site_type())))
+        radial = ThreatField(tuple(s for s in self.sources if not isinstance(s, _site_type())), far_field=self.far_field)
         out = radial.value(xy)
         for site in self._sites:
             out += site.rate_at(xy, z_amsl_m)
