@@ -293,6 +293,7 @@ class FarField:
         "_levels",
         "_near",
         "_r",
+        "_routes",
         "_transforms",
         "_unit_power",
         "_width",
@@ -332,7 +333,11 @@ class FarField:
             _Level(top / 2**lev, n_top * 2**lev, n_top * 2**lev, sx, sy, self._x0, self._y0, cap)
             for lev in range(depth + 1)
         ]
-        # The near sources of the built boxes above the leaves, for their children.
+        # Per leaf box, the (level, box) its points are evaluated on, for values alone and for
+        # derivatives; -2: not yet known.
+        nl = self._levels[-1].nx * self._levels[-1].ny
+        self._routes = [(np.full(nl, -2, dtype=np.int64), np.full(nl, -2, dtype=np.int64)) for _ in range(2)]
+        # The near sources of the built boxes, for their children and for tabling.
         self._near: dict[tuple[int, int], NDArray[np.bool_]] = {}
         # A gaussian is interpolated only on boxes no wider than its narrowest width (metres): on wider
         # ones its interpolant needs degrees beyond ``max_degree``.
@@ -526,13 +531,34 @@ class FarField:
         From the top, a point goes down to a child box until its box has at most
         ``stop_sources`` near sources (four times as many for ``order == 0``) or is a leaf, so
         that regions with few sources (beyond the sources, where a BVP iterate may stray) are
-        served by large boxes.  Level -1: outside the lattice, or in a box kept exact.
+        served by large boxes.  Level -1: outside the lattice, or in a box kept exact.  The
+        route depends on the point's leaf alone and is kept per leaf.
         """
+        n = x.shape[0]
+        last = len(self._levels) - 1
+        leaf = self._box_of(last, x, y)
+        level = np.full(n, -1, dtype=np.int64)
+        box = np.full(n, -1, dtype=np.int64)
+        inside = np.flatnonzero(leaf >= 0)
+        route_level, route_box = self._routes[0 if order == 0 else 1]
+        lb = leaf[inside]
+        unknown = route_level[lb] == -2
+        if unknown.any():
+            new = inside[unknown]
+            lv_new, b_new = self._descend(x[new], y[new], order)
+            route_level[leaf[new]] = lv_new
+            route_box[leaf[new]] = b_new
+        level[inside] = route_level[lb]
+        box[inside] = route_box[lb]
+        return level, box
+
+    def _descend(self, x: NDArray, y: NDArray, order: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """:meth:`_locate`'s descent for points inside the lattice."""
         n = x.shape[0]
         stop = self.options.stop_sources * (4.0 if order == 0 else 1.0)
         level = np.full(n, -1, dtype=np.int64)
         box = np.full(n, -1, dtype=np.int64)
-        pending = np.flatnonzero(self._box_of(0, x, y) >= 0)
+        pending = np.arange(n)
         last = len(self._levels) - 1
         for lv, lev in enumerate(self._levels):
             if pending.size == 0:
