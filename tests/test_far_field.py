@@ -230,3 +230,23 @@ def test_derivative_bounds_hold_for_one_far_source_of_each_kind():
         gauss = sum(c * np.exp(-((u + o) ** 2)) for c, o in zip(stencil, offsets, strict=True)) / h**kk
         assert np.abs(rational).max() <= rb[0, i]
         assert np.abs(gauss).max() <= gb[0, i]
+
+
+def test_a_site_adds_its_spline_once_to_the_far_field_sum():
+    from gcsplan.site_threat import RadarLaw, SiteThreat
+
+    x = np.arange(-1000.0, SIDE_M + 1001.0, 60.0)
+    gx, gy = np.meshgrid(x, x)
+    heights = 100.0 + 150.0 * np.exp(-((gx - 5000.0) ** 2 + (gy - 4000.0) ** 2) / (2 * 600.0**2))
+    site = SiteThreat(x_m=5000.0, y_m=2500.0, law=RadarLaw(a=0.5, r0_m=1500.0), sensor_height_m=10.0,
+                      target_height_m=60.0, max_range_m=4000.0, grid_x_m=x, grid_y_m=x, grid_heights_m=heights)
+    radial = mixed_sources(FAR_FIELD_MIN_SOURCES, 6)
+    xy = np.random.default_rng(3).uniform(0.0, SIDE_M, (2, 800))
+    with_site = ThreatField((site, *radial))
+    assert with_site._far_field() is not None
+    spline = ThreatField((site,)).derivatives(xy)
+    alone = ThreatField(radial, far_field=True)
+    assert np.abs(spline[0]).max() > 0.1  # the site is seen somewhere
+    for got, rad, sp in zip(_components(with_site.derivatives(xy)), _components(alone.derivatives(xy)),
+                            _components(spline), strict=True):
+        assert np.all(np.abs(got - (rad + sp)) <= 1e-13 * np.abs(rad).max())
