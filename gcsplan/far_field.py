@@ -31,10 +31,13 @@ What a box holds (built the first time a point needs it, its parent first):
   are interpolated on smaller boxes, or summed exactly at the leaves.
 
 Where a point is evaluated.  From its top box down, a point stops at the first box with at most
-``stop_sources`` near sources (four times as many when only values are asked: the planner's
-global grid asks for values everywhere, derivatives only along paths), or at a leaf.  Regions
-with few sources, where a BVP iterate may stray, are served by large boxes.  The rule depends on
-the point alone, never on which boxes happen to be built: evaluations are deterministic.
+``stop_sources`` near sources, or at a leaf.  Regions with few sources, where a BVP iterate may
+stray, are served by large boxes.  The rule depends on the point alone, never on which boxes
+happen to be built (evaluations are deterministic), nor on the derivatives asked for: a value is
+the value of the same function whose gradient and Hessian are returned.  (Serving values alone
+from larger boxes, as tried, is within the bounds but not consistent with the derivatives to the
+last bits, and measured on the 2000-threat bench field it turned the planner to a local optimum
+13 % worse in three configurations of four; with one rule for all orders all gave the optimum.)
 
 The bound.  For an own source the distance to the box is at least ``2 ring h`` (``h`` the
 box's half-side), so ``f_i`` is analytic in each coordinate on a complex disc about every real
@@ -111,8 +114,8 @@ class FarFieldOptions:
     sources around a box on each side; ``max_degree``: the largest Chebyshev degree tried;
     ``margin``: the lattice covers the sources' bounding box widened by this fraction of its
     size on each side (points beyond are summed exactly); ``stop_sources``: a point is
-    evaluated on the largest box around it with at most this many near sources (four times as
-    many for values alone), the smallest boxes being of side ``box_m``.
+    evaluated on the largest box around it with at most this many near sources, the smallest
+    boxes being of side ``box_m``.
     """
 
     rtol: float = 1e-10
@@ -152,42 +155,57 @@ def radial_sums(x: NDArray, y: NDArray, gauss: NDArray, rational: NDArray, order
     f = np.zeros(n)
     g = [np.zeros(n), np.zeros(n)] if order >= 1 else None
     h = [np.zeros(n), np.zeros(n), np.zeros(n)] if order >= 2 else None
+
+    def dot(u: NDArray, v: NDArray) -> NDArray:  # sum over the last axis of u * v, in one pass
+        return np.einsum("...k,...k->...", u, np.broadcast_to(v, u.shape))
+
     if gauss.shape[-1]:
         xi, yi, a, c, d = gauss
         dx = x[:, None] - xi
         dy = y[:, None] - yi
-        ae = a * np.exp(-(c * dx * dx + d * dy * dy))
-        f += ae.sum(-1)
+        cdx = c * dx
+        ddy = d * dy
+        e = cdx * dx
+        e += ddy * dy
+        np.negative(e, out=e)
+        np.exp(e, out=e)
+        e *= a  # alpha exp(-(beta dx^2 + gamma dy^2)); df/dx = -2 beta dx e, d2f/dx2 = (4 (beta dx)^2 - 2 beta) e
+        f += e.sum(-1)
         if g is not None:
-            tx = -2.0 * c * dx
-            ty = -2.0 * d * dy
-            ex = ae * tx
-            g[0] += ex.sum(-1)
-            g[1] += (ae * ty).sum(-1)
+            g[0] -= 2.0 * dot(e, cdx)
+            g[1] -= 2.0 * dot(e, ddy)
             if h is not None:
-                h[0] += (ex * tx - 2.0 * c * ae).sum(-1)
-                h[1] += (ex * ty).sum(-1)
-                h[2] += (ae * (ty * ty - 2.0 * d)).sum(-1)
+                ex = e * cdx
+                h[0] += 4.0 * dot(ex, cdx) - 2.0 * dot(e, c)
+                h[1] += 4.0 * dot(ex, ddy)
+                h[2] += 4.0 * dot(e * ddy, ddy) - 2.0 * dot(e, d)
     if rational.shape[-1]:
         xi, yi, a, b, c, d, p = rational
         dx = x[:, None] - xi
         dy = y[:, None] - yi
-        q = b + c * dx * dx + d * dy * dy
-        inv = 1.0 / q
+        cdx = c * dx
+        ddy = d * dy
+        q = cdx * dx
+        q += ddy * dy
+        q += b
+        inv = np.reciprocal(q)
         w = a * (inv if unit_power else np.power(q, -p))
         f += w.sum(-1)
         if g is not None:
+            # With r = N w / q: df/dx = -2 C dx r, d2f/dx2 = 4 (N + 1) (C dx)^2 r / q - 2 C r,
+            # d2f/dxdy = 4 (N + 1) C dx D dy r / q.
             r = w * inv
-            rx = (-2.0 * p * c) * dx * r
-            ry = (-2.0 * p * d) * dy * r
-            g[0] += rx.sum(-1)
-            g[1] += ry.sum(-1)
+            if not unit_power:
+                r *= p
+            g[0] -= 2.0 * dot(r, cdx)
+            g[1] -= 2.0 * dot(r, ddy)
             if h is not None:
-                # d2/dx2 = -2 p c r + 4 p (p+1) c^2 dx^2 r / q; d2/dxdy = 4 p (p+1) c d dx dy r / q.
-                k = (p + 1.0) * inv
-                h[0] += (rx * (-2.0 * c) * dx * k - 2.0 * p * c * r).sum(-1)
-                h[1] += (rx * (-2.0 * d) * dy * k).sum(-1)
-                h[2] += (ry * (-2.0 * d) * dy * k - 2.0 * p * d * r).sum(-1)
+                t = r * inv
+                t *= 2.0 if unit_power else p + 1.0
+                tx = t * cdx
+                h[0] += 4.0 * dot(tx, cdx) - 2.0 * dot(r, c)
+                h[1] += 4.0 * dot(tx, ddy)
+                h[2] += 4.0 * dot(t * ddy, ddy) - 2.0 * dot(r, d)
     return f, g, h
 
 
@@ -333,10 +351,9 @@ class FarField:
             _Level(top / 2**lev, n_top * 2**lev, n_top * 2**lev, sx, sy, self._x0, self._y0, cap)
             for lev in range(depth + 1)
         ]
-        # Per leaf box, the (level, box) its points are evaluated on, for values alone and for
-        # derivatives; -2: not yet known.
+        # Per leaf box, the (level, box) its points are evaluated on; -2: not yet known.
         nl = self._levels[-1].nx * self._levels[-1].ny
-        self._routes = [(np.full(nl, -2, dtype=np.int64), np.full(nl, -2, dtype=np.int64)) for _ in range(2)]
+        self._routes = (np.full(nl, -2, dtype=np.int64), np.full(nl, -2, dtype=np.int64))
         # The near sources of the built boxes, for their children and for tabling.
         self._near: dict[tuple[int, int], NDArray[np.bool_]] = {}
         # A gaussian is interpolated only on boxes no wider than its narrowest width (metres): on wider
@@ -525,11 +542,11 @@ class FarField:
 
     # -- evaluation
 
-    def _locate(self, x: NDArray, y: NDArray, order: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def _locate(self, x: NDArray, y: NDArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """``(level, box)`` ``(n,)`` each: the box a point is evaluated on (building it), or level -1.
 
         From the top, a point goes down to a child box until its box has at most
-        ``stop_sources`` near sources (four times as many for ``order == 0``) or is a leaf, so
+        ``stop_sources`` near sources or is a leaf, so
         that regions with few sources (beyond the sources, where a BVP iterate may stray) are
         served by large boxes.  Level -1: outside the lattice, or in a box kept exact.  The
         route depends on the point's leaf alone and is kept per leaf.
@@ -540,22 +557,22 @@ class FarField:
         level = np.full(n, -1, dtype=np.int64)
         box = np.full(n, -1, dtype=np.int64)
         inside = np.flatnonzero(leaf >= 0)
-        route_level, route_box = self._routes[0 if order == 0 else 1]
+        route_level, route_box = self._routes
         lb = leaf[inside]
         unknown = route_level[lb] == -2
         if unknown.any():
             new = inside[unknown]
-            lv_new, b_new = self._descend(x[new], y[new], order)
+            lv_new, b_new = self._descend(x[new], y[new])
             route_level[leaf[new]] = lv_new
             route_box[leaf[new]] = b_new
         level[inside] = route_level[lb]
         box[inside] = route_box[lb]
         return level, box
 
-    def _descend(self, x: NDArray, y: NDArray, order: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    def _descend(self, x: NDArray, y: NDArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """:meth:`_locate`'s descent for points inside the lattice."""
         n = x.shape[0]
-        stop = self.options.stop_sources * (4.0 if order == 0 else 1.0)
+        stop = self.options.stop_sources
         level = np.full(n, -1, dtype=np.int64)
         box = np.full(n, -1, dtype=np.int64)
         pending = np.arange(n)
@@ -573,14 +590,13 @@ class FarField:
             pending = pending[~done]
         return level, box
 
-    def error_bounds(self, xy_m: NDArray[np.float64], order: int = 2) -> NDArray[np.float64]:
+    def error_bounds(self, xy_m: NDArray[np.float64]) -> NDArray[np.float64]:
         """The proven bounds ``(3, n)`` (value, any gradient component, any Hessian component) at ``xy_m`` ``(2, n)``.
 
-        For an evaluation of derivative order ``order`` (values alone come from larger boxes);
         0 where the field is summed exactly (outside the lattice, or a box kept exact);
         building the boxes the points fall in.
         """
-        level, box = self._locate(xy_m[0], xy_m[1], order)
+        level, box = self._locate(xy_m[0], xy_m[1])
         out = np.zeros((3, box.size))
         for lv in np.unique(level[level >= 0]):
             at = level == lv
@@ -595,7 +611,7 @@ class FarField:
         ``(2, n)`` or ``None``, ``hess`` ``(2, 2, n)`` or ``None``, zero at the points not handled.
         """
         n = x.shape[0]
-        level, box = self._locate(x, y, order)
+        level, box = self._locate(x, y)
         handled = level >= 0
         f = np.zeros(n)
         grad = np.zeros((2, n)) if order >= 1 else None

@@ -89,15 +89,14 @@ def test_error_bounds_hold_at_random_points_for_every_model(fields):
     assert bounds[0].max() <= eps and bounds[1].max() <= eps / ell and bounds[2].max() <= eps / ell**2
 
 
-def test_values_alone_come_from_the_coarser_boxes_within_their_bounds(fields):
+def test_values_alone_are_the_values_of_the_derivative_evaluation(fields):
+    # One function whatever the order asked (the planner compares values from both).
     exact, approx = fields
-    xy = np.random.default_rng(12).uniform(0.0, SIDE_M, (2, 2000))
-    bounds = _far(approx).error_bounds(xy, order=0)
-    err = np.abs(approx.value(xy) - exact.value(xy))
-    assert np.all(err <= bounds[0] + 1e-13 * exact.value(xy).max())
-    # and agree with the value the derivative evaluation gives, to the sum of both bounds
-    both = bounds[0] + _far(approx).error_bounds(xy)[0]
-    assert np.all(np.abs(approx.value(xy) - approx.derivatives(xy)[0]) <= both + 1e-13 * exact.value(xy).max())
+    xy = np.random.default_rng(12).uniform(-0.2 * SIDE_M, 1.2 * SIDE_M, (2, 2000))
+    f = approx.value(xy)
+    assert np.array_equal(f, approx.value_and_gradient(xy)[0])
+    assert np.array_equal(f, approx.derivatives(xy)[0])
+    assert np.all(np.abs(f - exact.value(xy)) <= _far(approx).error_bounds(xy)[0] + 1e-13 * exact.value(xy).max())
 
 
 def test_inside_a_box_the_derivatives_are_those_of_the_value(fields):
