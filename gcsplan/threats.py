@@ -317,9 +317,9 @@ _CHUNK_ELEMENTS = 1 << 14
 #: From this many radial sources on, a field evaluates them by :class:`~gcsplan.far_field.FarField`
 #: (exact near sums plus bounded Chebyshev far fields) unless told otherwise (``far_field=False``).
 #: Measured (bench/bench_many_threats.py --crossover, plan_path on random 20 km fields): the
-#: method takes 2.3x the exact time at 100 threats, 1.5x at 200, the same at 400, 0.6x at 700
-#: and 0.5x at 1000.
-FAR_FIELD_MIN_SOURCES = 500
+#: method takes 2.1x the exact time at 100 threats, 1.2x at 200, 0.8x at 400, 0.5x at 700 and
+#: 0.4x at 1000.
+FAR_FIELD_MIN_SOURCES = 300
 
 
 @dataclass(frozen=True, slots=True, eq=False)
