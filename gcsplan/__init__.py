@@ -104,7 +104,9 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         planning_window_m,
         seed_terrain,
     )
+    from .far_field import FarField, FarFieldOptions
     from .threats import (
+        FAR_FIELD_MIN_SOURCES,
         GaussianThreat,
         ModifiedRationalThreat,
         RationalSmoothThreat,
@@ -223,6 +225,9 @@ _LAZY: dict[str, str] = {
     "Threat": ".threats",
     "ThreatField": ".threats",
     "ThreatModel": ".threats",
+    "FAR_FIELD_MIN_SOURCES": ".threats",
+    "FarField": ".far_field",
+    "FarFieldOptions": ".far_field",
     # geofence
     "FenceCircle": ".geofence",
     "FencePolygon": ".geofence",
@@ -296,6 +301,9 @@ __all__ = [
     "RationalSmoothThreat",
     "Threat",
     "ThreatField",
+    "FAR_FIELD_MIN_SOURCES",
+    "FarField",
+    "FarFieldOptions",
     # terrain
     "Terrain",
     "FunctionTerrain",

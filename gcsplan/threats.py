@@ -333,7 +333,7 @@ class ThreatField:
     ``far_field``: how the radial sources are summed.  ``None`` (default): exactly below
     :data:`FAR_FIELD_MIN_SOURCES` radial sources, else by :class:`~gcsplan.far_field.FarField`
     with its default options (value within ``1e-10`` of the largest source peak, gradient and
-    Hessian within that over 100 m and (100 m)^2, proven: see :mod:`gcsplan.far_field`);
+    Hessian within that over 10 m and (10 m)^2, proven: see :mod:`gcsplan.far_field`);
     ``False``: always exactly; ``True`` or a :class:`~gcsplan.far_field.FarFieldOptions`: by
     :class:`~gcsplan.far_field.FarField` whatever the number of sources.
     """
