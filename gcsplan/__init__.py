@@ -42,6 +42,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         limits_from_parm_file,
         read_parm_file,
     )
+    from .far_field import FarField, FarFieldOptions
     from .feasibility import AltitudeLimits, LimitChange, SpeedSearch, fastest_flyable_speed, limit_changes
     from .flown_clearance import FlownClearance, hold_flown_clearance, predict_flown_clearance
     from .geo import LocalFrame, geodesic_distance_m
@@ -104,7 +105,6 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         planning_window_m,
         seed_terrain,
     )
-    from .far_field import FarField, FarFieldOptions
     from .threats import (
         FAR_FIELD_MIN_SOURCES,
         GaussianThreat,
