@@ -66,7 +66,9 @@ class GridGraph:
 
     ``x`` ``(nx,)``, ``y`` ``(ny,)`` node coordinates (metres); node ``k = i * ny + j`` is
     ``(x[i], y[j])``; ``tails``, ``heads`` ``(E,)`` node indices; ``lengths_m`` ``(E,)``;
-    ``mean_rate`` ``(E,)`` the Simpson mean of f along the edge (per second).  Read-only arrays.
+    ``mean_rate`` ``(E,)`` the Simpson mean of f along the edge (per second); ``tail_xy_m``,
+    ``head_xy_m`` ``(2, E)`` the edges' end points (metres, ``node_xy`` of ``tails`` and ``heads``,
+    kept for the homotopy cuts).  Read-only arrays.
     """
 
     box: Box
@@ -76,6 +78,8 @@ class GridGraph:
     heads: NDArray[np.int64]
     lengths_m: NDArray[np.float64]
     mean_rate: NDArray[np.float64]
+    tail_xy_m: NDArray[np.float64]
+    head_xy_m: NDArray[np.float64]
 
     @property
     def node_count(self) -> int:
@@ -114,9 +118,10 @@ def build_grid_graph(field: ThreatField, box: Box, cells: int) -> GridGraph:
     mid_f = field.value(0.5 * (pt + ph))
     mean_rate = (node_f[t] + 4.0 * mid_f + node_f[hd]) / 6.0
     lengths = np.hypot(*(ph - pt))
-    for a in (x, y, t, hd, lengths, mean_rate):
+    for a in (x, y, t, hd, lengths, mean_rate, pt, ph):
         a.setflags(write=False)
-    return GridGraph(box=box, x=x, y=y, tails=t, heads=hd, lengths_m=lengths, mean_rate=mean_rate)
+    return GridGraph(box=box, x=x, y=y, tails=t, heads=hd, lengths_m=lengths, mean_rate=mean_rate,
+                     tail_xy_m=pt, head_xy_m=ph)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -181,7 +186,10 @@ class _Search:
     def path_and_cost(self, multiplier: float) -> tuple[GridPath | None, float, float]:
         """The geodesic at ``multiplier`` (``None``: B unreachable), its length along the grid (m,
         from node A' to node B') and its grid cost ``∫ (f + multiplier) dl`` there."""
-        self.matrix.data = self.rate_lengths + multiplier * self.lengths
+        # Written in place (the same sums: rate_lengths + multiplier * lengths).
+        data = self.matrix.data
+        np.multiply(self.lengths, multiplier, out=data)
+        data += self.rate_lengths
         # scipy-stubs type ``indices`` as an N-d array only; a scalar index (scipy documents
         # "array_like or int") gives 1-d distances and predecessors.
         dist, pred = dijkstra(self.matrix, indices=self.src, return_predecessors=True)  # type: ignore[call-overload]
@@ -374,8 +382,7 @@ def cut_edges(graph: GridGraph, origin_m: NDArray[np.float64], direction: NDArra
     span = max(graph.box[1] - graph.box[0], graph.box[3] - graph.box[2])
     p = np.asarray(origin_m, float)
     q = p + 4.0 * span * np.asarray(direction, float) / float(np.hypot(*direction))
-    a = graph.node_xy(graph.tails)
-    b = graph.node_xy(graph.heads)
+    a, b = graph.tail_xy_m, graph.head_xy_m
 
     def orient(u, v, w):
         return (v[0] - u[0]) * (w[1] - u[1]) - (v[1] - u[1]) * (w[0] - u[0])
