@@ -378,9 +378,10 @@ def test_python_m_gcsplan_signalled_while_it_writes_leaves_all_or_nothing(tmp_pa
     else:  # rendering the plots takes ~1 s: nearly always here
         # Or killed by SIGINT itself, which a shell reports as the same 130: measured from a fresh
         # non-editable install (CI's), about 1 run in 5 printed the one line, returned 130 from main
-        # and ignored further signals, and the process still ended by SIGINT.  CPython re-raises
-        # SIGINT at exit once a KeyboardInterrupt has passed through code it ran by its PyRun_*
-        # entry points (its "unhandled KeyboardInterrupt" flag), even when the program caught it.
+        # and ignored further signals, and the process still ended by SIGINT: CPython's exit path
+        # re-raises SIGINT when its "unhandled KeyboardInterrupt" flag is set (bpo-1054041); which
+        # code set it although gcsplan caught the interrupt was not found (a suspect: code run by
+        # the PyRun_* entry points, whose KeyboardInterrupt sets the flag even when caught later).
         allowed = {status, -signal.SIGINT} if signum == signal.SIGINT else {status}
         assert proc.returncode in allowed and err.count("\n") == 1, (proc.returncode, err)
         assert not out.exists() or set(FILES_WITH_PLOTS) <= {p.name for p in out.iterdir()}
