@@ -37,12 +37,10 @@ def test_the_multiplier_is_the_least_one_whose_geodesic_meets_the_bound(bound_m:
     assert below is not None and below.length_m > bound_m
 
 
-def test_the_search_stops_when_the_bracket_paths_are_neighbours(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With 60 steps allowed, the crossing of the bracket's cost lines ends the search far sooner
-    (bisection would use all 60)."""
+def _searches_counted(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The multipliers of every grid search (one Dijkstra run each) from now on, in order."""
     from gcsplan.planner import globalinit
 
-    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
     runs: list[float] = []
     original = globalinit._Search.path_and_cost
 
@@ -51,6 +49,15 @@ def test_the_search_stops_when_the_bracket_paths_are_neighbours(monkeypatch: pyt
         return original(self, multiplier)
 
     monkeypatch.setattr(globalinit._Search, "path_and_cost", counted)
+    return runs
+
+
+def test_the_search_stops_when_the_bracket_paths_are_neighbours(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With 60 steps allowed, the crossing of the bracket's cost lines ends the search far sooner
+    (bisection would use all 60)."""
+
+    graph = build_grid_graph(_field(), reachable_box(A, B, 13.0), 60)
+    runs = _searches_counted(monkeypatch)
     found = length_constrained_grid_path(graph, A, B, 10.8, iterations=60)
     assert found is not None
     assert len(runs) < 30
@@ -94,14 +101,7 @@ def test_a_search_gives_up_once_a_too_long_geodesic_costs_more_than_the_limit(mo
     full, _over = globalinit._bracketed_grid_paths(graph, A, B, 10.4, None, 60, None)
     free = grid_shortest_path(graph, A, B, 0.0)
     assert full is not None and free is not None and free.line_integral < full.line_integral
-    runs: list[float] = []
-    original = globalinit._Search.path_and_cost
-
-    def counted(self: globalinit._Search, multiplier: float) -> tuple[object, float, float]:
-        runs.append(multiplier)
-        return original(self, multiplier)
-
-    monkeypatch.setattr(globalinit._Search, "path_and_cost", counted)
+    runs = _searches_counted(monkeypatch)
     globalinit._bracketed_grid_paths(graph, A, B, 10.4, None, 60, None)
     every = len(runs)
     outcomes = []
