@@ -59,7 +59,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import simpson
 
 from ..errors import InfeasibleError, PlanningError
 from ..threats import FINEST_SIMPSON_SAMPLES
@@ -402,6 +401,11 @@ class _Context:
     hi: float
 
 
+def _simpson_uniform(values: NDArray[np.float64], step: float) -> float:
+    """Composite Simpson's rule of ``values`` ``(n,)`` (``n`` odd) sampled every ``step``."""
+    return step / 3.0 * float(values[0] + values[-1] + 4.0 * np.sum(values[1:-1:2]) + 2.0 * np.sum(values[2:-1:2]))
+
+
 def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
     """Figures and convergence verdict of one ``solve_bvp`` outcome."""
     problem, opts = ctx.problem, ctx.options
@@ -412,7 +416,7 @@ def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
     n = 2 * max(2000, 4 * sol.s.size) + 1
     s = np.linspace(0.0, 1.0, n)
     xy = sol.path_m(s)
-    product = float(length * simpson(problem.threats.value(xy), x=s))
+    product = float(length * _simpson_uniform(problem.threats.value(xy), 1.0 / (n - 1)))
     miss = float(np.hypot(*(xy[:, -1] - problem.goal_m)))
     reasons = []
     if sol.status != 0:
