@@ -51,7 +51,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from ..threats import ThreatField
 from .newton import Evaluation, newton_minimise
@@ -390,6 +389,9 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
             success = done
             newton = done
         if not done:
+            # imported here: scipy.optimize costs ~0.1 s of a process's start and is rarely needed
+            from scipy.optimize import minimize
+
             res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
                            options={"maxiter": max_iterations, "maxcor": 20, "ftol": ftol, "gtol": 1e-7})
             u = res.x
