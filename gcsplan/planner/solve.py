@@ -47,8 +47,9 @@ A field finer than the mesh limit (line-of-sight sites whose spline cells along 
 half ``max_nodes``, :func:`_finer_than_mesh`) runs the BVP at that limit: there a class is not
 solved from its grid geodesic but polished first (with 8 and 6 Gauss points per segment, the
 coarse and the fine polish, so that the polish's value is the path's: ``_ROUGH_COARSE_GAUSS``),
-its polyline goes to the finest polish level at once and, when it stands for the class, stops
-at ``_ROUGH_FTOL``, and the sweep tries each entry once.  Points are ``(2, n)`` arrays in metres.
+the BVP is tried from its coarse polyline first (standing for the class when it converges no
+worse than that polyline), else its polyline goes to the finest polish level at once and, when it
+stands for the class, stops at ``_ROUGH_FTOL``, and the sweep tries each entry once.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ from .globalinit import (
     strong_threat_centres,
     winding_signature,
 )
-from .polish import FINAL_FTOL, PolishedPath, polish_path, touches_area
+from .polish import FINAL_FTOL, PolishedPath, polish_path, resample_polyline, touches_area
 from .problem import PlanningProblem, admissible_speed_range, fastest_speed, length_bounds
 
 __all__ = [
@@ -848,6 +849,13 @@ def _bvp_from_polyline(ctx: _Context, done: PolishedPath, tried: list[_State]) -
     return st if ok else None
 
 
+def _bvp_class(st: _State, guess: GridPath, centres: NDArray[np.float64]) -> _ClassBest:
+    """A class's best as the BVP optimum ``st`` started from its polished polyline (grid path ``guess``)."""
+    return _ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
+                      multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
+                      signature=winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres))
+
+
 def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tuple[PolishedPath, float] | None]],
                     centres: NDArray[np.float64], known: list[float], tried: list[_State]) -> list[_ClassBest]:
     """Classes the BVP did not settle, polished (module docstring).
@@ -880,6 +888,18 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             continue
         held = area is not None and touches_area(done.path_m, area)
         rough = _finer_than_mesh(ctx, guess.path_m)
+        if rough and not held:
+            # A field finer than the mesh: the BVP is tried from the coarse polyline first (resampled
+            # to the fine polish's vertices, so that it starts on the same 801 nodes as from a fine
+            # polyline); a converged extremal no worse than that polyline (a path: its value is
+            # achievable) stands for the class without the fine polish.  Measured on bench_viewshed's
+            # sites over 12 reliefs: the same risks to 1e-15 (two 1e-9 lower), 3.5 % less time in all,
+            # the bench's masked plan ~0.025 s less.
+            start = replace(done, path_m=resample_polyline(done.path_m, _POLISH_SEGMENTS))
+            st = _bvp_from_polyline(ctx, start, tried)
+            if st is not None and st.product <= value * (1.0 + 1e-9):
+                out.append(_bvp_class(st, guess, centres))
+                continue
         # A field finer than the mesh: its polyline goes from the coarse polish to the last level at
         # once (the levels between only alias the spline's cells; measured on bench_viewshed's sites
         # over 5 reliefs: 0.1-0.4 s less on 4, the same optima, polylines within 2e-6).
@@ -893,9 +913,7 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         product = line_integral_of_polyline(field, fine.path_m)
         st = None if area is not None and touches_area(fine.path_m, area) else _bvp_from_polyline(ctx, fine, tried)
         if st is not None and st.product <= product * (1.0 + 1e-9):
-            out.append(_ClassBest(state=st, polished=None, product=st.product, length_m=st.length_m,
-                                  multiplier_per_s=st.sol.multiplier_per_s, miss_m=st.miss_m, guess=guess,
-                                  signature=winding_signature(st.sol.path_m(np.linspace(0, 1, 801)), centres)))
+            out.append(_bvp_class(st, guess, centres))
             continue
         if not held:
             # The loose polyline is the class's answer: finish its last level at the default tolerance.
