@@ -1,0 +1,75 @@
+"""The planner on a field finer than its mesh limit (:func:`gcsplan.planner.solve._finer_than_mesh`).
+
+Two line-of-sight sites over a rugged 30 m relief: along the route the path crosses more spline
+cells than half the BVP's mesh limit, so each class is polished coarsely first and the BVP is
+started from that polyline; when it converges no worse than the polyline it stands for the class
+and the fine (400-segment) polish is never run.  Its optimum must be the one planned with the
+default mesh limit, where the same field is not finer than the mesh and the BVP starts from the
+grid geodesic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gcsplan.planner.solve as solve
+from gcsplan.planner import PlannerOptions, PlanningProblem, plan_path
+from gcsplan.site_threat import SiteThreat
+from gcsplan.threats import RationalSmoothThreat, ThreatField
+
+CELL_M = 30.0
+
+
+def rugged_relief(half_m: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Axis ``(n,)`` and heights ``(n, n)`` (metres): 200 m ground, random hills and long ridges."""
+    x = np.arange(-half_m, half_m + CELL_M / 2, CELL_M)
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid(x, x, sparse=True)
+    h = 200.0 + np.zeros((x.size, x.size))
+    for _ in range(int(40 * (half_m / 20_000.0) ** 2) + 10):
+        cx, cy = rng.uniform(-half_m, half_m, 2)
+        s = rng.uniform(400.0, 3000.0)
+        h += rng.uniform(50.0, 600.0) * np.exp(-((gx - cx) ** 2 + (gy - cy) ** 2) / (2 * s * s))
+    for _ in range(6):
+        ang, off, height = rng.uniform(0, math.pi), rng.uniform(-half_m, half_m), rng.uniform(100.0, 300.0)
+        h += height * np.exp(-((gx * math.cos(ang) + gy * math.sin(ang) - off) / 250.0) ** 2)
+    return x, h
+
+
+@pytest.fixture(scope="module")
+def problem() -> PlanningProblem:
+    x, h = rugged_relief(9000.0, 15)
+    sites = tuple(
+        SiteThreat(x_m=sx, y_m=sy, law=RationalSmoothThreat(x_m=sx, y_m=sy, a=2e-3, b=1.0, c=1 / 1500.0**2,
+                                                            d=1 / 1500.0**2, n=2.0),
+                   sensor_height_m=10.0, target_height_m=50.0, max_range_m=7000.0, grid_x_m=x, grid_y_m=x,
+                   grid_heights_m=h)
+        for sx, sy in ((-3000.0, -2000.0), (2500.0, 2500.0)))
+    a, b = np.array([-6500.0, -5000.0]), np.array([6500.0, 5000.0])
+    chord = float(np.hypot(*(b - a)))
+    return PlanningProblem(threats=ThreatField(sites), start_m=a, goal_m=b, speed_range_m_s=(15.0, 25.0),
+                           time_range_s=(0.0, 1.25 * chord / 25.0), area_m=(x[0], x[-1], x[0], x[-1]))
+
+
+def test_the_bvp_from_the_coarse_polyline_stands_for_the_class_without_the_fine_polish(problem, monkeypatch):
+    segments: list[int] = []
+    polish = solve.polish_path
+
+    def counted(*args, **kwargs):
+        segments.append(kwargs["segments"])
+        return polish(*args, **kwargs)
+
+    monkeypatch.setattr(solve, "polish_path", counted)
+    rough = plan_path(problem, PlannerOptions(sweep_points=0, max_nodes=900))
+    assert segments and set(segments) == {50}, segments  # coarse polishes only
+    chosen = rough.candidates[rough.chosen]
+    assert chosen.converged and rough.terminal_miss_m < 1e-6
+    segments.clear()
+    # The default mesh limit: the field is not finer than it, the BVP starts from the grid geodesic.
+    default = plan_path(problem, PlannerOptions(sweep_points=0))
+    # Measured: the same optimum to 3e-15 (line integral 0.0022543 hazard·m at the 20.5 km bound).
+    assert rough.line_integral == pytest.approx(default.line_integral, rel=1e-9)
+    assert rough.path_length_m == pytest.approx(default.path_length_m, rel=1e-9)
