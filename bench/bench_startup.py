@@ -8,10 +8,11 @@ plan of ``examples/seed-example.toml`` under 0.7 s as a whole process; ``gcsplan
 Printed, each as its own process (``python -m gcsplan`` is the console script's code path):
 
 * ``python -c pass``: the interpreter alone;
-* the scipy floor: ``from scipy.integrate import solve_bvp`` (the issue's), and the scipy packages a
-  plan needs imported together: ``scipy.integrate`` for the BVP (whose first solve imports
-  ``scipy.interpolate`` for its solution spline, ``PPoly``; the trajectory's smoothing spline uses it
-  too), ``scipy.optimize`` for the polish (L-BFGS-B), ``scipy.sparse.csgraph`` for the grid geodesics;
+* the scipy floors: ``from scipy.integrate import solve_bvp`` (the issue's, from when the BVP was
+  scipy's; a plan no longer imports scipy.integrate, scipy.interpolate or scipy.optimize), and the
+  scipy packages a plan needs imported together: ``scipy.sparse.csgraph`` for the grid geodesics,
+  ``scipy.sparse.linalg`` (SuperLU) for the collocation BVP's Newton steps, ``scipy.linalg`` (LAPACK's
+  banded solvers) for the polish; every scipy import pays scipy's own ~0.1 s array-API set-up;
 * ``import gcsplan``, ``python -m gcsplan plan --help``;
 * the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
 * the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
@@ -40,7 +41,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "examples" / "seed-example.toml"
 FLOOR_BVP = "from scipy.integrate import solve_bvp"
-FLOOR_PLAN = "import scipy.integrate, scipy.interpolate, scipy.optimize, scipy.sparse.csgraph"
+ISSUE_FLOOR = f"scipy floor (the issue's): {FLOOR_BVP}"
+FLOOR_PLAN = "import scipy.linalg, scipy.sparse.csgraph, scipy.sparse.linalg"
 
 
 def seconds(argv: list[str], env: dict[str, str]) -> float:
@@ -106,7 +108,7 @@ print(" ".join(sorted(m for m in sys.modules if m.split(".")[0] in ("gcsplan", "
 
 FRESH = """
 import contextlib, importlib, io, sys, time
-import scipy.integrate, scipy.interpolate, scipy.optimize, scipy.sparse.csgraph
+""" + FLOOR_PLAN + """
 modules, argv = sys.argv[1].split(","), sys.argv[2:]
 t0 = time.perf_counter()
 for name in modules:
@@ -156,7 +158,7 @@ def main() -> None:
         subprocess.run(plan, check=True, env=env, cwd=tmp, stdout=subprocess.DEVNULL)  # warms the bytecode cache
         rows = [
             ("python -c pass", [py, "-c", "pass"]),
-            (f"scipy floor: {FLOOR_BVP}", [py, "-c", FLOOR_BVP]),
+            (ISSUE_FLOOR, [py, "-c", FLOOR_BVP]),
             (f"scipy floor of a plan: {FLOOR_PLAN}", [py, "-c", FLOOR_PLAN]),
             ("import gcsplan", [py, "-c", "import gcsplan"]),
             ("gcsplan plan --help", [py, "-m", "gcsplan", "plan", "--help"]),
@@ -184,7 +186,7 @@ def main() -> None:
               f" candidate legs, the grid's pattern; a user's process runs it once)")
         help_s = figures["gcsplan plan --help"]
         print(f"plan --help {help_s:.3f} s, import gcsplan {figures['import gcsplan']:.3f} s"
-              f" (target: within 0.1 s of the scipy floor {figures[f'scipy floor: {FLOOR_BVP}']:.3f} s)")
+              f" (target: within 0.1 s of the scipy floor {figures[ISSUE_FLOOR]:.3f} s)")
         print(f"one seed plan under -X importtime: {import_seconds(plan[1:], env):.3f} s importing; its stages (--verbose):")
         for line in stage_lines(tmp / "verbose", env):
             print(f"  {line}")

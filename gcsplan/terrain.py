@@ -59,16 +59,18 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
-from scipy.spatial import Delaunay, QhullError
 
 from gcsplan.errors import OutOfTerrainError
 from gcsplan.geo import LocalFrame
+
+if TYPE_CHECKING:
+    from scipy.spatial import Delaunay
 
 __all__ = [
     "Terrain",
@@ -896,6 +898,8 @@ class DelaunayTerrain:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{where}: heights_m[{i}]: must be finite, got {float(h[i])!r}")
+        from scipy.spatial import Delaunay, QhullError  # ~0.03 s of import, for scattered terrain only
+
         try:
             tri = Delaunay(xy.T)
         except QhullError:

@@ -13,14 +13,14 @@ the length, ``d(Ṽ J_aux)/dṼ = -H`` (``H > 0``: a longer path would be cheape
 geodesic of the metric ``(f + H) |dx|``.  The free-length problem adds ``Ṽ`` as an unknown with
 the transversality condition ``H(0) = 0``.
 
-Scaling.  ``solve_bvp`` tolerances are absolute-relative, so the problem is solved in the
-dimensionless variables of :class:`Scaling`: ``x = origin + ℓ u``, ``f = f_s f̂``,
+Scaling.  The collocation solver's (:mod:`.collocation`) residuals are relative to ``1 + |y'|``, so
+the problem is solved in the dimensionless variables of :class:`Scaling`: ``x = origin + ℓ u``, ``f = f_s f̂``,
 ``ψ = (f_s / ℓ) φ``, ``Ṽ = ℓ v̂``, which turn (20)-(23) into::
 
     u' = v̂ φ / |φ|,    φ' = ∇_u f̂(u),    Ĥ = v̂ |φ| - f̂ = H / f_s,
     (21):  φ(1) = -k̂ (u(1) - u_B)  with  k̂ = k ℓ² / f_s.
 
-State arrays are component-major as in ``solve_bvp``: ``y`` is ``(4, n)`` with rows
+State arrays are component-major as in :mod:`.collocation`: ``y`` is ``(4, n)`` with rows
 ``(u_x, u_y, φ_x, φ_y)``.
 """
 
@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import solve_bvp
 
 from ..threats import ThreatField
+from .collocation import CollocationResult, solve_collocation
 
 __all__ = [
     "Scaling",
@@ -213,9 +213,9 @@ def initial_state(
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
 class BvpSolution:
-    """One ``solve_bvp`` outcome (data, never raised).
+    """One collocation solve's outcome (data, never raised).
 
-    ``status``/``message``/``residual`` are ``solve_bvp``'s (``residual``: largest relative
+    ``status``/``message``/``residual`` are :func:`.collocation.solve_collocation`'s (``residual``: its largest relative
     collocation residual); ``length_m`` is ``Ṽ``; ``multiplier_per_s`` the constant ``H`` of (19)
     (mean over the mesh) and ``multiplier_spread`` its relative variation, a check;
     ``s`` ``(n,)`` and ``y`` ``(4, n)`` the final scaled mesh; ``sol`` the interpolant (or None).
@@ -235,17 +235,15 @@ class BvpSolution:
     def path_m(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         """The path at parameters ``s`` ``(n,)`` in metres, ``(2, n)``."""
         if self.sol is None:
-            raise ValueError(f"bvp: path_m: this solution has no interpolant (solve_bvp status {self.status})")
+            raise ValueError(f"bvp: path_m: this solution has no interpolant (collocation status {self.status})")
         return self.scaling.to_metres(self.sol(s)[:2])
 
 
-def _finish(res, v_hat: float, field: ThreatField, scaling: Scaling) -> BvpSolution:
+def _finish(res: CollocationResult, v_hat: float, field: ThreatField, scaling: Scaling) -> BvpSolution:
     h = hamiltonian(res.y, v_hat, field, scaling)
     hm = float(np.mean(h))
     spread = float(np.ptp(h) / max(abs(hm), float(np.mean(np.hypot(res.y[2], res.y[3]))) * v_hat, 1e-300))
-    for a in (res.x, res.y):
-        a.setflags(write=False)
-    residual = float(np.max(res.rms_residuals)) if res.rms_residuals is not None and res.rms_residuals.size else math.nan
+    residual = float(np.max(res.rms_residuals)) if res.rms_residuals.size else math.nan
     return BvpSolution(
         status=int(res.status), message=str(res.message), residual=residual, length_m=v_hat * scaling.length_m,
         multiplier_per_s=hm * scaling.rate_per_s, multiplier_spread=spread, s=res.x, y=res.y, scaling=scaling,
@@ -261,21 +259,25 @@ def solve_fixed_length(
 
     ``s`` ``(n,)``, ``y`` ``(4, n)`` as from :func:`initial_state`; ``terminal_weight`` is the
     seed's ``k`` of (21) in 1/(s m²), or ``None`` for the hard condition ``x(1) = B``.
-    Analytic Jacobians (:func:`costate_jacobian`, :func:`boundary_jacobian`) are passed to
-    ``scipy.integrate.solve_bvp``.
+    Solved by :func:`.collocation.solve_collocation` with the analytic Jacobians
+    (:func:`costate_jacobian`, :func:`boundary_jacobian`).
     """
     v_hat = length_m / scaling.length_m
     goal_u = scaling.to_unit(np.asarray(goal_m, dtype=float)[:, None])[:, 0]
     w_hat = None if terminal_weight is None else terminal_weight * scaling.length_m**2 / scaling.rate_per_s
     dya, dyb = boundary_jacobian(w_hat)
+    no_p = np.zeros((4, 0))
+
+    def fun_jac(_s: NDArray[np.float64], yy: NDArray[np.float64], _p: NDArray[np.float64]):
+        return costate_jacobian(yy, v_hat, field, scaling)[0], np.zeros((4, 0, yy.shape[1]))
+
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverging Newton step is data
-        res = solve_bvp(
-            lambda _s, yy: costate_rhs(yy, v_hat, field, scaling),
-            lambda ya, yb: boundary_residual(ya, yb, goal_u, w_hat),
-            s, y,
-            fun_jac=lambda _s, yy: costate_jacobian(yy, v_hat, field, scaling)[0],
-            bc_jac=lambda ya, yb: (dya, dyb),
-            tol=tol, max_nodes=max_nodes,
+        res = solve_collocation(
+            lambda _s, yy, _p: costate_rhs(yy, v_hat, field, scaling),
+            fun_jac,
+            lambda ya, yb, _p: boundary_residual(ya, yb, goal_u, w_hat),
+            lambda _ya, _yb, _p: (dya, dyb, no_p),
+            s, y, tol=tol, max_nodes=max_nodes,
         )
     return _finish(res, v_hat, field, scaling)
 
@@ -290,19 +292,13 @@ def solve_free_length(
     """
     goal_u = scaling.to_unit(np.asarray(goal_m, dtype=float)[:, None])[:, 0]
 
-    def fun(_s, yy, p):
-        return costate_rhs(yy, float(p[0]), field, scaling)
-
-    def fun_jac(_s, yy, p):
-        return costate_jacobian(yy, float(p[0]), field, scaling)
-
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a diverging Newton step is data
-        res = solve_bvp(
-            fun, lambda ya, yb, p: free_length_boundary_residual(ya, yb, p, goal_u, field, scaling), s, y,
-            p=np.array([length_m / scaling.length_m]), fun_jac=fun_jac,
-            bc_jac=lambda ya, yb, p: free_length_boundary_jacobian(ya, yb, p, field, scaling),
-            tol=tol, max_nodes=max_nodes,
+        res = solve_collocation(
+            lambda _s, yy, p: costate_rhs(yy, float(p[0]), field, scaling),
+            lambda _s, yy, p: costate_jacobian(yy, float(p[0]), field, scaling),
+            lambda ya, yb, p: free_length_boundary_residual(ya, yb, p, goal_u, field, scaling),
+            lambda ya, yb, p: free_length_boundary_jacobian(ya, yb, p, field, scaling),
+            s, y, np.array([length_m / scaling.length_m]), tol=tol, max_nodes=max_nodes,
         )
-    assert res.p is not None  # solve_bvp returns the unknown parameters it was given
     v_hat = float(res.p[0])
     return _finish(res, v_hat, field, scaling)
