@@ -172,6 +172,19 @@ def test_bad_input_names_the_argument(x, y, tol, message):
         solve_collocation(f, jac, *_dirichlet(0.0, 1.0), x, y, tol=tol)
 
 
+def test_conditions_coupling_both_ends_are_refused():
+    f, jac = _linear(1.0)
+
+    def bc(ya, yb, _p):  # periodic: not separated
+        return ya - yb
+
+    def bc_jac(_ya, _yb, _p):
+        return np.eye(2), -np.eye(2), np.zeros((2, 0))
+
+    with pytest.raises(ValueError, match=r"\Aplanner\.collocation: bc_jac: row 0 involves both y\(x_0\) and y\(x_m\)"):
+        solve_collocation(f, jac, bc, bc_jac, np.linspace(0.0, 1.0, 5), np.ones((2, 5)))
+
+
 def test_the_result_is_read_only():
     f, jac = _linear(1.0)
     res = solve_collocation(f, jac, *_dirichlet(0.0, 1.0), np.linspace(0.0, 1.0, 5), np.zeros((2, 5)))

@@ -15,8 +15,10 @@ satisfies the equation at the midpoint (three-stage Lobatto IIIA, the Simpson co
 The Hermite cubic is then C¹ on the whole interval and fourth-order accurate at the nodes.
 
 Newton.  The ``n m`` collocation equations and the boundary conditions are solved together by a
-damped Newton method: the sparse Jacobian (block bidiagonal, plus the parameters' columns and the
-boundary rows) is factorised by SuperLU; the step length is chosen by backtracking on the
+damped Newton method.  The boundary conditions must be separated (each involves ``y(x_0)`` or
+``y(x_m)``, not both; either may involve ``p``); the parameters are carried as constant states, so
+the Jacobian is banded (bandwidth about ``2 (n + k)``) and LAPACK's banded LU (``dgbtrf``)
+factorises it in time linear in the mesh; the step length is chosen by backtracking on the
 affine-invariant measure ``|J⁻¹ F(y)|²`` with the current factorisation (a full step accepted keeps
 the factorisation for the next iteration).  A mesh's Newton iteration has converged when every
 ``|R_i| / h_i`` is below ``tol / 30`` relative to ``1 + |f(x_mid)|`` and every boundary residual is
@@ -38,8 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import csc_matrix
-from scipy.sparse.linalg import splu
+from scipy.linalg.lapack import dgbtrf, dgbtrs
 
 __all__ = ["CollocationResult", "HermiteSpline", "solve_collocation"]
 
@@ -146,79 +147,115 @@ _MESSAGES = {
 
 
 class _System:
-    """The collocation equations on one mesh, their Jacobian's sparsity and its assembly."""
+    """The collocation equations on one mesh and their banded Jacobian.
 
-    def __init__(self, fun: Rhs, jac: RhsJacobian, bc: Boundary, bc_jac: BoundaryJacobian, x: Array, n: int, k: int):
+    The unknown parameters are carried as states with ``p' = 0`` (node ``i``'s unknowns are
+    ``z_i = (y_i, p_i)``, ``N = n + k`` of them), which keeps the Jacobian banded: its rows are
+    the boundary conditions at ``x_0`` (those that do not involve ``y(x_m)``), then each
+    interval's ``N`` collocation equations (``R_i`` and ``p_{i+1} - p_i``), then the boundary
+    conditions at ``x_m``; row ``l + N i + a`` (``l`` conditions at ``x_0``) involves only ``z_i`` and ``z_{i+1}``.  The
+    equations are mathematically those of one shared ``p``; the Newton step's ``p`` is node 0's.
+    """
+
+    def __init__(self, fun: Rhs, jac: RhsJacobian, bc: Boundary, bc_jac: BoundaryJacobian, x: Array, n: int, k: int,
+                 left: NDArray[np.bool_]):
         self.fun, self.jac, self.bc, self.bc_jac = fun, jac, bc, bc_jac
         self.x = x
         self.h = np.diff(x)
         self.mid = x[:-1] + 0.5 * self.h
         self.n, self.k = n, k
-        m = self.h.size
-        self.m = m
-        size = n * (m + 1) + k
-        self.size = size
-        # Collocation rows ``n i + a`` against the columns of y_i, y_{i+1} (n each) and p (k):
-        # entries in the order (interval, a, column), the value arrays are laid out alike.
-        row = (np.arange(m)[:, None] * n + np.arange(n)[None, :])[:, :, None]  # (m, n, 1)
-        cy = (np.arange(m)[:, None] * n + np.arange(2 * n)[None, :])[:, None, :]  # (m, 1, 2n)
-        cp = n * (m + 1) + np.arange(k)[None, None, :]
-        rows_c = np.broadcast_to(row, (m, n, 2 * n + k))
-        cols_c = np.concatenate((np.broadcast_to(cy, (m, n, 2 * n)), np.broadcast_to(cp, (m, n, k))), axis=2)
-        nb = n + k
-        rows_b = np.broadcast_to((n * m + np.arange(nb))[:, None], (nb, 2 * n + k))
-        cols_b = np.broadcast_to(np.concatenate((np.arange(n), n * m + np.arange(n), n * (m + 1) + np.arange(k)))[None, :],
-                                 (nb, 2 * n + k))
-        self.rows = np.concatenate((rows_c.ravel(), rows_b.ravel()))
-        self.cols = np.concatenate((cols_c.ravel(), cols_b.ravel()))
+        self.m = m = self.h.size
+        big = n + k
+        self.firsteft = left
+        first = int(np.count_nonzero(left))
+        self.first = first
+        self.size = big * (m + 1)
+        self.kl = first + big - 1
+        self.ku = max(big - 1, 2 * big - 1 - first)
+        # Band-storage coordinates of each interval's (N, 2N) block: A[r, c] -> ab[kl + ku + r - c, c].
+        r = first + big * np.arange(m)[:, None, None] + np.arange(big)[None, :, None]
+        c = big * np.arange(m)[:, None, None] + np.arange(2 * big)[None, None, :]
+        self.block_at = (self.kl + self.ku + r - c, np.broadcast_to(c, r.shape[:2] + (2 * big,)))
+        order = np.concatenate((np.flatnonzero(left), np.flatnonzero(~left)))
+        self.bc_order = order
 
-    def residual(self, y: Array, p: Array) -> tuple[Array, Array, Array, Array, Array]:
-        """``(F (size,), f at nodes (n, m+1), y_mid (n, m), f_mid (n, m), bc (n+k,))``."""
+    def residual(self, y: Array, p: Array) -> tuple[Array, Array, Array, Array]:
+        """``(F (size,) in the band's row order, y_mid (n, m), f_mid (n, m), bc (n+k,))``."""
         f = self.fun(self.x, y, p)
         h = self.h
         y_mid = 0.5 * (y[:, 1:] + y[:, :-1]) - 0.125 * h * (f[:, 1:] - f[:, :-1])
         f_mid = self.fun(self.mid, y_mid, p)
-        col = y[:, 1:] - y[:, :-1] - h / 6.0 * (f[:, :-1] + f[:, 1:] + 4.0 * f_mid)
+        col = np.zeros((self.m, self.n + self.k))  # the parameters' rows are exactly 0: p is shared
+        col[:, : self.n] = (y[:, 1:] - y[:, :-1] - h / 6.0 * (f[:, :-1] + f[:, 1:] + 4.0 * f_mid)).T
         b = np.asarray(self.bc(y[:, 0], y[:, -1], p), dtype=float)
-        return np.concatenate((col.T.ravel(), b)), f, y_mid, f_mid, b
+        ordered = b[self.bc_order]
+        return np.concatenate((ordered[: self.first], col.ravel(), ordered[self.first:])), y_mid, f_mid, b
 
-    def jacobian(self, y: Array, p: Array, y_mid: Array) -> csc_matrix:
-        """The sparse Jacobian of :meth:`residual`'s ``F`` at ``(y, p)``."""
-        n, k, h = self.n, self.k, self.h
-        m = self.m
+    def factorised(self, y: Array, p: Array, y_mid: Array) -> tuple[Array, NDArray[np.int32]] | None:
+        """LAPACK's banded LU of the Jacobian of :meth:`residual` at ``(y, p)``, or None if singular."""
+        n, k, m, h = self.n, self.k, self.m, self.h
+        big = n + k
         jy_all, jp_all = self.jac(np.concatenate((self.x, self.mid)), np.concatenate((y, y_mid), axis=1), p)
         jy, my = jy_all[:, :, : m + 1], jy_all[:, :, m + 1:]  # at the nodes, at the midpoints
-        jp, mp = jp_all[:, :, : m + 1], jp_all[:, :, m + 1:]
         ja, jb = jy[:, :, :-1], jy[:, :, 1:]
         eye = np.eye(n)[:, :, None]
         # d y_mid / d y_i = I/2 + h J_i / 8, d y_mid / d y_{i+1} = I/2 - h J_{i+1} / 8.
-        mja = np.einsum("abm,bcm->acm", my, ja)
-        mjb = np.einsum("abm,bcm->acm", my, jb)
-        d_left = -eye - h / 6.0 * ja - h / 3.0 * my - h * h / 12.0 * mja
-        d_right = eye - h / 6.0 * jb - h / 3.0 * my + h * h / 12.0 * mjb
-        blocks = [d_left, d_right]
+        block = np.zeros((m, big, 2 * big))
+        block[:, :n, :n] = np.moveaxis(-eye - h / 6.0 * ja - h / 3.0 * my - h * h / 12.0 * np.einsum("abm,bcm->acm", my, ja), 2, 0)
+        block[:, :n, big: big + n] = np.moveaxis(
+            eye - h / 6.0 * jb - h / 3.0 * my + h * h / 12.0 * np.einsum("abm,bcm->acm", my, jb), 2, 0)
         if k:
+            jp, mp = jp_all[:, :, : m + 1], jp_all[:, :, m + 1:]
             pa, pb = jp[:, :, :-1], jp[:, :, 1:]
-            # d y_mid / d p = -h (K_{i+1} - K_i) / 8
-            d_mid_p = mp - 0.125 * h * np.einsum("abm,bcm->acm", my, pb - pa)
-            blocks.append(-h / 6.0 * (pa + pb + 4.0 * d_mid_p))
-        col_vals = np.concatenate([np.moveaxis(b, 2, 0) for b in blocks], axis=2)  # (m, n, 2n+k)
+            # f_mid depends on p_mid = (p_i + p_{i+1}) / 2 and on y_mid through f_i(p_i), f_{i+1}(p_{i+1}).
+            block[:, :n, n:big] = np.moveaxis(-h / 6.0 * (pa + 2.0 * mp + 0.5 * h * np.einsum("abm,bcm->acm", my, pa)), 2, 0)
+            block[:, :n, big + n:] = np.moveaxis(-h / 6.0 * (pb + 2.0 * mp - 0.5 * h * np.einsum("abm,bcm->acm", my, pb)), 2, 0)
+            block[:, n:, n:big] = -np.eye(k)
+            block[:, n:, big + n:] = np.eye(k)
+        ab = np.zeros((2 * self.kl + self.ku + 1, self.size))
+        ab[self.block_at] = block
         dya, dyb, dp = self.bc_jac(y[:, 0], y[:, -1], p)
-        bc_vals = np.concatenate((dya, dyb, np.reshape(dp, (n + k, k))), axis=1)
-        vals = np.concatenate((col_vals.ravel(), np.asarray(bc_vals, dtype=float).ravel()))
-        return csc_matrix((vals, (self.rows, self.cols)), shape=(self.size, self.size))
+        dya = np.asarray(dya, dtype=float)
+        dyb = np.asarray(dyb, dtype=float)
+        dp = np.reshape(np.asarray(dp, dtype=float), (big, k))
+        both = np.flatnonzero(np.where(self.firsteft[:, None], dyb, dya).any(axis=1))
+        if both.size:
+            raise ValueError(f"planner.collocation: bc_jac: row {int(both[0])} involves one end at the guess and the"
+                             " other now (the conditions must be separated)")
+        for pos, row in enumerate(self.bc_order):
+            at_end = not self.firsteft[row]
+            r = big * m + pos if at_end else pos
+            c0 = big * m if at_end else 0
+            values = np.concatenate((dyb[row] if at_end else dya[row], dp[row]))
+            cols = c0 + np.arange(big)
+            ab[self.kl + self.ku + r - cols, cols] = values
+        lu, piv, info = dgbtrf(ab, self.kl, self.ku)
+        if info != 0:
+            return None
+        return lu, piv
+
+    def solve(self, lu: tuple[Array, NDArray[np.int32]], rhs: Array) -> tuple[Array, Array]:
+        """``(Δy (n, m+1), Δp (k,))`` of the banded system with right-hand side ``rhs``."""
+        z, _ = dgbtrs(lu[0], self.kl, self.ku, rhs, lu[1])
+        big = self.n + self.k
+        zz = z.reshape(self.m + 1, big)
+        return zz[:, : self.n].T, zz[0, self.n:]
 
     def converged(self, col_and_bc: Array, f_mid: Array, b: Array, tol: float, bc_tol: float) -> bool:
         """Newton's stop on this mesh: collocation residuals ``|R_i|/h_i`` and ``bc`` small."""
-        col = col_and_bc[: self.n * self.m].reshape(self.m, self.n).T
+        col = col_and_bc[self.first: self.first + self.m * (self.n + self.k)].reshape(self.m, self.n + self.k)[:, : self.n].T
         return bool(np.all(np.abs(col) <= _NEWTON_FRACTION * tol * self.h * (1.0 + np.abs(f_mid)))
                     and np.all(np.abs(b) <= bc_tol))
 
 
+def _measure(dy: Array, dp: Array) -> float:
+    """``|step|²`` over the distinct unknowns (each node's ``y``, the shared ``p`` once)."""
+    return float(np.sum(dy * dy) + dp @ dp)
+
+
 def _newton(system: _System, y: Array, p: Array, tol: float, bc_tol: float) -> tuple[Array, Array, bool, bool, int]:
     """Damped Newton on one mesh: ``(y, p, converged, singular, iterations)``."""
-    n, m = system.n, system.m
-    F, _, y_mid, f_mid, b = system.residual(y, p)
+    F, y_mid, f_mid, b = system.residual(y, p)
     lu = None
     step = None
     cost = math.inf
@@ -230,21 +267,20 @@ def _newton(system: _System, y: Array, p: Array, tol: float, bc_tol: float) -> t
             if jacobians == _JACOBIAN_EVALUATIONS:
                 break
             jacobians += 1
-            try:
-                lu = splu(system.jacobian(y, p, y_mid))
-            except RuntimeError:  # SuperLU: the matrix is exactly singular
+            lu = system.factorised(y, p, y_mid)
+            if lu is None:
                 return y, p, False, True, it
-            step = lu.solve(F)
-            cost = float(step @ step)
+            step = system.solve(lu, F)
+            cost = _measure(*step)
             if not math.isfinite(cost):
                 return y, p, False, True, it
         alpha = 1.0
         for _ in range(_TRIALS + 1):
-            y_try = y - alpha * step[: n * (m + 1)].reshape(m + 1, n).T
-            p_try = p - alpha * step[n * (m + 1):]
-            F_try, _, ym_try, fm_try, b_try = system.residual(y_try, p_try)
-            step_try = lu.solve(F_try)
-            cost_try = float(step_try @ step_try)
+            y_try = y - alpha * step[0]
+            p_try = p - alpha * step[1]
+            F_try, ym_try, fm_try, b_try = system.residual(y_try, p_try)
+            step_try = system.solve(lu, F_try)
+            cost_try = _measure(*step_try)
             if cost_try < (1.0 - 2.0 * alpha * _SIGMA) * cost:
                 break
             alpha *= _TAU
@@ -300,10 +336,16 @@ def solve_collocation(
         raise ValueError(f"planner.collocation: tol: must be finite and > 0, got {tol!r}")
     bc_tol = tol if bc_tol is None else float(bc_tol)
     k = p.size
+    dya, dyb, _ = bc_jac(y[:, 0], y[:, -1], p)
+    ends = np.any(np.asarray(dya) != 0.0, axis=1) & np.any(np.asarray(dyb) != 0.0, axis=1)
+    if np.any(ends):
+        raise ValueError(f"planner.collocation: bc_jac: row {int(np.flatnonzero(ends)[0])} involves both y(x_0) and"
+                         " y(x_m) (the conditions must be separated)")
+    left = ~np.any(np.asarray(dyb) != 0.0, axis=1)
     status = None
     iterations = 0
     while True:
-        system = _System(fun, fun_jac, bc, bc_jac, x, n, k)
+        system = _System(fun, fun_jac, bc, bc_jac, x, n, k, left)
         y, p, _, singular, its = _newton(system, y, p, tol, bc_tol)
         iterations += its
         yp = fun(x, y, p)
