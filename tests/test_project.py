@@ -97,14 +97,16 @@ def test_a_plan_of_the_seed_example_imports_only_what_it_uses(tmp_path):
     # Issue 12: a plan imports what its stages use.  The seed's example (radial threats, the seed's
     # terrain function, no DEM file, no site with line of sight, no plot, no link) needs neither the
     # DEM reader (rasterio), the line-of-sight sites (scipy.ndimage), plotting nor MAVLink; the BVP is
-    # gcsplan's own collocation solver, so scipy.integrate and its spline (scipy.interpolate) stay out
-    # too (~0.1 s of every plan's start), while the grid search's scipy.sparse.csgraph is loaded.
+    # gcsplan's own collocation solver and the polish's L-BFGS-B fallback is imported when it runs, so
+    # scipy.integrate, scipy.interpolate, scipy.optimize (and the scipy.special they load) stay out
+    # too (~0.15 s of every plan's start), and so does scattered terrain's scipy.spatial; the grid
+    # search's scipy.sparse.csgraph is loaded.
     code = ("import sys; from gcsplan.cli import main;"
             f" rc = main(['plan', {str(EXAMPLES / 'seed-example.toml')!r}, '--out', {str(tmp_path / 'out')!r}, '--quiet']);"
             " loaded = {m for m in sys.modules};"
             " unused = {'scipy.ndimage', 'gcsplan.site_threat', 'gcsplan.viewshed', 'gcsplan.rasters', 'gcsplan.plots',"
             " 'gcsplan.link', 'rasterio', 'matplotlib', 'pymavlink', 'mavsdk', 'serial', 'scipy.integrate',"
-            " 'scipy.interpolate'};"
+            " 'scipy.interpolate', 'scipy.optimize', 'scipy.special', 'scipy.spatial'};"
             " print(rc, sorted(loaded & unused), 'scipy.sparse.csgraph' in loaded)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split(" ", 1) == ["0", "[] True\n"]
