@@ -179,8 +179,8 @@ class _System:
         order = np.concatenate((np.flatnonzero(left), np.flatnonzero(~left)))
         self.bc_order = order
 
-    def residual(self, y: Array, p: Array) -> tuple[Array, Array, Array, Array]:
-        """``(F (size,) in the band's row order, y_mid (n, m), f_mid (n, m), bc (n+k,))``."""
+    def residual(self, y: Array, p: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """``(F (size,) in the band's row order, f (n, m+1), y_mid (n, m), f_mid (n, m), bc (n+k,))``."""
         f = self.fun(self.x, y, p)
         h = self.h
         y_mid = 0.5 * (y[:, 1:] + y[:, :-1]) - 0.125 * h * (f[:, 1:] - f[:, :-1])
@@ -189,7 +189,7 @@ class _System:
         col[:, : self.n] = (y[:, 1:] - y[:, :-1] - h / 6.0 * (f[:, :-1] + f[:, 1:] + 4.0 * f_mid)).T
         b = np.asarray(self.bc(y[:, 0], y[:, -1], p), dtype=float)
         ordered = b[self.bc_order]
-        return np.concatenate((ordered[: self.first], col.ravel(), ordered[self.first:])), y_mid, f_mid, b
+        return np.concatenate((ordered[: self.first], col.ravel(), ordered[self.first:])), f, y_mid, f_mid, b
 
     def factorised(self, y: Array, p: Array, y_mid: Array) -> tuple[Array, NDArray[np.int32]] | None:
         """LAPACK's banded LU of the Jacobian of :meth:`residual` at ``(y, p)``, or None if singular."""
@@ -253,43 +253,44 @@ def _measure(dy: Array, dp: Array) -> float:
     return float(np.sum(dy * dy) + dp @ dp)
 
 
-def _newton(system: _System, y: Array, p: Array, tol: float, bc_tol: float) -> tuple[Array, Array, bool, bool, int]:
-    """Damped Newton on one mesh: ``(y, p, converged, singular, iterations)``."""
-    F, y_mid, f_mid, b = system.residual(y, p)
+def _newton(system: _System, y: Array, p: Array, tol: float,
+            bc_tol: float) -> tuple[Array, Array, Array, bool, bool, int]:
+    """Damped Newton on one mesh: ``(y, p, f (n, m+1) at the nodes, converged, singular, iterations)``."""
+    F, f, y_mid, f_mid, b = system.residual(y, p)
     lu = None
     step = None
     cost = math.inf
     jacobians = 0
     for it in range(_NEWTON_ITERATIONS):
         if system.converged(F, f_mid, b, tol, bc_tol):
-            return y, p, True, False, it
+            return y, p, f, True, False, it
         if lu is None or step is None:
             if jacobians == _JACOBIAN_EVALUATIONS:
                 break
             jacobians += 1
             lu = system.factorised(y, p, y_mid)
             if lu is None:
-                return y, p, False, True, it
+                return y, p, f, False, True, it
             step = system.solve(lu, F)
             cost = _measure(*step)
             if not math.isfinite(cost):
-                return y, p, False, True, it
+                return y, p, f, False, True, it
         alpha = 1.0
         for _ in range(_TRIALS + 1):
             y_try = y - alpha * step[0]
             p_try = p - alpha * step[1]
-            F_try, ym_try, fm_try, b_try = system.residual(y_try, p_try)
+            F_try, f_try, ym_try, fm_try, b_try = system.residual(y_try, p_try)
             step_try = system.solve(lu, F_try)
             cost_try = _measure(*step_try)
             if cost_try < (1.0 - 2.0 * alpha * _SIGMA) * cost:
                 break
             alpha *= _TAU
-        y, p, F, y_mid, f_mid, b = y_try, p_try, F_try, ym_try, fm_try, b_try
+        y, p, F, f, y_mid, f_mid, b = y_try, p_try, F_try, f_try, ym_try, fm_try, b_try
         if alpha == 1.0:  # a full step: the next step from the same factorisation
             step, cost = step_try, cost_try
         else:
             lu = step = None
-    return y, p, system.converged(F, f_mid, b, tol, bc_tol), False, _NEWTON_ITERATIONS
+    return y, p, f, system.converged(F, f_mid, b, tol, bc_tol), False, _NEWTON_ITERATIONS
 
 
 def _rms_residuals(fun: Rhs, sol: HermiteSpline, x: Array, p: Array) -> Array:
@@ -346,9 +347,8 @@ def solve_collocation(
     iterations = 0
     while True:
         system = _System(fun, fun_jac, bc, bc_jac, x, n, k, left)
-        y, p, _, singular, its = _newton(system, y, p, tol, bc_tol)
+        y, p, yp, _, singular, its = _newton(system, y, p, tol, bc_tol)
         iterations += its
-        yp = fun(x, y, p)
         sol = HermiteSpline(x, y, yp)
         rms = np.full(x.size - 1, math.nan) if singular else _rms_residuals(fun, sol, x, p)
         if singular or not (np.all(np.isfinite(rms)) and np.all(np.isfinite(y)) and np.all(np.isfinite(p))):
