@@ -179,6 +179,42 @@ def test_newton_polish_held_by_the_area_falls_back_and_stays_inside():
     assert newton.line_integral == pytest.approx(tight.line_integral, rel=3e-8)
 
 
+def test_a_looser_fallback_tolerance_ends_the_l_bfgs_b_solves_sooner(monkeypatch):
+    # Held by the area, Newton hands each inner solve to L-BFGS-B: with ``fallback_ftol`` those
+    # solves stop at that tolerance instead of the level's, inside the area and near the same value.
+    import gcsplan.planner.polish as polish
+
+    area = (-3500.0, 3500.0, -600.0, 600.0)
+    start = bowed(40, 1000.0)
+    start[1] = np.clip(start[1], -590.0, 590.0)
+    calls = [0]
+    objective = polish._objective
+
+    def counted(*args):
+        calls[0] += 1
+        return objective(*args)
+
+    monkeypatch.setattr(polish, "_objective", counted)
+    runs = {}
+    for fallback in (None, 1e-4):
+        calls[0] = 0
+        done = polish_path(RADIAL, start, area_m=area, segments=50, coarsest_segments=50, length_range_m=(0.0, 9000.0),
+                           method="newton", ftol=1e-10, fallback_ftol=fallback)
+        runs[fallback] = (calls[0], done)
+    (full, exact), (loose, early) = runs[None], runs[1e-4]
+    assert early.message.startswith("L-BFGS-B") and exact.message.startswith("L-BFGS-B")
+    assert 0 < loose < full, (loose, full)
+    x0, x1, y0, y1 = area
+    p = early.path_m
+    assert np.all((p[0] >= x0) & (p[0] <= x1) & (p[1] >= y0) & (p[1] <= y1))
+    assert early.line_integral == pytest.approx(exact.line_integral, rel=1e-3)
+
+
+def test_polish_rejects_a_fallback_tolerance_outside_0_1():
+    with pytest.raises(ValueError, match=r"planner: fallback_ftol: expected a number in \(0, 1\) or None, got 0.0"):
+        polish_path(RADIAL, bowed(5, 100.0), area_m=None, method="newton", fallback_ftol=0.0)
+
+
 def test_polish_rejects_an_unknown_method():
     with pytest.raises(ValueError, match="planner: method: expected 'lbfgsb' or 'newton', got 'bfgs'"):
         polish_path(RADIAL, bowed(5, 100.0), area_m=None, method="bfgs")

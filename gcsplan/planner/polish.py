@@ -356,14 +356,15 @@ def _newton_inner(u: NDArray[np.float64], level: _Level, y_lo: float, y_hi: floa
 
 
 def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None, multiplier: float,
-                 max_iterations: int, ftol: float = FINAL_FTOL,
-                 method: str = "lbfgsb") -> tuple[NDArray[np.float64], float, float, bool, str]:
+                 max_iterations: int, ftol: float = FINAL_FTOL, method: str = "lbfgsb",
+                 fallback_ftol: float | None = None) -> tuple[NDArray[np.float64], float, float, bool, str]:
     """One level: the augmented Lagrangian over L-BFGS-B or Newton; returns path, multiplier, violation, ok, message.
 
     ``method`` ``"newton"``: each inner solve by :func:`_newton_inner` while the polyline is off
     the area's edge; a solve that stops short of its tolerance (a step would leave the area, the
     iteration limit) is finished by L-BFGS-B, and the next round of the augmented Lagrangian is
-    Newton's again unless L-BFGS-B's polyline touches the area's edge.
+    Newton's again unless L-BFGS-B's polyline touches the area's edge.  ``fallback_ftol``: such
+    L-BFGS-B solves' relative reduction tolerance (``None``: ``ftol``).
     """
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
@@ -392,8 +393,9 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
             # imported here: scipy.optimize costs ~0.1 s of a process's start and is rarely needed
             from scipy.optimize import minimize
 
+            inner_ftol = fallback_ftol if method == "newton" and fallback_ftol is not None else ftol
             res = minimize(_objective, u, args=(level, y_lo, y_hi, rho), jac=True, method="L-BFGS-B", bounds=bounds,
-                           options={"maxiter": max_iterations, "maxcor": 20, "ftol": ftol, "gtol": 1e-7})
+                           options={"maxiter": max_iterations, "maxcor": 20, "ftol": inner_ftol, "gtol": 1e-7})
             u = res.x
             message = f"L-BFGS-B: {res.message}"
             success = bool(res.success or "ABNORMAL" in str(res.message))
@@ -449,7 +451,7 @@ def polish_path(
     field: ThreatField, path_m: NDArray[np.float64], *, area_m: Box | None,
     length_range_m: tuple[float, float] = (0.0, math.inf), multiplier_per_s: float = 0.0,
     segments: int = 400, coarsest_segments: int = 25, gauss_points: int = 3, max_iterations: int = 4000,
-    ftol: float = FINAL_FTOL, method: str = "lbfgsb",
+    ftol: float = FINAL_FTOL, method: str = "lbfgsb", fallback_ftol: float | None = None,
 ) -> PolishedPath:
     """The best polyline near ``path_m`` ``(2, n)`` (A first, B last) inside ``area_m`` (module docstring).
 
@@ -461,8 +463,10 @@ def polish_path(
     next one, stop at ``_LEVEL_FTOL``: measured, 1e-8 there changes the final value by < 1e-7
     relative and saves a third of the polish).  ``method``: ``"lbfgsb"`` (L-BFGS-B for every
     inner solve) or ``"newton"`` (Newton's method with the exact banded Hessian off the area's
-    edge, L-BFGS-B on it: :func:`_newton_inner`).  Points of ``path_m`` outside the area are
-    moved to its nearest point first; a result longer than ``L_max`` (within the augmented
+    edge, L-BFGS-B on it: :func:`_newton_inner`); ``fallback_ftol``, with ``"newton"``, the
+    tolerance of the L-BFGS-B solves that finish what Newton stopped short of (``None``: the
+    level's own; looser where the result only starts something else, :func:`_solve_level`).
+    Points of ``path_m`` outside the area are moved to its nearest point first; a result longer than ``L_max`` (within the augmented
     Lagrangian's tolerance, 1e-8 ``|AB|``) is drawn onto it (:func:`_shortened`).  Non-convergence is reported in the result, not raised.
     """
     p = np.asarray(path_m, dtype=float)
@@ -470,6 +474,8 @@ def polish_path(
         raise ValueError(f"planner: path_m: expected shape (2, n) with n >= 2, got {p.shape}")
     if method not in ("lbfgsb", "newton"):
         raise ValueError(f"planner: method: expected 'lbfgsb' or 'newton', got {method!r}")
+    if fallback_ftol is not None and not 0.0 < fallback_ftol < 1.0:
+        raise ValueError(f"planner: fallback_ftol: expected a number in (0, 1) or None, got {fallback_ftol!r}")
     if not (isinstance(segments, int) and isinstance(coarsest_segments, int) and 2 <= coarsest_segments <= segments):
         raise ValueError(f"planner: segments: expected integers 2 <= coarsest_segments <= segments, got "
                          f"{coarsest_segments!r}, {segments!r}")
@@ -497,7 +503,7 @@ def polish_path(
                        length_range_m=(lo, hi), gauss_points=gauss_points)
         level_ftol = ftol if m == segments else max(ftol, _LEVEL_FTOL)
         p, multiplier, violation, ok, message = _solve_level(level, p, area_m, multiplier, max_iterations, level_ftol,
-                                                             method)
+                                                             method, fallback_ftol)
     if _length(p) > hi:
         # Within the augmented Lagrangian's tolerance past L_max: drawn onto the bound exactly.
         p = _shortened(p, hi)

@@ -130,6 +130,14 @@ _POLISH_METHOD = "newton"
 # Newton polish falls back to L-BFGS-B on a field mostly in shadow), every risk the same (to 1e-8) or
 # lower (seed 1 by 1.1e-6, seed 6 by 6 %, seed 11 by 13 %; seed 7's 0 became 1e-19).
 _ROUGH_COARSE_GAUSS = 8
+# The coarse polish of such a field: L-BFGS-B's tolerance where it finishes a Newton solve that
+# stopped short (Newton's iteration limit on the 30 m spline), instead of the level's 1e-8.  The
+# coarse polyline only starts the BVP or the fine polish, which settle the same optimum: measured on
+# bench_viewshed's sites over 12 reliefs, the same risks to 1e-14 at 3e-6 .. 1e-4, all 12 plans
+# 4.6 -> 2.8 s (seed 4 1.6 -> 0.57 s), the bench's 0.22 -> 0.19 s.  Above ~2e-5 the bench's
+# L-BFGS-B stops within a few evaluations of where Newton failed, Newton fails again from there,
+# and the level takes twice as long (the same optimum).
+_ROUGH_FALLBACK_FTOL = 5e-6
 _ROUGH_FINE_GAUSS = 6
 # Largest relative shortening of the chosen path that a warm start continues (plan_path's ``warm``).
 _WARM_MAX_CHANGE = 0.01
@@ -822,7 +830,8 @@ def _coarse_polish(ctx: _Context, guess: GridPath, st: _State | None) -> tuple[P
     rough = _finer_than_mesh(ctx, guess.path_m)
     done = polish_path(problem.threats, _smooth(guess.path_m), area_m=problem.area_m, length_range_m=(ctx.lo, ctx.hi),
                        multiplier_per_s=mult, segments=_POLISH_COARSE_SEGMENTS, ftol=_COARSE_FTOL,
-                       method=_POLISH_METHOD, gauss_points=_ROUGH_COARSE_GAUSS if rough else 3)
+                       method=_POLISH_METHOD, gauss_points=_ROUGH_COARSE_GAUSS if rough else 3,
+                       fallback_ftol=_ROUGH_FALLBACK_FTOL if rough else None)
     if done.length_violation_m > 1e-6 * problem.chord_m:
         return None
     return done, line_integral_of_polyline(problem.threats, done.path_m, samples_per_segment=32)
