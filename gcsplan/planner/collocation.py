@@ -12,7 +12,7 @@ satisfies the equation at the midpoint (three-stage Lobatto IIIA, the Simpson co
     y_mid = (y_i + y_{i+1}) / 2 - h_i (f_{i+1} - f_i) / 8
     R_i   = y_{i+1} - y_i - h_i (f_i + 4 f(x_mid, y_mid) + f_{i+1}) / 6 = 0.
 
-The Hermite cubic is then C¹ on the whole interval and fourth-order accurate at the nodes.
+The piecewise Hermite cubic is C¹ on the whole mesh and fourth-order accurate at the nodes.
 
 Newton.  The ``n m`` collocation equations and the boundary conditions are solved together by a
 damped Newton method.  The boundary conditions must be separated (each involves ``y(x_0)`` or
