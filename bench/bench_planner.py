@@ -13,6 +13,8 @@ each case:
 * ``gcsplan`` whole process: ``gcsplan plan <scenario> --out <dir> --quiet`` (imports, scenario,
   2D plan, speed, 3D trajectory, mission files);
 * ``gcsplan`` in-process: :func:`gcsplan.plan_mission` on the loaded scenario (the API user),
+  placed for ArduPlane's default altitude control as ``gcsplan plan`` places an ArduPilot fixed
+  wing's mission (so the 3D-length re-plan, and the 2D problem solved last, are the command's),
   and its 2D stage alone (:func:`gcsplan.planner.plan_path` on the problem the pipeline solved);
 * the truth: ``tests/reference_optimum.py`` (its Richardson-extrapolated value) of the 2D problem
   the pipeline solved last (``MissionPlan.problem``: the 3D-length re-plan may have tightened
@@ -55,6 +57,9 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from gcsplan import load_scenario, plan_mission  # noqa: E402
+from gcsplan.altitude_response import arduplane_response  # noqa: E402
+from gcsplan.autopilot_limits import ARDUPLANE_DEFAULTS, limits_from_parameters  # noqa: E402
+from gcsplan.flown_clearance import flown_clearance_applies  # noqa: E402
 from gcsplan.planner import PlannerOptions, PlanningProblem, plan_path  # noqa: E402
 from gcsplan.threats import GaussianThreat, RationalSmoothThreat  # noqa: E402
 
@@ -168,7 +173,9 @@ def case(title: str, scenario_path: Path, fmm_name: str, fmm_box, max_cells: int
         whole = process_seconds([exe, "plan", str(scenario_path), "--out", out, "--quiet"])
         summary = json.loads((Path(out) / "summary.json").read_text())
     sc = load_scenario(scenario_path)
-    t_api, result = best_of(lambda: plan_mission(sc, planner_options=CORE))
+    response = arduplane_response(limits_from_parameters(ARDUPLANE_DEFAULTS, "ArduPlane's defaults")) \
+        if flown_clearance_applies(sc) else None
+    t_api, result = best_of(lambda: plan_mission(sc, planner_options=CORE, altitude_response=response))
     problem = result.problem
     t_2d, core = best_of(lambda: plan_path(problem, CORE))
     t = time.perf_counter()
