@@ -679,7 +679,7 @@ def _smoothing_spline(
     inner knots solve ``(R + lam Q^T Q) gamma = Q^T y`` (banded, positive definite) and the values
     at the knots are ``g = y - lam Q gamma``.  O(n), no Python loop over the knots.
     """
-    from scipy.linalg import solveh_banded  # loaded with scipy.integrate already
+    from scipy.linalg import solveh_banded  # loaded by the planner already (its banded LAPACK)
 
     n = x.size
     h = np.diff(x)
