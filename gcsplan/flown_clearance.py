@@ -58,7 +58,12 @@ _SAMPLE_M = 10.0  # terrain samples along the legs, metres apart at most
 _OVERSHOOT = 1.5
 _SLACK_M = 0.25  # a predicted flight this close under the goal is taken as meeting it
 FLOWN_SLACK_M = _SLACK_M
-_CAUGHT_UP_M = 0.5  # the climb from a low takeoff ends when the flight is this close under its target
+# The climb from a low takeoff ends when the flight is this close under its target: not more than
+# the slack, or a flight that caught up with a target at the goal would count as under it, a
+# shortfall no raise can mend (raising the target moves the catch-up, not the gap).
+_CAUGHT_UP_M = _SLACK_M
+# A round whose raise lifts the predicted minimum by less than this (metres) makes no progress.
+_PROGRESS_M = 0.01
 
 
 @dataclass(frozen=True, slots=True, kw_only=True, eq=False)
@@ -233,8 +238,9 @@ def keep_flown_clearance(
     built at the bare clearance leave no room for the margin).  Each round raises the
     stations' floor by the predicted deficit (through :meth:`PathStations.with_extra_clearance`),
     lifts and builds again, at most ``max_rounds`` times.  When a raised floor cannot be lifted
-    (the ceiling) or built, the last good pair is kept and a note says what the flight is
-    predicted to keep.  Returns ``(trajectory, built, predicted, notes)``.
+    (the ceiling) or built, or does not lift the predicted flight's lowest point by 1 cm, the
+    last good pair is kept and a note says what the flight is predicted to keep.  Returns
+    ``(trajectory, built, predicted, notes)``.
     """
     traj, built = first if first is not None else (lambda t: (t, build(t)))(lift(stations))
     need = float(scenario.altitude.clearance_m) + float(margin_m)
@@ -247,18 +253,25 @@ def keep_flown_clearance(
         add = _station_deficit(stations, predicted, route_xy, need)
         if not (add > 0).any():
             break
-        extra = extra + _OVERSHOOT * add
-        rounds += 1
+        trial = extra + _OVERSHOOT * add
         try:
-            t2 = lift(stations.with_extra_clearance(extra))
+            t2 = lift(stations.with_extra_clearance(trial))
             b2 = build(t2)
         except (InfeasibleError, PlanningError) as exc:
             notes.append(f"the autopilot is predicted to fly as low as {predicted.minimum_m:.1f} m above the terrain "
                          f"({predicted.minimum_at_m:.0f} m along the route), under the requested "
                          f"{predicted.requested_m:g} m; raising the plan there does not fit ({exc})")
             break
-        traj, built = t2, b2
-        predicted = predict_flown_clearance(built.mission, scenario, response, speed_m_s)
+        p2 = predict_flown_clearance(b2.mission, scenario, response, speed_m_s)
+        if p2.minimum_m < predicted.minimum_m + _PROGRESS_M:
+            # Raising the floor did not lift the flight where it is lowest: keep the lower plan.
+            notes.append(f"the autopilot is predicted to fly as low as {predicted.minimum_m:.1f} m above the terrain "
+                         f"({predicted.minimum_at_m:.0f} m along the route; asked: {predicted.requested_m:g} m plus "
+                         f"the model's {margin_m:g} m margin): raising the plan there does not lift the predicted "
+                         f"flight (after {rounds} round(s) that did)")
+            break
+        traj, built, predicted, extra = t2, b2, p2, trial
+        rounds += 1
     if rounds and predicted.minimum_m >= need - _SLACK_M:
         notes.append(f"climbs placed earlier for the autopilot's lag ({response.ramp_lag_s:.1f} s): the altitude floor "
                      f"raised by up to {float(extra.max()):.1f} m in {rounds} round(s); predicted flown clearance "

@@ -118,3 +118,79 @@ def test_takeoff_note_names_the_takeoff_altitude_that_avoids_it(demo, plans):
     ground = float(np.asarray(demo.terrain.height_m(xy[:, :1])).reshape(-1)[0])
     assert need == pytest.approx(ground + 60.0 - held.built.mission.home_amsl_m, abs=0.1)
     assert math.isfinite(need)
+
+
+FLAT_LOW_TAKEOFF = """
+name = "flat, low takeoff"
+[frame]
+origin = { lat = 36.4, lon = -84.5 }
+units = "m"
+[route]
+start = { x = 0.0, y = 0.0 }
+goal = { x = 6000.0, y = 2000.0 }
+[[threats]]
+model = "gaussian"
+at = { x = 3000.0, y = 800.0 }
+alpha = 1.0
+beta = 1e-6
+gamma = 1e-6
+[vehicle]
+speed_m_s = [15.0, 25.0]
+max_climb_m_s = 5.0
+max_descent_m_s = 4.0
+[terrain]
+source = "flat"
+elevation_m = 300.0
+[altitude]
+clearance_m = 100.0
+ceiling_m = 400.0
+frame = "relative"
+[mission]
+autopilot = "ardupilot"
+tolerance_m = 10.0
+takeoff_alt_m = 40.0
+end = "rtl"
+"""
+
+
+def test_a_low_takeoff_over_flat_ground_is_not_raised_round_after_round(tmp_path, response):
+    # The climb from a 40 m takeoff to the 102.5 m legs ends where the flight has caught up with its
+    # target; it must not count as a shortfall there (raising the target only moves the catch-up):
+    # the flight past it keeps the clearance plus the margin, and the mission is built once.
+    path = tmp_path / "flat.toml"
+    path.write_text(FLAT_LOW_TAKEOFF)
+    sc = gcsplan.load_scenario(path)
+    held = plan_mission(sc, planner_options=PlannerOptions(sweep_points=0), altitude_response=response)
+    assert held.flown is not None
+    assert held.flown.minimum_m >= sc.altitude.clearance_m + PREDICTION_MARGIN_M - 0.25
+    assert [name for name, _ in held.timings_s].count("mission") == 1
+    assert not any("round(s)" in n for n in held.notes)
+    assert any(n.startswith("mission.takeoff_alt_m: the takeoff ends 40 m above home") for n in held.notes)
+
+
+def test_a_raise_that_does_not_lift_the_flight_stops_and_keeps_the_lower_plan(demo, plans, response):
+    # A lift that ignores the raised floor: the first round cannot lift the predicted flight, so the
+    # step stops there (not after max_rounds builds) and keeps the plan it had, with a note.
+    from gcsplan.flown_clearance import keep_flown_clearance
+    from gcsplan.mission.build import mission_from_scenario
+    from gcsplan.trajectory import lift_stations, path_stations
+
+    plain, _ = plans
+    speed = plain.trajectory.speed_m_s
+    stations = path_stations(plain.plan.path_m, demo.terrain)
+    builds = []
+
+    def lift(_st):
+        return lift_stations(stations, speed_m_s=speed, clearance_m=demo.altitude.clearance_m,
+                             ceiling_m=demo.altitude.ceiling_m, max_climb_m_s=demo.vehicle.max_climb_m_s,
+                             max_descent_m_s=demo.vehicle.max_descent_m_s, threats=demo.threats)
+
+    def build(traj):
+        builds.append(traj)
+        return mission_from_scenario(traj, demo)
+
+    traj, _, predicted, notes = keep_flown_clearance(stations, lift, build, demo, response, speed)
+    assert len(builds) == 2
+    assert traj is builds[0]
+    assert predicted.minimum_m < demo.altitude.clearance_m
+    assert notes[-1].endswith("raising the plan there does not lift the predicted flight (after 0 round(s) that did)")
