@@ -363,8 +363,8 @@ def _solve_level(level: _Level, path_m: NDArray[np.float64], area_m: Box | None,
     ``method`` ``"newton"``: each inner solve by :func:`_newton_inner` while the polyline is off
     the area's edge; a solve that stops short of its tolerance (a step would leave the area, the
     iteration limit) is finished by L-BFGS-B, and the next round of the augmented Lagrangian is
-    Newton's again unless L-BFGS-B's polyline touches the area's edge.  ``fallback_ftol``: such
-    L-BFGS-B solves' relative reduction tolerance (``None``: ``ftol``).
+    Newton's again unless L-BFGS-B's polyline touches the area's edge.  ``fallback_ftol``: with
+    ``"newton"``, every L-BFGS-B solve's relative reduction tolerance (``None``: ``ftol``).
     """
     inner = path_m.shape[1] - 2
     u = ((path_m[:, 1:-1] - level.origin_m[:, None]) / level.scale_m).ravel()
@@ -464,8 +464,9 @@ def polish_path(
     relative and saves a third of the polish).  ``method``: ``"lbfgsb"`` (L-BFGS-B for every
     inner solve) or ``"newton"`` (Newton's method with the exact banded Hessian off the area's
     edge, L-BFGS-B on it: :func:`_newton_inner`); ``fallback_ftol``, with ``"newton"``, the
-    tolerance of the L-BFGS-B solves that finish what Newton stopped short of (``None``: the
-    level's own; looser where the result only starts something else, :func:`_solve_level`).
+    tolerance of its L-BFGS-B solves (on the area's edge, and where Newton stopped short)
+    instead of the level's (``None``: the level's; looser where the result only starts
+    something else, :func:`_solve_level`).
     Points of ``path_m`` outside the area are moved to its nearest point first; a result longer than ``L_max`` (within the augmented
     Lagrangian's tolerance, 1e-8 ``|AB|``) is drawn onto it (:func:`_shortened`).  Non-convergence is reported in the result, not raised.
     """
