@@ -131,10 +131,10 @@ _POLISH_METHOD = "newton"
 # lower (seed 1 by 1.1e-6, seed 6 by 6 %, seed 11 by 13 %; seed 7's 0 became 1e-19).
 _ROUGH_COARSE_GAUSS = 8
 # The coarse polish of such a field: L-BFGS-B's tolerance where it finishes a Newton solve that
-# stopped short (Newton's iteration limit on the 30 m spline), instead of the level's 1e-8.  The
-# coarse polyline only starts the BVP or the fine polish, which settle the same optimum: measured on
-# bench_viewshed's sites over 12 reliefs, the same risks to 1e-14 at 3e-6 .. 1e-4, all 12 plans
-# 4.6 -> 2.8 s (seed 4 1.6 -> 0.57 s), the bench's 0.22 -> 0.19 s.  Above ~2e-5 the bench's
+# stopped short (Newton's iteration limit on the 30 m spline) or holds the area's edge, instead of the
+# level's 1e-8.  The coarse polyline only starts the BVP or the fine polish, which settle the same
+# optimum: measured on bench_viewshed's sites over 12 reliefs, the same risks to 1e-14 at 3e-6 .. 1e-4,
+# all 12 plans 4.5 -> 2.8 s (seed 4 1.6 -> 0.57 s), the bench's 0.21 -> 0.19 s.  Above ~2e-5 the bench's
 # L-BFGS-B stops within a few evaluations of where Newton failed, Newton fails again from there,
 # and the level takes twice as long (the same optimum).
 _ROUGH_FALLBACK_FTOL = 5e-6
