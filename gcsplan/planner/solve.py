@@ -902,8 +902,9 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
             # to the fine polish's vertices, so that it starts on the same 801 nodes as from a fine
             # polyline); a converged extremal no worse than that polyline (a path: its value is
             # achievable) stands for the class without the fine polish.  Measured on bench_viewshed's
-            # sites over 12 reliefs: the same risks to 1e-15 (two 1e-9 lower), 3.5 % less time in all,
-            # the bench's masked plan ~0.025 s less.
+            # sites over 12 reliefs (gcsplan's own BVP solver): the same risks to 1e-14 but seed 3's,
+            # 2.2e-9 higher on the same extremal (paths within 3.4 mm: the BVP's tolerance), and seed
+            # 6's, 8e-10 lower; 8 % less time in all, the bench's masked plan 0.20 -> 0.19 s.
             start = replace(done, path_m=resample_polyline(done.path_m, _POLISH_SEGMENTS))
             st = _bvp_from_polyline(ctx, start, tried)
             if st is not None and st.product <= value * (1.0 + 1e-9):
