@@ -73,3 +73,19 @@ def test_the_bvp_from_the_coarse_polyline_stands_for_the_class_without_the_fine_
     # Measured: the same optimum to 3e-15 (line integral 0.0022543 hazard·m at the 20.5 km bound).
     assert rough.line_integral == pytest.approx(default.line_integral, rel=1e-9)
     assert rough.path_length_m == pytest.approx(default.path_length_m, rel=1e-9)
+
+
+def test_a_sweep_branch_ends_at_its_first_failure_and_the_progress_still_completes(problem):
+    # There the sweep's continuations fail on the mesh limit, and the entries further out would start
+    # from the same solution: each branch (lengths above and below the optimum) stops at its first failure.
+    calls: list[tuple[int, int]] = []
+    plan = plan_path(problem, PlannerOptions(sweep_points=8, max_nodes=900), progress=lambda d, t: calls.append((d, t)))
+    length = plan.path_length_m
+    above = sorted((s for s in plan.sweep if s.specified_speed_m > length * (1 + 1e-9)), key=lambda s: s.specified_speed_m)
+    below = sorted((s for s in plan.sweep if s.specified_speed_m < length * (1 - 1e-9)), key=lambda s: -s.specified_speed_m)
+    assert below, plan.sweep  # the optimum sits at the upper bound: the table lies below it
+    for branch in (above, below):
+        assert all(s.converged for s in branch[:-1]), [(s.specified_speed_m, s.converged) for s in branch]
+    assert any(not s.converged for s in below) and len(plan.sweep) < 8
+    done = [d for d, _t in calls]
+    assert done == sorted(done) and calls[-1][0] == calls[-1][1] > 0

@@ -49,7 +49,8 @@ solved from its grid geodesic but polished first (with 8 and 6 Gauss points per 
 coarse and the fine polish, so that the polish's value is the path's: ``_ROUGH_COARSE_GAUSS``),
 the BVP is tried from its coarse polyline first (standing for the class when it converges no
 worse than that polyline), else its polyline goes to the finest polish level at once and, when it
-stands for the class, stops at ``_ROUGH_FTOL``, and the sweep tries each entry once.  Points are ``(2, n)`` arrays in metres.
+stands for the class, stops at ``_ROUGH_FTOL``, and the sweep tries each entry once and ends a branch
+at its first failure.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
@@ -692,7 +693,7 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
     below = [v for v in lengths[::-1] if v < start.length_m - tol]
     for branch in (above, below):
         prev = start
-        for v in branch:
+        for k, v in enumerate(branch):
             scratch: list[_State] = []
             st = _continue(ctx, prev, v, scratch, nodes, halvings=halvings, stretch=True)
             tried.extend(scratch)
@@ -701,6 +702,13 @@ def _trace(ctx: _Context, start: _State, lengths: NDArray[np.float64], tried: li
                 progress(1)
             if st.converged:
                 prev = st
+            elif halvings == 0:
+                # There, too, the entries further out would start from the same solution, farther
+                # from it (measured on bench_viewshed's sites over 12 reliefs: every entry but the
+                # optimum's own failed; the 8-entry sweep 0.17 s less a plan): the branch ends at its first failure.
+                if progress is not None:
+                    progress(len(branch) - k - 1)
+                break
     return out
 
 
