@@ -153,8 +153,9 @@ class _System:
     ``z_i = (y_i, p_i)``, ``N = n + k`` of them), which keeps the Jacobian banded: its rows are
     the boundary conditions at ``x_0`` (those that do not involve ``y(x_m)``), then each
     interval's ``N`` collocation equations (``R_i`` and ``p_{i+1} - p_i``), then the boundary
-    conditions at ``x_m``; row ``l + N i + a`` (``l`` conditions at ``x_0``) involves only ``z_i`` and ``z_{i+1}``.  The
-    equations are mathematically those of one shared ``p``; the Newton step's ``p`` is node 0's.
+    conditions at ``x_m``; with ``l`` conditions at ``x_0``, row ``l + N i + a`` involves only
+    ``z_i`` and ``z_{i+1}``.  The equations are mathematically those of one shared ``p``; the
+    Newton step's ``p`` is node 0's.
     """
 
     def __init__(self, fun: Rhs, jac: RhsJacobian, bc: Boundary, bc_jac: BoundaryJacobian, x: Array, n: int, k: int,
@@ -166,7 +167,7 @@ class _System:
         self.n, self.k = n, k
         self.m = m = self.h.size
         big = n + k
-        self.firsteft = left
+        self.left = left
         first = int(np.count_nonzero(left))
         self.first = first
         self.size = big * (m + 1)
@@ -218,12 +219,12 @@ class _System:
         dya = np.asarray(dya, dtype=float)
         dyb = np.asarray(dyb, dtype=float)
         dp = np.reshape(np.asarray(dp, dtype=float), (big, k))
-        both = np.flatnonzero(np.where(self.firsteft[:, None], dyb, dya).any(axis=1))
+        both = np.flatnonzero(np.where(self.left[:, None], dyb, dya).any(axis=1))
         if both.size:
             raise ValueError(f"planner.collocation: bc_jac: row {int(both[0])} involves one end at the guess and the"
                              " other now (the conditions must be separated)")
         for pos, row in enumerate(self.bc_order):
-            at_end = not self.firsteft[row]
+            at_end = not self.left[row]
             r = big * m + pos if at_end else pos
             c0 = big * m if at_end else 0
             values = np.concatenate((dyb[row] if at_end else dya[row], dp[row]))
