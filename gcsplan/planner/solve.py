@@ -898,13 +898,24 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
     best_known = min(known + [value for _d, value, _g in coarse])
     out: list[_ClassBest] = []
     for done, value, guess in sorted(coarse, key=lambda item: item[1]):
-        if value > _POLISH_KEEP * best_known:
-            break
-        sig = winding_signature(done.path_m, centres)
-        if any(o.signature == sig for o in out):
-            continue
         held = area is not None and touches_area(done.path_m, area)
         rough = _finer_than_mesh(ctx, guess.path_m)
+        sig = winding_signature(done.path_m, centres)
+        if value > _POLISH_KEEP * best_known or any(o.signature == sig for o in out):
+            if rough and not held and value <= ctx.options.class_cost_ratio * best_known:
+                # A field finer than the mesh: 50 segments of ~1 km cannot follow its shadows, so the
+                # coarse values rank the classes poorly, and a class outside the keep (or one sharing
+                # a kept class's signature: the grid's too-long class, see homotopy_grid_paths) is
+                # ranked by its extremal instead: the BVP from its coarse polyline as it is (101
+                # nodes; resampled to 801 it failed where this converged).  Measured on
+                # bench_viewshed's sites over the relief of seed 11: a class whose coarse value was
+                # 16 % above the best converged to a line integral 53 % below the planned one (the
+                # extremal's own 50-segment polyline is worth 2.3 times its value); over 12 reliefs
+                # no other risk moved, and the plans take ~15 % longer (the bench's 0.18 -> 0.21 s).
+                st = _bvp_from_polyline(ctx, done, tried)
+                if st is not None and st.product <= value * (1.0 + 1e-9):
+                    out.append(_bvp_class(st, guess, centres))
+            continue
         if rough and not held:
             # A field finer than the mesh: the BVP is tried from the coarse polyline first (resampled
             # to the fine polish's vertices, so that it starts on the same 801 nodes as from a fine
