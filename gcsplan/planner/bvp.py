@@ -215,10 +215,12 @@ def initial_state(
 class BvpSolution:
     """One collocation solve's outcome (data, never raised).
 
-    ``status``/``message``/``residual`` are :func:`.collocation.solve_collocation`'s (``residual``: its largest relative
-    collocation residual); ``length_m`` is ``Ṽ``; ``multiplier_per_s`` the constant ``H`` of (19)
+    ``status``/``message``/``residual`` are :func:`.collocation.solve_collocation`'s
+    (``residual``: its largest relative collocation residual); ``length_m`` is ``Ṽ``;
+    ``multiplier_per_s`` the constant ``H`` of (19)
     (mean over the mesh) and ``multiplier_spread`` its relative variation, a check;
-    ``s`` ``(n,)`` and ``y`` ``(4, n)`` the final scaled mesh; ``sol`` the interpolant (or None).
+    ``s`` ``(n,)`` and ``y`` ``(4, n)`` the final scaled mesh; ``sol`` its C¹ cubic interpolant
+    (:class:`.collocation.HermiteSpline`; the type allows None for solutions made without one).
     """
 
     status: int
