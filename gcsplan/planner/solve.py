@@ -49,8 +49,10 @@ solved from its grid geodesic but polished first (with 8 and 6 Gauss points per 
 coarse and the fine polish, so that the polish's value is the path's: ``_ROUGH_COARSE_GAUSS``),
 the BVP is tried from its coarse polyline first (standing for the class when it converges no
 worse than that polyline), else its polyline goes to the finest polish level at once and, when it
-stands for the class, stops at ``_ROUGH_FTOL``, and the sweep tries each entry once and ends a branch
-at its first failure.  Points are ``(2, n)`` arrays in metres.
+stands for the class, stops at ``_ROUGH_FTOL``; a class the coarse values leave out of the fine
+polish (they can rank a class far above its extremal there) but within ``class_cost_ratio`` of the
+best is still tried by the BVP from its coarse polyline, and a converged extremal joins the classes;
+and the sweep tries each entry once and ends a branch at its first failure.  Points are ``(2, n)`` arrays in metres.
 """
 
 from __future__ import annotations
@@ -883,7 +885,9 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
     signature, to ``_POLISH_SEGMENTS`` segments.  A finely polished path that does not touch the
     planning area's edge is then handed to the BVP (:func:`_bvp_from_polyline`), whose solution
     replaces it when it is no worse (it is exact where the polyline is ``O(1/M²)`` above the
-    optimum).  Results outside the admissible lengths are dropped.
+    optimum).  Results outside the admissible lengths are dropped.  On a field finer than the mesh
+    (:func:`_finer_than_mesh`) the others within ``class_cost_ratio`` of the best, off the area's
+    edge, are ranked by the BVP from their coarse polyline, whose converged extremals join the classes.
     """
     problem = ctx.problem
     field, area, span = problem.threats, problem.area_m, (ctx.lo, ctx.hi)
@@ -903,15 +907,21 @@ def _polish_classes(ctx: _Context, todo: list[tuple[GridPath, _State | None, tup
         sig = winding_signature(done.path_m, centres)
         if value > _POLISH_KEEP * best_known or any(o.signature == sig for o in out):
             if rough and not held and value <= ctx.options.class_cost_ratio * best_known:
-                # A field finer than the mesh: 50 segments of ~1 km cannot follow its shadows, so the
-                # coarse values rank the classes poorly, and a class outside the keep (or one sharing
-                # a kept class's signature: the grid's too-long class, see homotopy_grid_paths) is
-                # ranked by its extremal instead: the BVP from its coarse polyline as it is (101
-                # nodes; resampled to 801 it failed where this converged).  Measured on
-                # bench_viewshed's sites over the relief of seed 11: a class whose coarse value was
-                # 16 % above the best converged to a line integral 53 % below the planned one (the
-                # extremal's own 50-segment polyline is worth 2.3 times its value); over 12 reliefs
-                # no other risk moved, and the plans take ~15 % longer (the bench's 0.18 -> 0.21 s).
+                # A field finer than the mesh: the coarse values rank the classes poorly, so a class
+                # outside the keep (or sharing a kept class's signature: the grid's too-long class,
+                # see homotopy_grid_paths) is ranked by its extremal instead, the BVP from its coarse
+                # polyline as it is (101 nodes; resampled to 801 it failed where this converged).
+                # Measured on bench_viewshed's sites over the relief of seed 11: a class whose coarse
+                # value was 16 % above the best converged at the bound to a line integral 53 % below
+                # the planned one.  50 segments of ~1 km cannot follow its shadows (the extremal's own
+                # 50-segment polyline is worth 2.3 times its value), and 8 Gauss points on them still
+                # alias the 30 m spline (the polish's own value of that class's coarse polyline was a
+                # third of the polyline's line integral; polished at 50 segments from the extremal's
+                # own polyline, the line integral rose 0.0038 -> 0.0056), where from 100 segments up
+                # the polish lands within 2 % of the extremal.  Over 12 reliefs no other risk moved
+                # (over 30 more, two fell by 5e-8 and 2e-8 relative); 12 plans 2.74 -> 3.11 s (best
+                # of 3), the bench's masked plan 0.18 -> 0.21 s (one more BVP solve, failing on the
+                # mesh limit).
                 st = _bvp_from_polyline(ctx, done, tried)
                 if st is not None and st.product <= value * (1.0 + 1e-9):
                     out.append(_bvp_class(st, guess, centres))
