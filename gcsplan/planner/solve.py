@@ -16,10 +16,10 @@ longer path would still be cheaper: the upper bound is active), else as the free
 with ``H = 0`` (the stationary point of ``Ṽ ↦ Ṽ J_aux``), clamped to ``Ṽ_min``.  The sweep
 over ``Ṽ`` (the seed's Fig. 2) is then traced by continuation from each class's optimum.
 
-Every BVP solve is kept as a :class:`SweepSample`; a sample is converged only when
-``solve_bvp`` converged, the terminal miss ``|x(1) - B|`` is within the tolerance, the
-Hamiltonian is constant along the path and the path stays inside the planning area.  Only
-converged samples are ever chosen.
+Every BVP solve is kept as a :class:`SweepSample`; a sample is converged only when the
+collocation solver (:mod:`.collocation`) converged, the terminal miss ``|x(1) - B|`` is within
+the tolerance, the Hamiltonian is constant along the path and the path stays inside the
+planning area.  Only converged samples are ever chosen.
 
 The polish, :func:`~gcsplan.planner.polish.polish_path` (a dense polyline, the area as box
 bounds, the length range by an augmented Lagrangian, Newton's method with the exact banded
@@ -178,7 +178,7 @@ class PlannerOptions:
     ``class_cost_ratio``: classes whose grid line integral exceeds the best class's by more
     than this factor are not refined (they cannot win; the BVP solves are the planner's cost);
     ``sweep_points``: specified speeds sampled for the sweep table (0: no sweep);
-    ``tol``: ``solve_bvp`` tolerance (the line integral is stationary at an extremal, so its error
+    ``tol``: the collocation solver's tolerance (the line integral is stationary at an extremal, so its error
     is second order in the path's: measured, 1e-5 instead of 1e-6 moves the chosen value by
     < 3e-8 relative on the seed's and on 10- and 100-threat fields, and cuts the solves by a
     third); ``max_nodes``: its mesh limit;
@@ -226,7 +226,7 @@ class SweepSample:
     ``∫_0^1 f ds`` of (13) (per second); ``product`` is ``Ṽ J_aux``, the line integral
     (hazard·m); ``candidate`` the index of the homotopy class in ``PathPlan.candidates``;
     ``multiplier_per_s`` the constant ``H`` of (19) (``-d(Ṽ J_aux)/dṼ``); ``residual``
-    ``solve_bvp``'s largest relative residual; ``reason`` why it did not converge (``""`` if it did).
+    the collocation solver's largest relative residual; ``reason`` why it did not converge (``""`` if it did).
     """
 
     specified_speed_m: float
@@ -419,12 +419,12 @@ def _simpson_uniform(values: NDArray[np.float64], step: float) -> float:
 
 
 def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
-    """Figures and convergence verdict of one ``solve_bvp`` outcome."""
+    """Figures and convergence verdict of one BVP solve's outcome."""
     problem, opts = ctx.problem, ctx.options
     length = sol.length_m
     if sol.sol is None or not np.all(np.isfinite(sol.y)):
         return _State(sol=sol, length_m=length, product=math.nan, miss_m=math.nan, converged=False,
-                      reason=f"solve_bvp: {sol.message}")
+                      reason=f"BVP: {sol.message}")
     n = 2 * max(2000, 4 * sol.s.size) + 1
     s = np.linspace(0.0, 1.0, n)
     xy = sol.path_m(s)
@@ -432,7 +432,7 @@ def _evaluate(ctx: _Context, sol: BvpSolution) -> _State:
     miss = float(np.hypot(*(xy[:, -1] - problem.goal_m)))
     reasons = []
     if sol.status != 0:
-        reasons.append(f"solve_bvp: {sol.message}")
+        reasons.append(f"BVP: {sol.message}")
     if not miss <= opts.terminal_tolerance_m:
         reasons.append(f"terminal miss {miss:.3g} m exceeds {opts.terminal_tolerance_m:.3g} m")
     if not sol.multiplier_spread <= _SPREAD_LIMIT:
