@@ -10,9 +10,10 @@ Printed, each as its own process (``python -m gcsplan`` is the console script's 
 * ``python -c pass``: the interpreter alone;
 * the scipy floors: ``from scipy.integrate import solve_bvp`` (the issue's, from when the BVP was
   scipy's; a plan no longer imports scipy.integrate, scipy.interpolate or scipy.optimize), and the
-  scipy packages a plan needs imported together: ``scipy.sparse.csgraph`` for the grid geodesics,
-  ``scipy.sparse.linalg`` (SuperLU) for the collocation BVP's Newton steps, ``scipy.linalg`` (LAPACK's
-  banded solvers) for the polish; every scipy import pays scipy's own ~0.1 s array-API set-up;
+  scipy packages a plan needs imported together: ``scipy.sparse.csgraph`` for the grid geodesics
+  (it loads ``scipy.sparse.linalg`` itself), ``scipy.linalg`` (LAPACK's banded solvers) for the
+  collocation BVP's Newton steps and the polish; every scipy import pays scipy's own ~0.1 s
+  array-API set-up;
 * ``import gcsplan``, ``python -m gcsplan plan --help``;
 * the seed's plan, ``python -m gcsplan plan examples/seed-example.toml --out DIR --quiet``;
 * the seed's plan with ``-X importtime``: the seconds spent importing, and the planner's stages
