@@ -9,7 +9,8 @@ nodes (as the planner starts a class from a grid path), is solved to the planner
 ``scipy.integrate.solve_bvp`` with the same analytic Jacobians.  Printed per case: wall-clock
 seconds (best of N), final nodes, the largest difference of the two paths (metres, on 2001
 parameters) and of their line integrals (relative), and the ratio of the times.  Also Bratu's
-problem at tol 1e-8.  Needs scipy's ``solve_bvp`` only here: a plan no longer imports it.
+problem at tol 1e-8.  Needs scipy's ``solve_bvp`` only here: a plan no longer imports it; and the
+``bench`` extra (``fmm_baseline``, whose random fields it uses, imports scikit-fmm).
 """
 
 from __future__ import annotations
