@@ -41,6 +41,7 @@ gradients ``(2, n)``, Hessians ``(2, 2, n)``, as in :class:`gcsplan.threats.Thre
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 from dataclasses import dataclass, field, fields
 from typing import ClassVar, cast
@@ -60,7 +61,7 @@ from gcsplan.viewshed import (
     STANDARD_EFFECTIVE_EARTH_RADIUS_M,
     bilinear,
     check_grid,
-    line_of_sight,
+    sight_thresholds,
     soft_visibility,
     softening_radius_m,
     viewshed,
@@ -133,6 +134,10 @@ def range_law_value(law: RangeLaw, x_m: float, y_m: float, px: NDArray[np.float6
 _CHUNK_POINTS = 1 << 14
 # Zero coefficients around the grid, so that every point's 4 x 4 neighbourhood exists.
 _PAD = 3
+# Point sets whose sight thresholds a site keeps (SiteThreat.sight_thresholds_m): the 3D stage judges a
+# path at several speeds and raised clearances (the same stations), and the re-planned path's too.
+# Measured on a 48 km route with three 15 km sites: 51 line-of-sight calls of 3 point sets per site.
+_SIGHT_CACHE = 8
 
 
 # The uniform cubic B-spline's four weights and their first and second derivatives as
@@ -330,6 +335,7 @@ class SiteThreat:
     _spline: BicubicField = field(init=False, repr=False)
     _sensor_z_m: float = field(init=False, repr=False)
     _window: tuple[int, int, int, int] = field(init=False, repr=False)
+    _sight_cache: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         x, y, h, dx, dy = check_grid(self.grid_x_m, self.grid_y_m, self.grid_heights_m)
@@ -375,7 +381,7 @@ class SiteThreat:
             "x_m": sx, "y_m": sy, "sensor_height_m": hs, "target_height_m": ht, "max_range_m": rng,
             "softening_m": soft, "earth_radius_m": re, "grid_x_m": x, "grid_y_m": y, "grid_heights_m": h,
             "_visible": seen, "_visibility": vis, "_spline": BicubicField(coef, float(wx[0]), float(wy[0]), dx, dy),
-            "_sensor_z_m": z0, "_window": (i0, i1, j0, j1),
+            "_sensor_z_m": z0, "_window": (i0, i1, j0, j1), "_sight_cache": {},
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
@@ -447,6 +453,8 @@ class SiteThreat:
                 value.setflags(write=False)
             elif f.name in ("law", "_spline"):
                 value = value.scaled(k)
+            elif f.name == "_sight_cache":
+                value = {}  # thresholds of points in the other unit
             object.__setattr__(out, f.name, value)
         return out
 
@@ -477,13 +485,50 @@ class SiteThreat:
 
     # -- at the altitude flown ------------------------------------------------------------------
 
+    def sight_thresholds_m(self, xy_m: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The altitudes (metres AMSL) at which the sensor sees each horizontal point: ``(ground (n,), sight (n,))``.
+
+        ``xy_m`` ``(2, n)`` metres.  A point flown at altitude ``z`` is seen when ``z >= ground``
+        and ``z > sight`` (:func:`gcsplan.viewshed.sight_thresholds`: the straight line of sight
+        from the sensor against the bilinear terrain at its grid-line crossings, with the earth's
+        curvature); both are ``+inf`` beyond ``max_range_m`` and off the grid.  The thresholds
+        depend on ``x, y`` only: the site keeps those of the last 8 point sets
+        (keyed by their exact coordinates), so judging the same path at other altitudes (the 3D
+        stage's lifts at several speeds and clearances) costs no new line of sight.  Read-only arrays.
+        """
+        xy = np.ascontiguousarray(xy_m, dtype=float)
+        if xy.ndim != 2 or xy.shape[0] != 2:
+            raise ValueError(f"xy_m: expected shape (2, n), got {xy.shape}")
+        if not np.isfinite(xy).all():
+            raise ValueError("xy_m: must be finite")
+        key = hashlib.blake2b(xy.tobytes(), digest_size=20, person=b"gcsplan-sight").digest()
+        cache = self._sight_cache
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+        x, y = self.grid_x_m, self.grid_y_m
+        ok = ((np.hypot(xy[0] - self.x_m, xy[1] - self.y_m) <= self.max_range_m)
+              & (xy[0] >= x[0]) & (xy[0] <= x[-1]) & (xy[1] >= y[0]) & (xy[1] <= y[-1]))
+        ground = np.full(xy.shape[1], np.inf)
+        sight = np.full(xy.shape[1], np.inf)
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            ground[idx], sight[idx] = sight_thresholds(x, y, self.grid_heights_m, (self.x_m, self.y_m, self._sensor_z_m),
+                                                       xy[:, idx], earth_radius_m=self.earth_radius_m)
+        ground.setflags(write=False)
+        sight.setflags(write=False)
+        while len(cache) >= _SIGHT_CACHE:
+            cache.pop(next(iter(cache)))
+        cache[key] = (ground, sight)
+        return ground, sight
+
     def visibility_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.bool_]:
         """Whether the sensor sees each 3D point, ``(n,)`` bool: in range and a clear line of sight.
 
         ``xy_m`` ``(2, n)`` metres, ``z_amsl_m`` ``(n,)`` metres AMSL (the altitude flown).
         The straight line from the sensor must clear the bilinear terrain wherever it crosses a
         grid line (:func:`gcsplan.viewshed.line_of_sight`, with the earth's curvature); points
-        beyond ``max_range_m`` or off the grid are not seen.
+        beyond ``max_range_m`` or off the grid are not seen (:meth:`sight_thresholds_m`).
         """
         xy = np.asarray(xy_m, dtype=float)
         z = np.asarray(z_amsl_m, dtype=float)
@@ -493,16 +538,8 @@ class SiteThreat:
             raise ValueError(f"z_amsl_m: expected shape ({xy.shape[1]},), got {z.shape}")
         if not (np.isfinite(xy).all() and np.isfinite(z).all()):
             raise ValueError("xy_m, z_amsl_m: must be finite")
-        x, y = self.grid_x_m, self.grid_y_m
-        ok = ((np.hypot(xy[0] - self.x_m, xy[1] - self.y_m) <= self.max_range_m)
-              & (xy[0] >= x[0]) & (xy[0] <= x[-1]) & (xy[1] >= y[0]) & (xy[1] <= y[-1]))
-        out = np.zeros(xy.shape[1], dtype=bool)
-        idx = np.flatnonzero(ok)
-        if idx.size:
-            pts = np.stack([xy[0, idx], xy[1, idx], z[idx]])
-            out[idx] = line_of_sight(x, y, self.grid_heights_m, (self.x_m, self.y_m, self._sensor_z_m), pts,
-                                     earth_radius_m=self.earth_radius_m)
-        return out
+        ground, sight = self.sight_thresholds_m(xy)
+        return (z >= ground) & (z > sight)
 
     def rate_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.float64]:
         """The unsoftened rate (per second) at 3D points: the law times :meth:`visibility_at`, ``(n,)``."""

@@ -34,7 +34,9 @@ field is exactly 0 beyond that distance from every visible cell); the blur is wh
 site's threat field its gradient and Hessian across the shadow edges.
 
 :func:`line_of_sight` tests straight segments from the sensor to 3D points (an altitude
-actually flown) against the same bilinear terrain, at the segment's crossings with the grid lines.
+actually flown) against the same bilinear terrain, at the segment's crossings with the grid lines;
+:func:`sight_thresholds` gives, per horizontal point, the altitude above which it is seen, so
+that one computation judges a point at every altitude.
 
 Grids: ``x_m`` ``(nx,)`` and ``y_m`` ``(ny,)`` strictly increasing, evenly spaced node
 coordinates (metres, local frame), ``heights_m`` ``(ny, nx)`` metres AMSL with
@@ -59,6 +61,7 @@ __all__ = [
     "soft_visibility",
     "softening_radius_m",
     "line_of_sight",
+    "sight_thresholds",
 ]
 
 #: The effective earth radius of the standard atmosphere's refraction for radio waves, 4/3 of
@@ -321,38 +324,41 @@ def soft_visibility(visible: ArrayLike, dx_m: float, dy_m: float, width_m: float
     return out
 
 
-def line_of_sight(
-    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, sensor_xyz_m: ArrayLike, points_xyz_m: ArrayLike, *,
+def sight_thresholds(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, sensor_xyz_m: ArrayLike, points_xy_m: ArrayLike, *,
     earth_radius_m: float = math.inf,
-) -> NDArray[np.bool_]:
-    """Whether each straight segment from the sensor to a point clears the terrain, ``(n,)`` bool.
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """What altitude each horizontal point must be flown at for the sensor to see it: ``(ground (n,), sight (n,))``.
 
-    ``sensor_xyz_m`` ``(3,)`` and ``points_xyz_m`` ``(3, n)`` are ``(x, y, z)`` with ``z``
-    metres AMSL (the sensor inside the grid).  The segment is tested where it crosses the grid
-    lines strictly between its ends (where the bilinear terrain is exact, as in
-    :func:`viewshed`), against the terrain lowered by the curvature drop
-    ``s^2 / (2 earth_radius_m)``: it clears when it is above the terrain at every crossing
-    and the point is not below its own terrain.  Only the grid's lines are tested, so a point
-    off the grid is judged over the part of the segment inside it.
+    ``sensor_xyz_m`` ``(3,)`` is ``(x, y, z)`` with ``z`` metres AMSL (the sensor inside the
+    grid), ``points_xy_m`` ``(2, n)`` metres.  ``ground`` is the bilinear terrain under each point
+    (metres AMSL); ``sight`` the altitude (metres AMSL) the point's line of sight must exceed to
+    clear the terrain where the straight segment from the sensor crosses the grid lines strictly
+    between its ends, with the earth's curvature (the terrain lowered by ``s^2 / (2 earth_radius_m)``
+    along the segment): ``-inf`` where it crosses none.  A point at altitude ``z`` is seen when
+    ``z >= ground`` and ``z > sight`` (:func:`line_of_sight`); the thresholds depend on ``x, y``
+    only, so one computation judges a point at every altitude.  Only the grid's lines are tested,
+    so a point off the grid is judged over the part of the segment inside it.
     """
     x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
     s = np.asarray(sensor_xyz_m, dtype=float)
     if s.shape != (3,) or not np.isfinite(s).all():
         raise ValueError(f"sensor_xyz_m: expected 3 finite numbers (x, y, z) in metres, got {s.tolist()!r}")
     _site(s[:2], x, y)
-    p = np.asarray(points_xyz_m, dtype=float)
-    if p.ndim != 2 or p.shape[0] != 3:
-        raise ValueError(f"points_xyz_m: expected shape (3, n), got {p.shape}")
+    p = np.asarray(points_xy_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 2:
+        raise ValueError(f"points_xy_m: expected shape (2, n), got {p.shape}")
     if not np.isfinite(p).all():
-        raise ValueError("points_xyz_m: must be finite")
+        raise ValueError("points_xy_m: must be finite")
     re = _check_number("earth_radius_m", earth_radius_m)
     n = p.shape[1]
     x0, y0 = float(x[0]), float(y[0])
     d2 = (p[0] - s[0]) ** 2 + (p[1] - s[1]) ** 2
-    # The line of sight in the frame of the curved earth: z(t) = z_s + t (z_p - d^2 / (2 R_e) - z_s).
-    rise = p[2] - d2 / (2.0 * re) - s[2]
-    own = bilinear(h, x0, y0, dx, dy, p[0], p[1])
-    clear = p[2] >= own
+    ground = bilinear(h, x0, y0, dx, dy, p[0], p[1])
+    # The line of sight to altitude z in the frame of the curved earth: z_s + t (z - d^2 / (2 R_e) - z_s)
+    # at the fraction t of the way.  It clears the terrain T(t) (curvature drop included) at t when
+    # z > z_s + d^2 / (2 R_e) + (T(t) - z_s) / t: the threshold is the largest of these.
+    worst = np.full(n, -np.inf)
     # Each family of grid lines, the horizontal ones as the vertical lines of the transposed grid.
     for hh, a0, da, b0, db, sa, sb, pa, pb in (
         (h, x0, dx, y0, dy, s[0], s[1], p[0], p[1]),
@@ -379,8 +385,33 @@ def line_of_sight(
             v -= j
             south = hh[j, line_i]
             terrain = south + v * (hh[j + 1, line_i] - south) - t * t * d2[sl][owner] / (2.0 * re)
-            margin = s[2] + t * rise[sl][owner] - terrain
-            worst = np.full(cnt.size, np.inf)
-            np.minimum.at(worst, owner, margin)
-            clear[sl] &= worst > 0.0
-    return clear
+            # The crossings of one point are consecutive: the largest per point by reduceat.
+            some = cnt > 0
+            need = np.maximum.reduceat((terrain - s[2]) / t, first[some])
+            block = worst[sl]
+            block[some] = np.maximum(block[some], need)
+    sight = s[2] + d2 / (2.0 * re) + worst
+    return ground, sight
+
+
+def line_of_sight(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, sensor_xyz_m: ArrayLike, points_xyz_m: ArrayLike, *,
+    earth_radius_m: float = math.inf,
+) -> NDArray[np.bool_]:
+    """Whether each straight segment from the sensor to a point clears the terrain, ``(n,)`` bool.
+
+    ``sensor_xyz_m`` ``(3,)`` and ``points_xyz_m`` ``(3, n)`` are ``(x, y, z)`` with ``z``
+    metres AMSL (the sensor inside the grid).  The segment is tested where it crosses the grid
+    lines strictly between its ends (where the bilinear terrain is exact, as in
+    :func:`viewshed`), against the terrain lowered by the curvature drop
+    ``s^2 / (2 earth_radius_m)``: it clears when it is above the terrain at every crossing
+    and the point is not below its own terrain (:func:`sight_thresholds`).  Only the grid's
+    lines are tested, so a point off the grid is judged over the part of the segment inside it.
+    """
+    p = np.asarray(points_xyz_m, dtype=float)
+    if p.ndim != 2 or p.shape[0] != 3:
+        raise ValueError(f"points_xyz_m: expected shape (3, n), got {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError("points_xyz_m: must be finite")
+    ground, sight = sight_thresholds(x_m, y_m, heights_m, sensor_xyz_m, p[:2], earth_radius_m=earth_radius_m)
+    return (p[2] >= ground) & (p[2] > sight)

@@ -20,6 +20,7 @@ from gcsplan.site_threat import (
     visible_time_s,
 )
 from gcsplan.threats import GaussianThreat, ModifiedRationalThreat, RationalSmoothThreat, ThreatField
+from gcsplan.viewshed import line_of_sight
 
 
 @pytest.fixture(scope="module")
@@ -156,6 +157,25 @@ def test_visibility_at_the_judging_height_is_the_viewshed(hills_site):
     agree = at == s.visible[j, i]
     # Both are the bilinear terrain's line of sight; they differ only at grazing cells.
     assert agree.mean() > 0.99 and s.visible[j, i].sum() > 300 and (~s.visible[j, i]).sum() > 300
+
+
+def test_sight_thresholds_judge_every_altitude_and_are_kept_per_point_set(hills_site):
+    s = hills_site
+    p = random_points(600, 2950.0, seed=12)
+    ground, sight = s.sight_thresholds_m(p)
+    assert s.sight_thresholds_m(p.copy())[1] is sight  # the same coordinates: kept, not recomputed
+    assert not sight.flags.writeable
+    far = np.hypot(p[0] - s.x_m, p[1] - s.y_m) > s.max_range_m
+    assert far.sum() > 20 and np.all(np.isinf(sight[far])) and np.all(np.isinf(ground[far]))
+    sensor = (s.x_m, s.y_m, s.sensor_altitude_m)
+    base = np.where(far, 0.0, ground)
+    for z in (base + 5.0, base + 60.0, np.full(p.shape[1], 900.0)):
+        pts = np.vstack((p, z))
+        expect = line_of_sight(s.grid_x_m, s.grid_y_m, s.grid_heights_m, sensor, pts, earth_radius_m=s.earth_radius_m)
+        np.testing.assert_array_equal(s.visibility_at(p, z), expect & ~far)
+    # Another unit keeps its own thresholds.
+    t = s.scaled(0.001)
+    np.testing.assert_allclose(t.sight_thresholds_m(p * 0.001)[1][~far], sight[~far] * 0.001, rtol=1e-9)
 
 
 def test_scaled_is_the_same_field_in_other_units(hills_site):

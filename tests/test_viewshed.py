@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from gcsplan.viewshed import line_of_sight, soft_visibility, softening_radius_m, viewshed
+from gcsplan.viewshed import line_of_sight, sight_thresholds, soft_visibility, softening_radius_m, viewshed
 
 
 def ridge_grid(step_m: float = 10.0, half_m: float = 4000.0, ridge_x_m: float = 1000.0, ridge_h_m: float = 60.0,
@@ -200,3 +200,23 @@ def test_soft_visibility_and_line_of_sight_errors():
         line_of_sight(x, x, np.zeros((5, 5)), (1.0, 1.0, 1.0), np.zeros((2, 4)))
     with pytest.raises(ValueError, match=r"^sensor_xyz_m: expected 3 finite numbers"):
         line_of_sight(x, x, np.zeros((5, 5)), (1.0, 1.0), np.zeros((3, 4)))
+
+
+def test_sight_thresholds_are_where_the_line_of_sight_opens():
+    # Just above the threshold the point is seen, just below it is not: the altitude of each
+    # horizontal point at which line_of_sight changes its verdict, for a flat and a curved earth.
+    step = 20.0
+    x, y, h = smooth_hills(step, 3000.0, seed=11)
+    sensor = (-400.0, 300.0, float(RegularGridInterpolator((y, x), h)([[300.0, -400.0]])[0]) + 25.0)
+    rng = np.random.default_rng(9)
+    xy = np.stack([rng.uniform(-2900, 2900, 400), rng.uniform(-2900, 2900, 400)])
+    for earth in (math.inf, 8.5e6):
+        ground, sight = sight_thresholds(x, y, h, sensor, xy, earth_radius_m=earth)
+        np.testing.assert_allclose(ground, RegularGridInterpolator((y, x), h)(xy[::-1].T), rtol=1e-12)
+        lowest = np.maximum(ground, sight)
+        assert np.sum(sight > ground + 1.0) > 100  # many points hidden at their own terrain
+        for dz, expect in ((1e-6, True), (-1e-6, False)):
+            z = lowest + dz * np.maximum(1.0, np.abs(lowest))
+            np.testing.assert_array_equal(line_of_sight(x, y, h, sensor, np.vstack((xy, z)), earth_radius_m=earth), expect)
+    with pytest.raises(ValueError, match="points_xy_m: expected shape"):
+        sight_thresholds(x, y, h, sensor, np.zeros((3, 4)))
