@@ -664,7 +664,16 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
         raise t.error("at", f"({sx:.1f}, {sy:.1f}) m is within one grid step ({step:.6g} m) of the terrain's edge on both sides")
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel()])
-    ok = terrain.contains(pts)
+    nodes = None
+    if isinstance(terrain, GridTerrain) and step == float(terrain.x_m[1] - terrain.x_m[0]) == float(terrain.y_m[1] - terrain.y_m[0]):
+        # The site's lattice is the grid's own nodes: their heights are the grid's samples (voids NaN),
+        # no interpolation (on a 15 km range over a 30 m grid, 1e6 nodes, 0.16 s a site).
+        i0 = int(round((xs[0] - terrain.x_m[0]) / step))
+        j0 = int(round((ys[0] - terrain.y_m[0]) / step))
+        nodes = terrain.heights_m[j0 : j0 + ys.size, i0 : i0 + xs.size].ravel()
+        ok = ~np.isnan(nodes)
+    else:
+        ok = terrain.contains(pts)
     if not ok.all():
         near = ~ok & (np.hypot(pts[0] - sx, pts[1] - sy) <= rng + 2.0 * step)
         if near.any():
@@ -672,8 +681,11 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
             raise t.error("max_range", f"the terrain has no data (a void) at {int(near.sum())} of the site's grid nodes within"
                                        f" range, first at ({pts[0, i]:.1f}, {pts[1, i]:.1f}) m: fill the voids"
                                        " (terrain.fill_voids) or lower max_range")
-    heights = np.full(pts.shape[1], np.nan)
-    heights[ok] = terrain.height_m(pts[:, ok])
+    if nodes is not None:
+        heights = nodes.copy()
+    else:
+        heights = np.full(pts.shape[1], np.nan)
+        heights[ok] = terrain.height_m(pts[:, ok])
     # Nodes beyond the range are never on a line of sight: any height will do.
     heights[~ok] = float(np.min(heights[ok]))
     target = clearance_m if spec.target_height_m is None else spec.target_height_m

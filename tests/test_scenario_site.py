@@ -109,6 +109,20 @@ def test_a_ridge_on_a_dem_hides_the_route(tmp_path):
     assert site.visibility_at(north, np.full(81, 500.0)).all()
 
 
+@pytest.mark.parametrize("step_key", ["", "\ngrid_step = 30.0"])
+def test_the_site_grid_holds_the_terrain_at_its_nodes(tmp_path, step_key):
+    # On the DEM's own step the heights are the DEM's samples, on another step they are interpolated:
+    # either way they are the terrain's heights at the site's nodes.
+    ridge_asc(tmp_path)
+    sc = parse(on_the_ridge().replace("max_range = 5000.0", "max_range = 5000.0" + step_key), tmp_path)
+    (site,) = sc.threats.sources
+    gx, gy = np.meshgrid(site.grid_x_m, site.grid_y_m)
+    assert site.grid_x_m[1] - site.grid_x_m[0] == pytest.approx(30.0 if step_key else 20.0)
+    expect = sc.terrain.height_m(np.stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+    np.testing.assert_allclose(site.grid_heights_m, expect, rtol=1e-12, atol=1e-9)
+    assert np.ptp(site.grid_heights_m) > 100.0  # the ridge is in it
+
+
 def test_the_terrain_window_grows_to_hold_a_site_off_the_route(tmp_path):
     ridge_asc(tmp_path)
     text = on_the_ridge("\nwindow_margin_m = 100.0").replace("at = { x = 0.0, y = -2000.0 }", "at = { x = 0.0, y = -7000.0 }")
