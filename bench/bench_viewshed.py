@@ -28,16 +28,28 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   smoother (softening 120, 240 m) and coarser (60, 120, 240 m grid) site fields and prints how
   much riskier each path is under the exact field than the exact field's own optimum.
 
-Run from the repository root: ``python bench/bench_viewshed.py`` (about half a minute);
-``--only-planning [--variants]`` for the planning figures alone.
+* the whole planning command (issue 15's second target as a user meets it): ``gcsplan plan`` as a
+  process on a scenario file with the relief as a 30 m GeoTIFF (in the frame's own metres), the
+  three sites as ``model = "site"`` threats and the same route, against the same scenario with the
+  three laws as plain ``rational_smooth`` threats: best wall-clock seconds of ``--repeats`` runs
+  each, their ratio (target: 2x), and where each run's time goes (summary.json's ``timings_s``
+  stages; the rest is the start-up and loading the DEM and, masked, building the sites).
+
+Run from the repository root: ``python bench/bench_viewshed.py`` (about a minute);
+``--only-planning [--variants]`` for the planning figures alone, ``--only-scenario`` for the command's.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
@@ -112,12 +124,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--only-planning", action="store_true", help="only the planning figures")
+    parser.add_argument("--only-scenario", action="store_true", help="only the whole command's figures")
     parser.add_argument("--variants", action="store_true",
                         help="also plan on smoother and coarser site fields and judge the paths under the exact one")
     args = parser.parse_args()
     repeats = max(1, args.repeats)
     if args.only_planning:
         planning(*relief(20_000.0), repeats=min(repeats, 2), variants=args.variants)
+        return
+    if args.only_scenario:
+        scenario(*relief(20_000.0), repeats=repeats)
         return
 
     print(f"viewshed, {CELL_M:g} m grid, sensor 10 m, target 30 m above the terrain, earth 4/3")
@@ -178,6 +194,7 @@ def main() -> None:
     t, seen3d = best(lambda: site.visibility_at(p[:, :m], z), repeats)
     print(f"  {'SiteThreat visibility_at (3D ray test)':45s} {1e9 * t / m:7.0f}  ({seen3d.mean():.1%} seen, {m} points)")
     planning(x, y, h, repeats=min(repeats, 2), variants=args.variants)
+    scenario(x, y, h, repeats=repeats)
 
 
 _SITES_M = ((-6000.0, -5000.0), (4000.0, 6000.0), (9000.0, -3000.0))
@@ -265,6 +282,59 @@ def planning(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
             continue
         r = exact_risk(plan)
         print(f"    {label:16s} {seconds:6.2f} s, risk {r:.4g} ({100.0 * (r / exact - 1.0):+.0f} %)")
+
+
+def _scenario_text(masked: bool) -> str:
+    """The planning benchmark's problem as a scenario file over ``relief.tif``: sites, or their laws unmasked."""
+    lines = ['name = "three-sites"', "[frame]", "origin = { lat = 36.59, lon = -84.25 }", 'units = "m"', "[route]",
+             "start = { x = -15000.0, y = -12000.0 }", "goal = { x = 15000.0, y = 12000.0 }",
+             "area = { x_min = -20000.0, x_max = 20000.0, y_min = -20000.0, y_max = 20000.0 }"]
+    for (sx, sy), law in zip(_SITES_M, _site_laws(), strict=True):
+        lines += ["[[threats]]", 'model = "site"' if masked else 'model = "rational_smooth"', f"at = {{ x = {sx!r}, y = {sy!r} }}"]
+        if masked:
+            lines += ['law = "rational_smooth"', "sensor_height_m = 10.0", "max_range = 15000.0", "target_height_m = 50.0"]
+        lines += [f"a = {law.a!r}", f"b = {law.b!r}", f"c = {law.c!r}", f"d = {law.d!r}", f"n = {law.n!r}"]
+    lines += ["[vehicle]", "speed_m_s = [15.0, 25.0]", "flight_time_s = [0.0, 1920.0]", "max_climb_m_s = 4.0",
+              "max_descent_m_s = 3.0", "[terrain]", 'source = "relief.tif"', 'crs = "local"', "[altitude]",
+              "clearance_m = 50.0", "ceiling_m = 1500.0", 'frame = "relative"', "[mission]", 'autopilot = "ardupilot"',
+              "max_items = 700", "takeoff_alt_m = 50.0", 'end = "rtl"']
+    return "\n".join(lines) + "\n"
+
+
+def scenario(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], repeats: int = 3) -> None:
+    """Print ``gcsplan plan``'s wall-clock seconds on the masked and the unmasked scenario (module docstring)."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    with tempfile.TemporaryDirectory(prefix="gcsplan-bench-") as tmp:
+        root = Path(tmp)
+        with rasterio.open(root / "relief.tif", "w", driver="GTiff", width=x.size, height=y.size, count=1,
+                           dtype="float32", transform=from_origin(x[0] - CELL_M / 2, y[-1] + CELL_M / 2, CELL_M, CELL_M)) as dst:
+            dst.write(h[::-1].astype(np.float32), 1)
+        print(f"gcsplan plan, the planning scenario over a {x.size}^2 GeoTIFF of {CELL_M:g} m (best of {repeats} processes)")
+        seconds = {}
+        for name, masked in (("unmasked", False), ("masked", True)):
+            (root / f"{name}.toml").write_text(_scenario_text(masked))
+            runs = []
+            for _ in range(repeats):
+                out = root / f"out-{name}"
+                t0 = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(root / f"{name}.toml"), "--out", str(out),
+                                       "--quiet"], check=False, capture_output=True, text=True, timeout=600)
+                wall = time.perf_counter() - t0
+                if done.returncode != 0:
+                    print(f"  {name}: failed ({done.returncode}): {done.stderr.strip()}")
+                    return
+                summary = json.loads((out / "summary.json").read_text())
+                runs.append((wall, summary))
+            wall, summary = min(runs, key=lambda r: r[0])
+            seconds[name] = wall
+            stages = summary["timings_s"]
+            rest = wall - sum(stages.values())
+            parts = ", ".join(f"{k} {v:.2f}" for k, v in stages.items() if v >= 0.005)
+            print(f"  {name:9s} {wall:5.2f} s: {parts}; start-up, loading and writing {rest:.2f}"
+                  f" (risk_3d {summary['risk_3d']:.4g})")
+        print(f"  masked / unmasked: {seconds['masked'] / seconds['unmasked']:.2f}x (target: 2x)")
 
 
 def breakdown(masked: ThreatField, unmasked: ThreatField) -> None:
