@@ -138,6 +138,8 @@ _PAD = 3
 # path at several speeds and raised clearances (the same stations), and the re-planned path's too.
 # Measured on a 48 km route with three 15 km sites: 51 line-of-sight calls of 3 point sets per site.
 _SIGHT_CACHE = 8
+# ... of at most this many points each (2 MiB of thresholds): larger sets (a map's) are not kept.
+_SIGHT_CACHE_POINTS = 1 << 17
 
 
 # The uniform cubic B-spline's four weights and their first and second derivatives as
@@ -492,9 +494,10 @@ class SiteThreat:
         and ``z > sight`` (:func:`gcsplan.viewshed.sight_thresholds`: the straight line of sight
         from the sensor against the bilinear terrain at its grid-line crossings, with the earth's
         curvature); both are ``+inf`` beyond ``max_range_m`` and off the grid.  The thresholds
-        depend on ``x, y`` only: the site keeps those of the last 8 point sets
-        (keyed by their exact coordinates), so judging the same path at other altitudes (the 3D
-        stage's lifts at several speeds and clearances) costs no new line of sight.  Read-only arrays.
+        depend on ``x, y`` only: the site keeps those of its last 8 point sets of up to 131072
+        points (keyed by their exact coordinates), so judging the same path at other altitudes
+        (the 3D stage's lifts at several speeds and clearances) costs no new line of sight.
+        Read-only arrays.
         """
         xy = np.ascontiguousarray(xy_m, dtype=float)
         if xy.ndim != 2 or xy.shape[0] != 2:
@@ -517,9 +520,10 @@ class SiteThreat:
                                                        xy[:, idx], earth_radius_m=self.earth_radius_m)
         ground.setflags(write=False)
         sight.setflags(write=False)
-        while len(cache) >= _SIGHT_CACHE:
-            cache.pop(next(iter(cache)))
-        cache[key] = (ground, sight)
+        if xy.shape[1] <= _SIGHT_CACHE_POINTS:
+            while len(cache) >= _SIGHT_CACHE:
+                cache.pop(next(iter(cache)))
+            cache[key] = (ground, sight)
         return ground, sight
 
     def visibility_at(self, xy_m: ArrayLike, z_amsl_m: ArrayLike) -> NDArray[np.bool_]:
