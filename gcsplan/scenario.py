@@ -668,8 +668,8 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
     if isinstance(terrain, GridTerrain) and step == float(terrain.x_m[1] - terrain.x_m[0]) == float(terrain.y_m[1] - terrain.y_m[0]):
         # The site's lattice is the grid's own nodes: their heights are the grid's samples (voids NaN),
         # no interpolation (on a 15 km range over a 30 m grid, 1e6 nodes, 0.16 s a site).
-        i0 = int(round((xs[0] - terrain.x_m[0]) / step))
-        j0 = int(round((ys[0] - terrain.y_m[0]) / step))
+        i0 = int(np.rint((xs[0] - terrain.x_m[0]) / step))
+        j0 = int(np.rint((ys[0] - terrain.y_m[0]) / step))
         nodes = terrain.heights_m[j0 : j0 + ys.size, i0 : i0 + xs.size].ravel()
         ok = ~np.isnan(nodes)
     else:
