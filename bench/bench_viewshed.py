@@ -33,7 +33,10 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   three sites as ``model = "site"`` threats and the same route, against the same scenario with the
   three laws as plain ``rational_smooth`` threats: best wall-clock seconds of ``--repeats`` runs
   each, their ratio (target: 2x), and where each run's time goes (summary.json's ``timings_s``
-  stages; the rest is the start-up and loading the DEM and, masked, building the sites).
+  stages; the rest is the start-up and loading the DEM and, masked, building the sites); then each
+  trajectory's risk under the sites judged at the altitude flown, the unmasked one's too, and the
+  masked scenario's with the sites judged 100, 150 and 250 m above the terrain instead of at the
+  clearance (:func:`flown`).
 
 Run from the repository root: ``python bench/bench_viewshed.py`` (about a minute);
 ``--only-planning [--variants]`` for the planning figures alone, ``--only-scenario`` for the command's.
@@ -335,6 +338,40 @@ def scenario(x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float
             print(f"  {name:9s} {wall:5.2f} s: {parts}; start-up, loading and writing {rest:.2f}"
                   f" (risk_3d {summary['risk_3d']:.4g})")
         print(f"  masked / unmasked: {seconds['masked'] / seconds['unmasked']:.2f}x (target: 2x)")
+        flown(root)
+
+
+def flown(root: Path) -> None:
+    """Print each planned trajectory's risk under the three sites judged at the altitude flown.
+
+    The unmasked scenario's trajectory judged by the masked sites (its own ``risk_3d`` knows no
+    shadows), and the masked scenario planned again with the sites judged 100, 150 and 250 m
+    above the terrain instead of at the clearance (50 m): where the trajectory must fly above
+    the clearance, the default judging height misjudges the shadows it is planned into.
+    """
+    from gcsplan.scenario import load_scenario
+    from gcsplan.site_threat import risk_3d_along, visible_time_s
+
+    sites = load_scenario(root / "masked.toml").threats.sites
+    text = (root / "masked.toml").read_text()
+    runs = [("unmasked", root / "out-unmasked"), ("masked at 50 m", root / "out-masked")]
+    for height in (100.0, 150.0, 250.0):
+        name = f"masked at {height:g} m"
+        (root / "judged.toml").write_text(text.replace("target_height_m = 50.0", f"target_height_m = {height!r}"))
+        out = root / f"out-{height:g}"
+        done = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(root / "judged.toml"), "--out", str(out), "--quiet"],
+                              check=False, capture_output=True, text=True, timeout=600)
+        if done.returncode != 0:
+            print(f"  {name}: failed ({done.returncode}): {done.stderr.strip()}")
+            continue
+        runs.append((name, out))
+    print("  flown, under the three sites judged at the altitude flown (risk; seconds seen per site; mean height above the terrain)")
+    for name, out in runs:
+        table = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+        t, xyz, ground = table[:, 0], table[:, 1:4].T, table[:, 6]
+        risk = sum(risk_3d_along(site, xyz, t) for site in sites)
+        seen = ", ".join(f"{visible_time_s(site, xyz, t):.0f}" for site in sites)
+        print(f"    {name:16s} risk {risk:.4g}; seen {seen} s; {float(np.mean(xyz[2] - ground)):.0f} m")
 
 
 def breakdown(masked: ThreatField, unmasked: ThreatField) -> None:
