@@ -36,7 +36,7 @@ On a synthetic rugged relief (hills up to ~900 m, ridges, a 30 m grid covering t
   stages; the rest is the start-up and loading the DEM and, masked, building the sites); then each
   trajectory's risk under the sites judged at the altitude flown, the unmasked one's too, and the
   masked scenario's with the sites judged 100, 150 and 250 m above the terrain instead of at the
-  clearance (:func:`flown`).
+  clearance, and judged where flown (``target_height_m = "flown"``, :func:`flown`).
 
 Run from the repository root: ``python bench/bench_viewshed.py`` (about a minute);
 ``--only-planning [--variants]`` for the planning figures alone, ``--only-scenario`` for the command's.
@@ -346,7 +346,8 @@ def flown(root: Path) -> None:
 
     The unmasked scenario's trajectory judged by the masked sites (its own ``risk_3d`` knows no
     shadows), and the masked scenario planned again with the sites judged 100, 150 and 250 m
-    above the terrain instead of at the clearance (50 m): where the trajectory must fly above
+    above the terrain instead of at the clearance (50 m), and judged where flown
+    (``target_height_m = "flown"``, with its time and note): where the trajectory must fly above
     the clearance, the default judging height misjudges the shadows it is planned into.
     """
     from gcsplan.scenario import load_scenario
@@ -355,15 +356,20 @@ def flown(root: Path) -> None:
     sites = load_scenario(root / "masked.toml").threats.sites
     text = (root / "masked.toml").read_text()
     runs = [("unmasked", root / "out-unmasked"), ("masked at 50 m", root / "out-masked")]
-    for height in (100.0, 150.0, 250.0):
-        name = f"masked at {height:g} m"
-        (root / "judged.toml").write_text(text.replace("target_height_m = 50.0", f"target_height_m = {height!r}"))
-        out = root / f"out-{height:g}"
+    for label, value in (("100 m", "100.0"), ("150 m", "150.0"), ("250 m", "250.0"), ("flown", '"flown"')):
+        name = f"masked at {label}"
+        (root / "judged.toml").write_text(text.replace("target_height_m = 50.0", f"target_height_m = {value}"))
+        out = root / f"out-{label.replace(' ', '')}"
+        t0 = time.perf_counter()
         done = subprocess.run([sys.executable, "-m", "gcsplan", "plan", str(root / "judged.toml"), "--out", str(out), "--quiet"],
                               check=False, capture_output=True, text=True, timeout=600)
         if done.returncode != 0:
             print(f"  {name}: failed ({done.returncode}): {done.stderr.strip()}")
             continue
+        if label == "flown":
+            notes = json.loads((out / "summary.json").read_text())["notes"]
+            judged = [n for n in notes if n.startswith("sites judged where flown")]
+            print(f"  judged where flown: {time.perf_counter() - t0:.2f} s (one process); {judged[0] if judged else 'no note'}")
         runs.append((name, out))
     print("  flown, under the three sites judged at the altitude flown (risk; seconds seen per site; mean height above the terrain)")
     for name, out in runs:

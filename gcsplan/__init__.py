@@ -93,7 +93,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers
         load_scenario,
         parse_scenario,
     )
-    from .site_threat import RadarLaw, SiteThreat, risk_3d_along, visible_time_s
+    from .site_threat import RadarLaw, SiteThreat, height_flown_m, risk_3d_along, visible_time_s
     from .terrain import (
         DelaunayTerrain,
         FlatTerrain,
@@ -181,6 +181,7 @@ _LAZY: dict[str, str] = {
     "RadarLaw": ".site_threat",
     "visible_time_s": ".site_threat",
     "risk_3d_along": ".site_threat",
+    "height_flown_m": ".site_threat",
     # rehearsal (SITL)
     "ClearanceMinimum": ".rehearsal",
     "FlownTrack": ".rehearsal",
@@ -409,4 +410,5 @@ __all__ = [
     "RadarLaw",
     "visible_time_s",
     "risk_3d_along",
+    "height_flown_m",
 ]

@@ -41,8 +41,17 @@ what the separate stages do not see:
    the climbs start earlier (:func:`gcsplan.flown_clearance.keep_flown_clearance`); its mission is
    the one that prediction was made on.  The raised trajectory is what steps 3 and 5 judge.
 
+7. **Sites judged where flown.**  A line-of-sight site judges visibility at one height above
+   the terrain (:class:`~gcsplan.site_threat.SiteThreat`); where the trajectory cannot follow
+   the terrain down, the path may be planned into shadows it flies above.  For the sites marked
+   ``judged_where_flown`` (``target_height_m = "flown"``) the path is planned again with each
+   judged at the mean height the last trajectory flew above the terrain in its range
+   (:func:`gcsplan.site_threat.height_flown_m`), at most :data:`_JUDGING_ROUNDS` times and until
+   the heights repeat within :data:`_JUDGING_TOLERANCE_M`; the flight whose risk judged at the
+   altitude flown (``risk_3d``) is least is kept, with its field in ``MissionPlan.scenario``.
+
 Every fallback is recorded in ``MissionPlan.notes``.  The extra work is paid only when the
-first trajectory is infeasible.
+first trajectory is infeasible (and, step 7, when a site asks for it).
 """
 
 from __future__ import annotations
@@ -51,7 +60,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -78,6 +87,10 @@ __all__ = ["MissionPlan", "SpeedChoice", "plan_mission", "check_home_and_takeoff
 
 # Each detour round multiplies the strength of the unflyable stretches' penalties by this.
 _DETOUR_GROWTH = 4.0
+# Step 7: re-plans with the sites judged where the last trajectory flew, and how close (metres) two
+# judging heights of every site must be to count as the same.
+_JUDGING_ROUNDS = 3
+_JUDGING_TOLERANCE_M = 10.0
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -597,6 +610,63 @@ def _build(run: _Run, flight: _Flight, penalties: tuple[GaussianThreat, ...] = (
     raise first
 
 
+def _heights_text(heights: tuple[float, ...]) -> str:
+    return "/".join(f"{h:.0f}" for h in heights) + " m"
+
+
+def _judged_where_flown(run: _Run, problem: PlanningProblem, first: _Flight, before: tuple[list[str], bool]) -> _Flight:
+    """Step 7 (module docstring): ``first`` planned again with its sites judged where it flew; the least ``risk_3d`` kept.
+
+    ``before``: the run's notes and ``tightened`` flag before ``first`` was flown.  Each flight's
+    notes (its re-plans for the 3D length) are kept only when that flight is.
+    """
+    from .site_threat import SiteThreat, height_flown_m
+
+    flagged = [k for k, s in enumerate(problem.threats.sources) if isinstance(s, SiteThreat) and s.judged_where_flown]
+    base_notes, base_tightened = before
+    kept, kept_notes, kept_tightened = first, list(run.notes), run.tightened
+
+    def heights_of(field: ThreatField) -> tuple[float, ...]:
+        return tuple(float(cast(SiteThreat, field.sources[k]).target_height_m) for k in flagged)
+
+    field = problem.threats
+    tried = [heights_of(field)]
+    report = [f"{first.trajectory.risk_3d:.4g} with the sites judged {_heights_text(tried[0])} above the terrain"]
+    current = first
+    for _ in range(_JUDGING_ROUNDS):
+        traj = current.trajectory
+        heights = []
+        for k in flagged:
+            site = cast(SiteThreat, field.sources[k])
+            flown = height_flown_m(site, traj.xyz_m, traj.t_s)
+            heights.append(site.target_height_m if flown is None else float(max(0.0, round(flown))))
+        if any(all(abs(a - b) <= _JUDGING_TOLERANCE_M for a, b in zip(heights, seen, strict=True)) for seen in tried):
+            break
+        tried.append(tuple(heights))
+        sources = list(field.sources)
+        for k, h in zip(flagged, heights, strict=True):
+            sources[k] = cast(SiteThreat, sources[k]).with_target_height(h)
+        field = ThreatField(tuple(sources))
+        run.notes[:], run.tightened = list(base_notes), base_tightened
+        try:
+            outcome = run.fly(run.plan(replace(problem, threats=field)))
+        except (InfeasibleError, PlanningError) as exc:
+            report.append(f"no flight at {_heights_text(tried[-1])} ({exc})")
+            break
+        if not isinstance(outcome, _Flight):
+            report.append(f"unflyable at {_heights_text(tried[-1])}")
+            break
+        report.append(f"{outcome.trajectory.risk_3d:.4g} at {_heights_text(tried[-1])}")
+        if outcome.trajectory.risk_3d < kept.trajectory.risk_3d:
+            kept, kept_notes, kept_tightened = outcome, list(run.notes), run.tightened
+        current = outcome
+    run.notes[:], run.tightened = kept_notes, kept_tightened
+    chosen = heights_of(kept.problem.threats)
+    run.notes.append('sites judged where flown (target_height_m = "flown"): risk_3d ' + ", ".join(report)
+                     + f"; kept {_heights_text(chosen)}")
+    return kept
+
+
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
@@ -615,7 +685,10 @@ def plan_mission(
     problem = problem_from_scenario(scenario)
     takeoff = run.timed("takeoff", check_home_and_takeoff, scenario)
     best = run.plan(problem)
+    before = (list(run.notes), run.tightened)
     outcome = run.fly(best)
+    if isinstance(outcome, _Flight) and any(site.judged_where_flown for site in problem.threats.sites):
+        outcome = _judged_where_flown(run, problem, outcome, before)
     penalties: tuple[GaussianThreat, ...] = ()
     if isinstance(outcome, _Unflyable):
         first = outcome
@@ -669,6 +742,9 @@ def plan_mission(
     if held is not None and held[0] is flight.trajectory:
         run.notes.extend(held[3])
         flown = held[2]
+    if flight.problem.threats is not problem.threats:
+        # Step 7 judged the sites elsewhere: the scenario as planned (its sites at those heights).
+        scenario = replace(scenario, threats=flight.problem.threats)
     return MissionPlan(scenario=scenario, problem=flight.problem, plan=plan, speed=flight.speed, takeoff=takeoff,
                        trajectory=flight.trajectory, built=built, notes=tuple(run.notes),
                        timings_s=tuple(run.timings), active_bound=bound, flown=flown)

@@ -526,6 +526,7 @@ class _SiteSpec:
     y_m: float
     sensor_height_m: float
     target_height_m: float | None
+    judged_where_flown: bool
     max_range_m: float
     softening_m: float | None
     grid_step_m: float | None
@@ -609,13 +610,30 @@ def _site_spec(t: _Table, unit_m: float, default_min_distance: float, x_m: float
     spec = _SiteSpec(
         table=t, law=law, x_m=x_m, y_m=y_m,
         sensor_height_m=t.number("sensor_height_m", check=_non_negative),
-        target_height_m=t.number("target_height_m", check=_non_negative) if t.has("target_height_m") else None,
+        target_height_m=_target_height(t),
+        judged_where_flown=t.has("target_height_m") and t.data["target_height_m"] == _FLOWN,
         max_range_m=_length_m(t, "max_range", unit_m, _positive),
         softening_m=_length_m(t, "softening", unit_m, _positive) if t.has("softening") else None,
         grid_step_m=_length_m(t, "grid_step", unit_m, _positive) if t.has("grid_step") else None,
     )
     t.finish()
     return spec
+
+
+#: ``target_height_m = "flown"``: judged first at the clearance, then where the trajectory flies (the pipeline).
+_FLOWN = "flown"
+
+
+def _target_height(t: _Table) -> float | None:
+    """A site's ``target_height_m``: metres >= 0, ``None`` when absent or ``"flown"`` (the clearance first)."""
+    if not t.has("target_height_m"):
+        return None
+    value = t.raw("target_height_m")
+    if isinstance(value, str):
+        if value != _FLOWN:
+            raise t.error("target_height_m", f'must be a number >= 0 or "{_FLOWN}", got {_fmt(value)}')
+        return None
+    return t.number("target_height_m", check=_non_negative)
 
 
 def _site_step_m(spec: _SiteSpec, terrain: Terrain) -> float:
@@ -692,7 +710,7 @@ def _site(spec: _SiteSpec, terrain: Terrain, clearance_m: float, unit_m: float) 
     try:
         return SiteThreat(x_m=sx, y_m=sy, law=spec.law, sensor_height_m=spec.sensor_height_m, target_height_m=target,
                           max_range_m=rng, grid_x_m=xs, grid_y_m=ys, grid_heights_m=heights.reshape(ys.size, xs.size),
-                          softening_m=spec.softening_m)
+                          softening_m=spec.softening_m, judged_where_flown=spec.judged_where_flown)
     except ValueError as exc:
         name, _, why = str(exc).partition(": ")
         key = {"max_range_m": "max_range", "softening_m": "softening", "x_m, y_m": "at"}.get(name, name)

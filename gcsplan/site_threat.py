@@ -43,7 +43,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import ClassVar, cast
 
 import numpy as np
@@ -77,6 +77,7 @@ __all__ = [
     "polyline_pieces",
     "visible_time_s",
     "risk_3d_along",
+    "height_flown_m",
 ]
 
 
@@ -315,8 +316,11 @@ class SiteThreat:
     AMSL, no voids) it is built on.  ``softening_m``: the standard deviation of the
     visibility's blur (default ``2 max(dx, dy)``).  ``earth_radius_m``: the effective earth
     radius (default 4/3 of the earth's, standard radio refraction; ``inf`` for a flat earth).
-    ``rays_per_cell``: the viewshed's ray density (:func:`gcsplan.viewshed.viewshed`).  The arrays are stored
-    read-only; misuse raises ``ValueError`` naming the field.
+    ``rays_per_cell``: the viewshed's ray density (:func:`gcsplan.viewshed.viewshed`).
+    ``judged_where_flown``: the planning pipeline may judge the site again at the height the
+    trajectory flies above the terrain in its range (``target_height_m = "flown"`` in a scenario,
+    :func:`gcsplan.pipeline.plan_mission`); ``target_height_m`` is then the first judging height.
+    The arrays are stored read-only; misuse raises ``ValueError`` naming the field.
     """
 
     model: ClassVar[ThreatModel] = ThreatModel.SITE
@@ -332,6 +336,7 @@ class SiteThreat:
     softening_m: float | None = None
     earth_radius_m: float = STANDARD_EFFECTIVE_EARTH_RADIUS_M
     rays_per_cell: float = 1.0
+    judged_where_flown: bool = False
     _visible: NDArray[np.bool_] = field(init=False, repr=False)
     _visibility: NDArray[np.float64] = field(init=False, repr=False)
     _spline: BicubicField = field(init=False, repr=False)
@@ -358,6 +363,8 @@ class SiteThreat:
         cell = max(dx, dy)
         soft = 2.0 * cell if self.softening_m is None else _number("softening_m", self.softening_m)
         re = _number("earth_radius_m", self.earth_radius_m, allow_inf=True)
+        if not isinstance(self.judged_where_flown, bool):
+            raise ValueError(f"judged_where_flown: expected True or False, got {self.judged_where_flown!r}")
         # The blur reaches int(4 sigma / step + 0.5) nodes per axis, the spline 2 more.
         blur_nodes = max(int(softening_radius_m(soft) / dx + 0.5), int(softening_radius_m(soft) / dy + 0.5))
         margin = math.sqrt(2.0) * (blur_nodes + 2) * cell
@@ -436,6 +443,16 @@ class SiteThreat:
     def centre_m(self) -> tuple[float, float]:
         """The site ``(x_m, y_m)``, metres."""
         return (self.x_m, self.y_m)
+
+    def with_target_height(self, height_m: float) -> SiteThreat:
+        """The same site judged ``height_m`` (metres, >= 0) above the terrain: its viewshed, softening and spline again.
+
+        The sight thresholds it keeps (:meth:`sight_thresholds_m`) do not depend on the judging
+        height and are shared with the new site.
+        """
+        out = replace(self, target_height_m=height_m)
+        object.__setattr__(out, "_sight_cache", self._sight_cache)
+        return out
 
     def scaled(self, factor: float) -> SiteThreat:
         """The same site with every length (heights too) multiplied by ``factor``: ``f'(factor p) = f(p)``.
@@ -590,6 +607,26 @@ def visible_time_s(site: SiteThreat, xyz_m: ArrayLike, t_s: ArrayLike, max_step_
     step = min(site.grid_steps_m) if max_step_m is None else max_step_m
     mid, dur = polyline_pieces(xyz_m, t_s, step)
     return float(np.dot(dur, site.visibility_at(mid[:2], mid[2])))
+
+
+def height_flown_m(site: SiteThreat, xyz_m: ArrayLike, t_s: ArrayLike, max_step_m: float | None = None) -> float | None:
+    """The mean height (metres) above the terrain at which the flight ``xyz_m`` ``(3, n)`` at times ``t_s`` passes the site.
+
+    Time-weighted over the pieces (:func:`polyline_pieces`, of at most ``max_step_m``, default
+    the site's grid step) whose midpoints lie within ``max_range_m`` and on the site's grid, the
+    terrain the site's own (bilinear); ``None`` when the flight never comes within range.
+    """
+    step = min(site.grid_steps_m) if max_step_m is None else max_step_m
+    mid, dur = polyline_pieces(xyz_m, t_s, step)
+    x, y = site.grid_x_m, site.grid_y_m
+    near = ((np.hypot(mid[0] - site.x_m, mid[1] - site.y_m) <= site.max_range_m)
+            & (mid[0] >= x[0]) & (mid[0] <= x[-1]) & (mid[1] >= y[0]) & (mid[1] <= y[-1]))
+    weight = float(dur[near].sum())
+    if not weight > 0.0:
+        return None
+    dx, dy = site.grid_steps_m
+    ground = bilinear(site.grid_heights_m, float(x[0]), float(y[0]), dx, dy, mid[0, near], mid[1, near])
+    return float(np.dot(dur[near], mid[2, near] - ground) / weight)
 
 
 def risk_3d_along(site: SiteThreat, xyz_m: ArrayLike, t_s: ArrayLike, max_step_m: float | None = None) -> float:

@@ -138,14 +138,16 @@ def mission_summary(result: MissionPlan, *, version: str = "") -> dict[str, Any]
 
 
 def _site_figures(result: MissionPlan) -> list[dict[str, float]]:
-    """Per site with line of sight: where it is (m), how long it sees the flight (s) and its risk share."""
+    """Per site with line of sight: where it is (m), the height above the terrain the plan judged it at (m), how long it
+    sees the flight (s) and its risk share."""
     sites = result.scenario.threats.sites
     if not sites:
         return []
     from .site_threat import risk_3d_along, visible_time_s
 
     traj = result.trajectory
-    return [{"x_m": site.x_m, "y_m": site.y_m, "visible_time_s": round(visible_time_s(site, traj.xyz_m, traj.t_s), 3),
+    return [{"x_m": site.x_m, "y_m": site.y_m, "target_height_m": site.target_height_m,
+             "visible_time_s": round(visible_time_s(site, traj.xyz_m, traj.t_s), 3),
              "risk_3d": risk_3d_along(site, traj.xyz_m, traj.t_s)} for site in sites]
 
 
