@@ -646,7 +646,7 @@ def _judged_where_flown(run: _Run, problem: PlanningProblem, first: _Flight, bef
         sources = list(field.sources)
         for k, h in zip(flagged, heights, strict=True):
             sources[k] = cast(SiteThreat, sources[k]).with_target_height(h)
-        field = ThreatField(tuple(sources))
+        field = replace(field, sources=tuple(sources))  # its far-field options kept
         run.notes[:], run.tightened = list(base_notes), base_tightened
         try:
             outcome = run.fly(run.plan(replace(problem, threats=field)))
