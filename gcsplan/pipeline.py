@@ -667,6 +667,35 @@ def _judged_where_flown(run: _Run, problem: PlanningProblem, first: _Flight, bef
     return kept
 
 
+# A site judged at height h above the terrain whose flight passes it higher than max(_TOO_LOW_FACTOR h,
+# h + _TOO_LOW_MARGIN_M) on average gets a note suggesting target_height_m = "flown".
+_TOO_LOW_FACTOR = 2.0
+_TOO_LOW_MARGIN_M = 50.0
+
+
+def _judged_too_low(scenario: Scenario, traj: Trajectory) -> list[str]:
+    """A note naming the sites (not judged where flown) that the flight passes far above their judging height."""
+    from .site_threat import height_flown_m, visible_time_s
+
+    low = []
+    for k, site in enumerate(scenario.threats.sites):
+        if site.judged_where_flown:
+            continue
+        flown = height_flown_m(site, traj.xyz_m, traj.t_s)
+        h = site.target_height_m
+        if flown is not None and flown > max(_TOO_LOW_FACTOR * h, h + _TOO_LOW_MARGIN_M):
+            low.append((k, h, flown, visible_time_s(site, traj.xyz_m, traj.t_s)))
+    if not low:
+        return []
+    one = len(low) == 1
+    names = ", ".join(str(k) for k, *_ in low)
+    return [(f"line-of-sight site{'' if one else 's'} {names} {'was' if one else 'were'} judged"
+            f" {_heights_text(tuple(h for _k, h, _f, _s in low))} above the terrain, but the flight passes"
+            f" {'it' if one else 'them'} {_heights_text(tuple(f for _k, _h, f, _s in low))} above it on average"
+            f" (seen {'/'.join(f'{v:.0f}' for *_, v in low)} s at the altitude flown): target_height_m = \"flown\""
+            " plans with the sites judged where flown")]
+
+
 def plan_mission(
     scenario: Scenario, *, planner_options: PlannerOptions = PlannerOptions(),
     trajectory_options: TrajectoryOptions = TrajectoryOptions(),
@@ -745,6 +774,7 @@ def plan_mission(
     if flight.problem.threats is not problem.threats:
         # Step 7 judged the sites elsewhere: the scenario as planned (its sites at those heights).
         scenario = replace(scenario, threats=flight.problem.threats)
+    run.notes.extend(_judged_too_low(scenario, flight.trajectory))
     return MissionPlan(scenario=scenario, problem=flight.problem, plan=plan, speed=flight.speed, takeoff=takeoff,
                        trajectory=flight.trajectory, built=built, notes=tuple(run.notes),
                        timings_s=tuple(run.timings), active_bound=bound, flown=flown)

@@ -138,3 +138,16 @@ def test_target_height_flown_in_a_scenario_and_its_errors():
         SiteThreat(**{**{f: getattr(site, f) for f in ("x_m", "y_m", "law", "sensor_height_m", "target_height_m",
                                                         "max_range_m", "grid_x_m", "grid_y_m", "grid_heights_m")},
                       "judged_where_flown": 1})
+
+
+def test_a_site_judged_far_below_the_flight_gets_a_note(plans):
+    fixed, flown = plans["clearance"], plans["flown"]
+    traj = fixed.trajectory
+    heights = [height_flown_m(s, traj.xyz_m, traj.t_s) for s in fixed.scenario.threats.sites]
+    low = [k for k, h in enumerate(heights) if h is not None and h > 100.0]  # judged at 50 m: max(2 x 50, 50 + 50)
+    assert low
+    (note,) = [n for n in fixed.notes if n.startswith("line-of-sight site")]
+    assert note.startswith(f"line-of-sight site{'' if len(low) == 1 else 's'} {', '.join(map(str, low))} ")
+    assert "/".join(f"{heights[k]:.0f}" for k in low) + " m above it on average" in note
+    assert note.endswith('target_height_m = "flown" plans with the sites judged where flown')
+    assert not [n for n in flown.notes if n.startswith("line-of-sight site")]
