@@ -43,7 +43,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from typing import ClassVar, cast
 
 import numpy as np
@@ -65,6 +65,7 @@ from gcsplan.viewshed import (
     soft_visibility,
     softening_radius_m,
     viewshed,
+    visible_heights,
 )
 
 __all__ = [
@@ -159,6 +160,11 @@ def _offsets(nx: int) -> NDArray[np.intp]:
     out = (np.arange(4)[:, None] * nx + np.arange(4)[None, :]).reshape(16, 1)
     out.setflags(write=False)
     return out
+
+
+def _read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -343,8 +349,13 @@ class SiteThreat:
     _sensor_z_m: float = field(init=False, repr=False)
     _window: tuple[int, int, int, int] = field(init=False, repr=False)
     _sight_cache: dict[bytes, tuple[NDArray[np.float64], NDArray[np.float64]]] = field(init=False, repr=False)
+    _heights_cache: dict[str, NDArray[np.float64]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        self._build(None)
+
+    def _build(self, seen: NDArray[np.bool_] | None) -> None:
+        """Check the fields and build the field from the viewshed ``seen`` (``None``: computed here)."""
         x, y, h, dx, dy = check_grid(self.grid_x_m, self.grid_y_m, self.grid_heights_m)
         x, y, h = x.copy(), y.copy(), h.copy()
         sx = _number("x_m", self.x_m, minimum=None)
@@ -371,8 +382,17 @@ class SiteThreat:
         if not rng > margin:
             raise ValueError(f"max_range_m: must exceed the reach of the softening and the spline, {margin:.6g} m"
                              f" (softening {soft:.6g} m, grid step {cell:.6g} m), got {rng!r}")
-        seen = viewshed(x, y, h, (sx, sy), sensor_height_m=hs, target_height_m=ht, max_range_m=rng,
-                        earth_radius_m=re, rays_per_cell=self.rays_per_cell)
+        heights_cache: dict[str, NDArray[np.float64]] = {}
+        if seen is None and self.judged_where_flown:
+            # To be judged at other heights: the least visible height of every cell, from one sweep.
+            least = visible_heights(x, y, h, (sx, sy), sensor_height_m=hs, max_range_m=rng, earth_radius_m=re,
+                                    rays_per_cell=self.rays_per_cell)
+            least.setflags(write=False)
+            heights_cache["least"] = least
+            seen = least <= ht
+        elif seen is None:
+            seen = viewshed(x, y, h, (sx, sy), sensor_height_m=hs, target_height_m=ht, max_range_m=rng,
+                            earth_radius_m=re, rays_per_cell=self.rays_per_cell)
         # Only the nodes of the range's bounding box can be non-zero.
         i0, i1 = max(0, math.floor((sx - rng - x[0]) / dx)), min(x.size - 1, math.ceil((sx + rng - x[0]) / dx))
         j0, j1 = max(0, math.floor((sy - rng - y[0]) / dy)), min(y.size - 1, math.ceil((sy + rng - y[0]) / dy))
@@ -390,7 +410,7 @@ class SiteThreat:
             "x_m": sx, "y_m": sy, "sensor_height_m": hs, "target_height_m": ht, "max_range_m": rng,
             "softening_m": soft, "earth_radius_m": re, "grid_x_m": x, "grid_y_m": y, "grid_heights_m": h,
             "_visible": seen, "_visibility": vis, "_spline": BicubicField(coef, float(wx[0]), float(wy[0]), dx, dy),
-            "_sensor_z_m": z0, "_window": (i0, i1, j0, j1), "_sight_cache": {},
+            "_sensor_z_m": z0, "_window": (i0, i1, j0, j1), "_sight_cache": {}, "_heights_cache": heights_cache,
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
@@ -445,13 +465,31 @@ class SiteThreat:
         return (self.x_m, self.y_m)
 
     def with_target_height(self, height_m: float) -> SiteThreat:
-        """The same site judged ``height_m`` (metres, >= 0) above the terrain: its viewshed, softening and spline again.
+        """The same site judged ``height_m`` (metres, >= 0) above the terrain.
 
-        The sight thresholds it keeps (:meth:`sight_thresholds_m`) do not depend on the judging
-        height and are shared with the new site.
+        The viewshed at that height is read off the least visible height of every cell
+        (:func:`gcsplan.viewshed.visible_heights`, one sweep kept with the site and its copies:
+        computed when the site is built with ``judged_where_flown``, else on the first call),
+        then softened and splined again.  The sight thresholds (:meth:`sight_thresholds_m`) do
+        not depend on the judging height and are shared with the new site.
         """
-        out = replace(self, target_height_m=height_m)
+        cache = self._heights_cache
+        least = cache.get("least")
+        if least is None:
+            least = visible_heights(self.grid_x_m, self.grid_y_m, self.grid_heights_m, (self.x_m, self.y_m),
+                                    sensor_height_m=self.sensor_height_m, max_range_m=self.max_range_m,
+                                    earth_radius_m=self.earth_radius_m, rays_per_cell=self.rays_per_cell)
+            least.setflags(write=False)
+            cache["least"] = least
+        ht = _number("target_height_m", height_m, strict=False)
+        out = object.__new__(SiteThreat)
+        for f in fields(self):
+            if f.init:
+                object.__setattr__(out, f.name, getattr(self, f.name))
+        object.__setattr__(out, "target_height_m", ht)
+        out._build(least <= ht)
         object.__setattr__(out, "_sight_cache", self._sight_cache)
+        object.__setattr__(out, "_heights_cache", cache)
         return out
 
     def scaled(self, factor: float) -> SiteThreat:
@@ -474,6 +512,8 @@ class SiteThreat:
                 value = value.scaled(k)
             elif f.name == "_sight_cache":
                 value = {}  # thresholds of points in the other unit
+            elif f.name == "_heights_cache":
+                value = {name: _read_only(least * k) for name, least in value.items()}  # heights scale too
             object.__setattr__(out, f.name, value)
         return out
 

@@ -47,6 +47,7 @@ functions: no I/O, no state.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,7 @@ __all__ = [
     "check_grid",
     "bilinear",
     "viewshed",
+    "visible_heights",
     "soft_visibility",
     "softening_radius_m",
     "line_of_sight",
@@ -174,9 +176,51 @@ def viewshed(
     the method and its accuracy.
     """
     x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
+    ht = _check_number("target_height_m", target_height_m, strict=False)
+    out = np.zeros(h.shape, dtype=bool)
+    re = _check_number("earth_radius_m", earth_radius_m)
+    for rows, cols, d, blocking, z0 in _blocking(x, y, h, dx, dy, site_xy_m, sensor_height_m, max_range_m, earth_radius_m,
+                                                 rays_per_cell):
+        target = (h[rows, cols] + (ht - z0) - d * d / (2.0 * re)) / np.maximum(d, 1e-300)
+        out[rows, cols] = (d <= float(max_range_m)) & (target >= blocking)
+    return out
+
+
+def visible_heights(
+    x_m: ArrayLike, y_m: ArrayLike, heights_m: ArrayLike, site_xy_m: ArrayLike, *,
+    sensor_height_m: float, max_range_m: float, earth_radius_m: float = math.inf, rays_per_cell: float = 1.0,
+) -> NDArray[np.float64]:
+    """The least target height (metres above the terrain) at which the sensor sees each cell, ``(ny, nx)``.
+
+    The same sweep as :func:`viewshed` (same arguments but the target height): a cell is seen at
+    target height ``t`` when ``t`` is at least this height, so ``viewshed(..., target_height_m=t)``
+    is ``visible_heights(...) <= t`` up to rounding where the two are equal.  ``-inf`` where nothing
+    can hide the cell (the site's own), ``+inf`` beyond ``max_range_m``.  The horizons do not
+    depend on the target height: one sweep judges the site at every height.
+    """
+    x, y, h, dx, dy = check_grid(x_m, y_m, heights_m)
+    out = np.full(h.shape, np.inf)
+    re = _check_number("earth_radius_m", earth_radius_m)
+    for rows, cols, d, blocking, z0 in _blocking(x, y, h, dx, dy, site_xy_m, sensor_height_m, max_range_m, earth_radius_m,
+                                                 rays_per_cell):
+        # target >= blocking, with target = (h + t - z0 - d^2 / (2 R_e)) / d, solved for t.
+        with np.errstate(invalid="ignore"):
+            need = np.where(blocking == -np.inf, -np.inf, blocking * d + (z0 + d * d / (2.0 * re)) - h[rows, cols])
+        out[rows, cols] = np.where(d <= float(max_range_m), need, np.inf)
+    return out
+
+
+def _blocking(
+    x: NDArray[np.float64], y: NDArray[np.float64], h: NDArray[np.float64], dx: float, dy: float, site_xy_m: ArrayLike,
+    sensor_height_m: float, max_range_m: float, earth_radius_m: float, rays_per_cell: float,
+) -> Iterator[tuple[slice, slice, NDArray[np.float64], NDArray[np.float64], float]]:
+    """The sweep of :func:`viewshed` over the range's bounding box, by chunks of rows: ``(rows, cols, d, blocking, z0)``.
+
+    ``d`` the cells' distances to the site (m), ``blocking`` the horizon slope their lines of
+    sight must reach (``-inf``: nothing before them), ``z0`` the sensor's altitude (m AMSL).
+    """
     sx, sy = _site(site_xy_m, x, y)
     hs = _check_number("sensor_height_m", sensor_height_m, strict=False)
-    ht = _check_number("target_height_m", target_height_m, strict=False)
     rng = _check_number("max_range_m", max_range_m)
     re = _check_number("earth_radius_m", earth_radius_m)
     density = _check_number("rays_per_cell", rays_per_cell)
@@ -197,16 +241,14 @@ def viewshed(
     # Cells in the bounding box of the range circle.
     i0, i1 = max(0, math.floor((sx - rng - x0) / dx)), min(x.size - 1, math.ceil((sx + rng - x0) / dx))
     j0, j1 = max(0, math.floor((sy - rng - y0) / dy)), min(y.size - 1, math.ceil((sy + rng - y0) / dy))
-    out = np.zeros(h.shape, dtype=bool)
     if i0 > i1 or j0 > j1:
-        return out
+        return
     ex = x[i0 : i1 + 1] - sx
     rows = max(1, _CHUNK_SAMPLES // ex.size)
     for jlo in range(j0, j1 + 1, rows):
         jhi = min(j1 + 1, jlo + rows)
         ey = (y[jlo:jhi] - sy)[:, None]
         d = np.hypot(ex[None, :], ey)
-        target = (h[jlo:jhi, i0 : i1 + 1] + (ht - z0) - d * d / (2.0 * re)) / np.maximum(d, 1e-300)
         u = np.arctan2(ey, ex[None, :]) * (n_rays / (2.0 * math.pi)) % n_rays
         r0 = u.astype(np.intp)
         w = u - r0
@@ -218,8 +260,7 @@ def viewshed(
         b1 = np.maximum(_lookup(vertical, r1, near), _lookup(horizontal, r1, near))
         with np.errstate(invalid="ignore"):
             blocking = np.where(np.isfinite(b0) & np.isfinite(b1), (1.0 - w) * b0 + w * b1, np.maximum(b0, b1))
-        out[jlo:jhi, i0 : i1 + 1] = (d <= rng) & (target >= blocking)
-    return out
+        yield slice(jlo, jhi), slice(i0, i1 + 1), d, blocking, z0
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -122,6 +122,14 @@ def test_with_target_height_is_the_site_built_at_that_height():
     assert higher.visible.sum() > site.visible.sum()
     np.testing.assert_array_equal(higher.value(p), fresh.value(p))
     assert higher.sight_thresholds_m(p)[1] is sight  # the thresholds do not depend on the judging height
+    # Built to be judged where flown, the site's viewshed comes from its least visible heights: the same.
+    plain = SiteThreat(x_m=150.0, y_m=-230.0, law=RadarLaw(a=0.02, r0_m=800.0), sensor_height_m=15.0,
+                       target_height_m=20.0, max_range_m=2800.0, grid_x_m=x, grid_y_m=y, grid_heights_m=h)
+    np.testing.assert_array_equal(site.visible, plain.visible)
+    np.testing.assert_array_equal(plain.with_target_height(120.0).visible, fresh.visible)
+    # In other units the heights scale with the rest.
+    k = 0.001
+    np.testing.assert_array_equal(site.scaled(k).with_target_height(120.0 * k).visible, fresh.visible)
 
 
 def test_target_height_flown_in_a_scenario_and_its_errors():

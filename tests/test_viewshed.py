@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from gcsplan.viewshed import line_of_sight, sight_thresholds, soft_visibility, softening_radius_m, viewshed
+from gcsplan.viewshed import (
+    line_of_sight,
+    sight_thresholds,
+    soft_visibility,
+    softening_radius_m,
+    viewshed,
+    visible_heights,
+)
 
 
 def ridge_grid(step_m: float = 10.0, half_m: float = 4000.0, ridge_x_m: float = 1000.0, ridge_h_m: float = 60.0,
@@ -220,3 +227,19 @@ def test_sight_thresholds_are_where_the_line_of_sight_opens():
             np.testing.assert_array_equal(line_of_sight(x, y, h, sensor, np.vstack((xy, z)), earth_radius_m=earth), expect)
     with pytest.raises(ValueError, match="points_xy_m: expected shape"):
         sight_thresholds(x, y, h, sensor, np.zeros((3, 4)))
+
+
+def test_visible_heights_hold_the_viewshed_at_every_target_height():
+    step = 20.0
+    x, y, h = smooth_hills(step, 3000.0, seed=11)
+    for earth in (math.inf, 8.5e6):
+        least = visible_heights(x, y, h, (-400.0, 300.0), sensor_height_m=25.0, max_range_m=2500.0, earth_radius_m=earth)
+        for target in (0.0, 7.5, 30.0, 120.0):
+            seen = viewshed(x, y, h, (-400.0, 300.0), sensor_height_m=25.0, target_height_m=target, max_range_m=2500.0,
+                            earth_radius_m=earth)
+            np.testing.assert_array_equal(least <= target, seen)
+        r = np.hypot(*np.meshgrid(x + 400.0, y - 300.0))
+        assert np.all(np.isposinf(least[r > 2500.0]))
+        assert np.isneginf(least[np.unravel_index(np.argmin(r), r.shape)])  # the site's own cell
+        hidden = np.isfinite(least)
+        assert hidden.sum() > 1000 and (least[hidden] > 30.0).sum() > 100
