@@ -675,6 +675,8 @@ _TOO_LOW_MARGIN_M = 50.0
 
 def _judged_too_low(scenario: Scenario, traj: Trajectory) -> list[str]:
     """A note naming the sites (not judged where flown) that the flight passes far above their judging height."""
+    if not scenario.threats.sites:
+        return []  # and no import of the sites' modules (a plan imports only what it uses)
     from .site_threat import height_flown_m, visible_time_s
 
     low = []
