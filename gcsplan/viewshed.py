@@ -26,7 +26,9 @@ the true one (bilinear terrain, straight lines of sight) to the grid's resolutio
 misjudged only when its line of sight clears or meets the terrain by less than about one cell
 times the local slope (``tests/test_viewshed.py`` checks this against an independent
 brute-force line of sight).  Cost: about ``2 pi R^2 / h^2`` crossings and one look-up per
-cell, no Python loop over rays or cells.
+cell, no Python loop over rays or cells.  The horizons do not depend on the target height:
+:func:`visible_heights` gives, from the same sweep, the least target height at which each cell
+is seen, the viewshed at every height at once.
 
 :func:`soft_visibility` turns a boolean viewshed into a smooth 0..1 field by a Gaussian blur
 whose standard deviation is ``width_m`` metres (truncated at 4 standard deviations, so the
